@@ -1,0 +1,13 @@
+"""rvmodel: the revolving vane (RV) air expander model.
+
+>>> import rvmodel
+>>> res = rvmodel.simulate(rvmodel.Parameters(inlet_pressure_bar_g=3.0, speed_rpm=240))
+>>> res.summary["peak_output_torque_Nm"]   # doctest: +SKIP
+"""
+
+from .parameters import Parameters
+from .result import Result
+from .solver import ConvergenceError, simulate
+
+__all__ = ["Parameters", "Result", "simulate", "ConvergenceError"]
+__version__ = "0.1.0"

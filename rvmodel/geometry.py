@@ -1,0 +1,152 @@
+"""Geometry and kinematics of the revolving vane mechanism (paper §2.1, §2.3.1).
+
+All functions take SI lengths (m) and angles in radians, and work on scalars or numpy
+arrays. θ is the rotor angle measured from the rotor–cylinder tangency point (fixed in
+space); ε = R_c − R_r is the eccentricity.
+
+References
+----------
+Tan, K.M., Ooi, K.T. et al., "Torque Characteristics of the Revolving Vane Air Expander",
+Machines 2020, 8(3), 58 (the paper). Equation numbers below refer to it.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TWO_PI = 2.0 * np.pi
+
+
+def vane_length(theta, r_rotor, r_cyl):
+    """Distance from the rotor centre to the cylinder wall along the vane, R_rc (m).
+
+    Eq. 11: R_rc(θ) = √(R_c² − ε² sin²θ) − ε cos θ, so R_rc(0) = R_r and
+    R_rc(π) = R_c + ε.
+
+    Parameters
+    ----------
+    theta : numeric, rad
+    r_rotor, r_cyl : float, m
+    """
+    eps = r_cyl - r_rotor
+    s = np.sin(theta)
+    return np.sqrt(r_cyl**2 - (eps * s) ** 2) - eps * np.cos(theta)
+
+
+def vane_length_derivative(theta, r_rotor, r_cyl):
+    """dR_rc/dθ (m/rad), analytic derivative of :func:`vane_length`."""
+    eps = r_cyl - r_rotor
+    s, c = np.sin(theta), np.cos(theta)
+    return -(eps**2) * s * c / np.sqrt(r_cyl**2 - (eps * s) ** 2) + eps * s
+
+
+def gamma(theta, r_rotor, r_cyl):
+    """Angle γ (rad) at the wall point between the vane line and the cylinder radius.
+
+    Law of sines in the triangle O_c O_r W (Eq. 18, f₁): sin γ = ε sin θ / R_c.
+    """
+    eps = r_cyl - r_rotor
+    return np.arcsin(eps * np.sin(theta) / r_cyl)
+
+
+def cylinder_angle(theta, r_rotor, r_cyl):
+    """Cylinder angle θ_c = θ − γ(θ) (rad) of a rigid vane (no slot clearance)."""
+    return theta - gamma(theta, r_rotor, r_cyl)
+
+
+def kinematic_ratio(theta, r_rotor, r_cyl):
+    """Kinematic ratio k = dθ_c/dθ = R_rc / (R_c cos γ) (dimensionless).
+
+    The factor in the paper's Eq. 20. For the prototype k runs from R_r/R_c = 0.829 at
+    θ = 0 to (R_c + ε)/R_c = 1.171 at θ = π.
+    """
+    eps = r_cyl - r_rotor
+    s, c = np.sin(theta), np.cos(theta)
+    root = np.sqrt(r_cyl**2 - (eps * s) ** 2)  # = R_c cos γ
+    return 1.0 - eps * c / root
+
+
+def kinematic_ratio_derivative(theta, r_rotor, r_cyl):
+    """k'(θ) = dk/dθ (1/rad), analytic.
+
+    With D = √(R_c² − ε² sin²θ) = R_c cos γ and k = 1 − ε cos θ / D:
+    k' = ε sin θ / D − ε³ cos²θ sin θ / D³.
+    """
+    eps = r_cyl - r_rotor
+    s, c = np.sin(theta), np.cos(theta)
+    d = np.sqrt(r_cyl**2 - (eps * s) ** 2)
+    return eps * s / d - eps**3 * c * c * s / d**3
+
+
+def swept_area_integral(theta, r_rotor, r_cyl, length):
+    """Swept volume S(θ) = (l/2) ∫₀^θ (R_rc² − R_r²) dφ (m³), θ in [0, 2π].
+
+    The paper's Eq. 13 carries a stray factor θ_r in front of the integral; it is a typo
+    (with it, the volume over one revolution would not equal the crescent volume
+    π(R_c² − R_r²) l). The integral has the closed form used here:
+    ∫ R_rc² dφ = ∫ (R_c² − ε² sin²φ + ε² cos²φ − 2ε cos φ √(R_c² − ε² sin²φ)) dφ, and
+    ∫ cos φ √(R_c² − ε² sin²φ) dφ is elementary in u = ε sin φ.
+    """
+    eps = r_cyl - r_rotor
+    theta = np.asarray(theta, dtype=float)
+    u = eps * np.sin(theta)
+    root = np.sqrt(r_cyl**2 - u**2)
+    # ∫₀^θ (R_c² − ε² sin²φ + ε² cos²φ) dφ = R_c² θ + ε² sin θ cos θ
+    a = r_cyl**2 * theta + eps**2 * np.sin(theta) * np.cos(theta)
+    # ∫₀^θ 2ε cos φ √(R_c² − ε² sin²φ) dφ = u√(R_c² − u²) + R_c² asin(u/R_c)
+    b = u * root + r_cyl**2 * np.arcsin(u / r_cyl)
+    return 0.5 * length * (a - b - r_rotor**2 * theta)
+
+
+def swept_area_rate(theta, r_rotor, r_cyl, length):
+    """dS/dθ = (l/2)(R_rc² − R_r²) (m³/rad)."""
+    rrc = vane_length(theta, r_rotor, r_cyl)
+    return 0.5 * length * (rrc**2 - r_rotor**2)
+
+
+def crescent_volume(r_rotor, r_cyl, length):
+    """Total volume between rotor and cylinder, S(2π) = π(R_c² − R_r²) l (m³)."""
+    return np.pi * (r_cyl**2 - r_rotor**2) * length
+
+
+def chamber_volumes(theta, r_rotor, r_cyl, length, vane_thickness, dead_volume):
+    """Suction and discharge chamber volumes and their θ-derivatives.
+
+    V_s = V₀ + S(θ) − (t l/2)(R_rc − R_r),  V_d = V₀ + S(2π) − S(θ) − (t l/2)(R_rc − R_r).
+    The vane (thickness t) protrudes R_rc − R_r from the rotor; half of it is taken out of
+    each chamber. V₀ is a dead (port) volume, an assumption.
+
+    Parameters
+    ----------
+    theta : numeric, rad in [0, 2π]
+    r_rotor, r_cyl, length, vane_thickness : float, m
+    dead_volume : float, m³
+
+    Returns
+    -------
+    v_s, dv_s, v_d, dv_d : m³, m³/rad, m³, m³/rad
+    """
+    rrc = vane_length(theta, r_rotor, r_cyl)
+    drrc = vane_length_derivative(theta, r_rotor, r_cyl)
+    s = swept_area_integral(theta, r_rotor, r_cyl, length)
+    ds = 0.5 * length * (rrc**2 - r_rotor**2)
+    vane = 0.5 * vane_thickness * length * (rrc - r_rotor)
+    dvane = 0.5 * vane_thickness * length * drrc
+    total = crescent_volume(r_rotor, r_cyl, length)
+    v_s = dead_volume + s - vane
+    v_d = dead_volume + total - s - vane
+    return v_s, ds - dvane, v_d, -ds - dvane
+
+
+def angle_at_swept_volume(volume, r_rotor, r_cyl, length, vane_thickness=0.0, dead_volume=0.0):
+    """Rotor angle (rad) at which the suction volume V_s reaches ``volume`` (m³).
+
+    Used to read the paper's "working volume 12 cm³" as an inlet cut-off angle
+    (PHYSICS.md §1: ≈ 163° without the vane correction, ≈ 166° with it).
+    """
+    from scipy.optimize import brentq
+
+    def f(th):
+        return chamber_volumes(th, r_rotor, r_cyl, length, vane_thickness, dead_volume)[0] - volume
+
+    return brentq(f, 1e-9, TWO_PI - 1e-9)

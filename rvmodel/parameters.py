@@ -1,0 +1,249 @@
+"""Model parameters: one immutable record, every field with unit, default and provenance.
+
+Defaults describe the paper's prototype (Table 1, Table 2). Values the paper does not give
+are marked ``assumption`` (a physically argued estimate) or ``calibrated`` (fitted once,
+for all six Table-3 cases together, by :mod:`rvmodel.calibrate`; see the README).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field, fields
+
+P_ATM_BAR = 1.01325
+
+
+def _f(default, unit, provenance, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None):
+    return field(
+        default=default,
+        metadata=dict(
+            unit=unit,
+            provenance=provenance,
+            doc=doc,
+            lo=lo,
+            hi=hi,
+            lo_open=lo_open,
+            hi_open=hi_open,
+            choices=choices,
+        ),
+    )
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """All inputs of one operating point. Build with keywords, change with :meth:`replace`.
+
+    Invalid values raise ``ValueError`` naming the field, the value and the allowed range.
+    ``Parameters.describe()`` lists every field with unit, default and provenance.
+    """
+
+    # --- operating point -------------------------------------------------------------
+    inlet_pressure_bar_g: float = _f(3.0, "bar (gauge)", "paper Table 3 (2 and 3 bar g)",
+                                     "Inlet reservoir pressure above atmospheric (1.01325 bar); must exceed the outlet pressure.", 0.0, 20.0, lo_open=True)
+    speed_rpm: float = _f(240.0, "rev/min", "paper Table 3 (120-360 rpm)",
+                          "Mean shaft speed. With the motor load the motor's zero-torque speed is "
+                          "adjusted (as the paper's frequency controller does) so that the cycle-mean "
+                          "shaft speed equals this value.", 0.0, 3000.0, lo_open=True)
+    variant: str = _f("I", "-", "paper §2, §5.3",
+                      "'I': shaft, load and flywheel on the rotor (the prototype). "
+                      "'II': shaft on the cylinder, rotor driven through the vane slot.", choices=("I", "II"))
+    flywheel_inertia_kgm2: float = _f(0.0, "kg m^2", "paper §5.2 (Fig. 11)",
+                                      "Flywheel inertia added to the shaft member.", 0.0, 1.0)
+    slot_clearance_mm: float = _f(0.0, "mm", "paper §4.4 (not modelled there)",
+                                  "Total vane-slot clearance (c/2 each side). 0 = rigid vane.", 0.0, 0.5)
+    outlet_pressure_bar: float = _f(P_ATM_BAR, "bar (absolute)", "paper §3 (discharge to atmosphere)",
+                                    "Outlet reservoir pressure.", 0.1, 20.0)
+    inlet_temperature_K: float = _f(300.0, "K", "assumption", "Inlet reservoir temperature.", 150.0, 600.0)
+
+    # --- geometry (paper Table 2) ----------------------------------------------------
+    rotor_radius_mm: float = _f(29.0, "mm", "paper Table 2", "Rotor radius R_r.", 1.0, 500.0)
+    cylinder_radius_mm: float = _f(35.0, "mm", "paper Table 2", "Cylinder inner radius R_c.", 1.0, 500.0)
+    chamber_length_mm: float = _f(25.0, "mm", "paper Table 2", "Axial chamber length l.", 1.0, 500.0)
+    vane_length_mm: float = _f(16.0, "mm", "paper Table 2",
+                               "Vane length; must exceed the largest protrusion 2(R_c - R_r).", 0.1, 500.0)
+    vane_thickness_mm: float = _f(4.0, "mm", "paper Table 2 ('vane width')", "Vane thickness t.", 0.1, 50.0)
+    dead_volume_cm3: float = _f(0.1, "cm^3", "assumption (PHYSICS.md §1)",
+                                "Dead (port) volume V0 added to each chamber.", 0.0, 10.0, lo_open=True)
+
+    # --- ports (not given in the paper) ----------------------------------------------
+    inlet_area_mm2: float = _f(20.0, "mm^2", "assumption (PHYSICS.md §2: 10-30 mm^2)",
+                               "Largest effective inlet port area A_in,max.", 0.0, 500.0, lo_open=True)
+    inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
+    inlet_cutoff_deg: float = _f(163.0, "deg", "assumption: 12 cm^3 working volume read as intake at cut-off",
+                                 "Inlet cut-off angle θ_ic.", 20.0, 350.0)
+    discharge_area_mm2: float = _f(50.0, "mm^2", "assumption (PHYSICS.md §2)",
+                                   "Largest effective discharge port area A_d,max.", 0.0, 1000.0, lo_open=True)
+    port_ramp_deg: float = _f(10.0, "deg", "assumption", "Opening/closing ramp Δ of both ports.", 0.1, 90.0)
+
+    # --- leakage and heat transfer ---------------------------------------------------
+    leakage_model: str = _f("fanno", "-", "paper §2.2 (Fanno flow after Subiantoro et al.)",
+                            "'fanno' channel flow, 'nozzle' isentropic nozzle with a flow coefficient, "
+                            "or 'none'.", choices=("fanno", "nozzle", "none"))
+    radial_gap_um: float = _f(20.0, "µm", "assumption (10-30 µm)",
+                              "Radial rotor-cylinder gap at the tangency line.", 0.0, 500.0)
+    end_gap_um: float = _f(20.0, "µm", "assumption (10-30 µm)",
+                           "Axial gap at each vane end face (and rotor end faces).", 0.0, 500.0)
+    leak_flow_coefficient: float = _f(0.6, "-", "assumption",
+                                      "Flow coefficient of the 'nozzle' leakage model.", 0.0, 1.0)
+    heat_transfer: bool = _f(True, "-", "paper §2.2 (Liu & Zhou correlation)",
+                             "Liu & Zhou heat transfer on; False = adiabatic chambers.")
+    wall_temperature_K: float = _f(300.0, "K", "assumption", "Chamber wall temperature.", 150.0, 600.0)
+
+    # --- fluid -----------------------------------------------------------------------
+    gas: str = _f("real", "-", "paper §2.2 (REFPROP; CoolProp HEOS here)",
+                  "'real' (CoolProp Helmholtz EOS for air, tabulated) or 'ideal' (ideal gas).",
+                  choices=("real", "ideal"))
+
+    # --- friction (paper Eq. 22, Table 1) -------------------------------------------
+    friction_xi: float = _f(0.3, "-", "paper Table 1", "ξ: friction torque per unit gas torque.", 0.0, 0.95)
+    friction_zeta_Nms: float = _f(5.0e-3, "N m s/rad", "paper Table 1",
+                                  "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω).",
+                                  0.0, 1.0)
+    friction_form: str = _f("abs", "-", "PHYSICS.md §5 (departure from Eq. 22)",
+                            "'abs': M_f = ξ|M_g| + ζω (friction opposes motion; default). "
+                            "'paper': the literal signed M_f = ξ M_g + ζω.", choices=("abs", "paper"))
+
+    # --- load (paper Eq. 23) ---------------------------------------------------------
+    load: str = _f("motor", "-", "paper §3 (induction motor brake)",
+                   "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
+                   choices=("motor", "constant_speed"))
+    motor_a1: float = _f(-0.5, "N m/(rad/s)", "assumption (0.5-1 kW 4-pole motor: 0.2-0.9 N m per rad/s)",
+                         "Eq. 23 coefficient a1 (negative: braking above the zero-torque speed).", -100.0, 0.0,
+                         hi_open=True)
+    motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
+    motor_a3: float = _f(0.0, "N m/(rad/s)^3", "assumption", "Eq. 23 coefficient a3.", -1e3, 1e3)
+    motor_a4: float = _f(0.0, "N m/(rad/s)^4", "assumption", "Eq. 23 coefficient a4.", -1e3, 1e3)
+    motor_a5: float = _f(0.0, "N m/(rad/s)^5", "assumption", "Eq. 23 coefficient a5.", -1e3, 1e3)
+    motor_a6: float = _f(0.0, "N m/(rad/s)^6", "assumption", "Eq. 23 coefficient a6.", -1e3, 1e3)
+
+    # --- inertias (not given in the paper) -------------------------------------------
+    rotor_inertia_kgm2: float = _f(2.6e-4, "kg m^2", "assumption (steel rotor 2.2e-4 plus shaft)",
+                                   "Rotor (with vane and shaft) moment of inertia I_r.", 0.0, 1.0, lo_open=True)
+    cylinder_inertia_kgm2: float = _f(2.0e-3, "kg m^2", "assumption (steel cylinder with end plates, 1.5-3e-3)",
+                                      "Cylinder moment of inertia I_c.", 0.0, 1.0, lo_open=True)
+
+    # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
+    contact_stiffness_N_m: float = _f(1.0e8, "N/m", "assumption (vane bending stiffness 3EI/L^3, 5e7-4e8)",
+                                      "Contact stiffness K of the vane on a slot wall.", 1e3, 1e12)
+    contact_restitution: float = _f(0.7, "-", "assumption (lubricated steel, 0.5-0.8)",
+                                    "Coefficient of restitution e of a vane-slot impact.", 0.05, 1.0)
+
+    # --- numerics --------------------------------------------------------------------
+    rtol: float = _f(1e-5, "-", "numerics", "Relative tolerance of the step-size control.", 1e-10, 1e-2)
+    steady_tol: float = _f(1e-4, "-", "numerics",
+                           "Cycle-to-cycle change (relative) below which the periodic state is reached.",
+                           1e-9, 1e-1)
+    max_revolutions: int = _f(40, "-", "numerics", "Most revolutions run to reach the periodic state.", 2, 1000)
+
+    def __post_init__(self):
+        for f in fields(self):
+            _check_field(f, getattr(self, f.name))
+        p_in = P_ATM_BAR + self.inlet_pressure_bar_g
+        if not p_in > self.outlet_pressure_bar:
+            raise ValueError(
+                f"inlet_pressure_bar_g = {self.inlet_pressure_bar_g!r} gives an inlet pressure of {p_in:g} bar(a), "
+                f"not above outlet_pressure_bar = {self.outlet_pressure_bar!r} (allowed: inlet_pressure_bar_g > "
+                f"{self.outlet_pressure_bar - P_ATM_BAR:g})"
+            )
+        eps = self.cylinder_radius_mm - self.rotor_radius_mm
+        if eps <= 0:
+            raise ValueError(
+                f"rotor_radius_mm = {self.rotor_radius_mm!r} must be smaller than cylinder_radius_mm = "
+                f"{self.cylinder_radius_mm!r} (allowed: 0 < rotor_radius_mm < cylinder_radius_mm)"
+            )
+        if self.vane_length_mm <= 2.0 * eps:
+            raise ValueError(
+                f"vane_length_mm = {self.vane_length_mm!r} is shorter than the vane's largest protrusion "
+                f"2(R_c - R_r) = {2 * eps:g} mm (allowed: vane_length_mm > {2 * eps:g})"
+            )
+        if self.vane_thickness_mm >= 2.0 * self.rotor_radius_mm:
+            raise ValueError(
+                f"vane_thickness_mm = {self.vane_thickness_mm!r} must be below the rotor diameter "
+                f"{2 * self.rotor_radius_mm:g} mm"
+            )
+        if not self.inlet_open_deg < self.inlet_cutoff_deg:
+            raise ValueError(
+                f"inlet_cutoff_deg = {self.inlet_cutoff_deg!r} must be after inlet_open_deg = "
+                f"{self.inlet_open_deg!r} (allowed: inlet_open_deg < inlet_cutoff_deg <= 350)"
+            )
+
+    # ------------------------------------------------------------------------------
+    def replace(self, **changes) -> "Parameters":
+        """A copy with ``changes`` applied (validated). Unknown names raise ValueError."""
+        names = {f.name for f in fields(self)}
+        for k in changes:
+            if k not in names:
+                raise ValueError(f"unknown parameter {k!r} (see `rvmodel params` for the list)")
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def describe(cls) -> list[dict]:
+        """One dict per field: name, default, unit, provenance, range, doc."""
+        out = []
+        for f in fields(cls):
+            m = f.metadata
+            out.append(
+                dict(
+                    name=f.name,
+                    default=f.default,
+                    unit=m["unit"],
+                    provenance=m["provenance"],
+                    allowed=_range_text(m, f.type),
+                    doc=m["doc"],
+                )
+            )
+        return out
+
+    @classmethod
+    def field_type(cls, name: str):
+        for f in fields(cls):
+            if f.name == name:
+                return _TYPES[f.type] if isinstance(f.type, str) else f.type
+        raise ValueError(f"unknown parameter {name!r} (see `rvmodel params` for the list)")
+
+    @property
+    def pressure_ratio(self) -> float:
+        """Inlet over outlet absolute pressure (-)."""
+        return (P_ATM_BAR + self.inlet_pressure_bar_g) / self.outlet_pressure_bar
+
+
+_TYPES = {"float": float, "int": int, "str": str, "bool": bool}
+
+
+def _range_text(m, ftype) -> str:
+    if m["choices"]:
+        return " | ".join(m["choices"])
+    if ftype in ("bool", bool):
+        return "true | false"
+    lo = "(" if m["lo_open"] else "["
+    hi = ")" if m["hi_open"] else "]"
+    return f"{lo}{m['lo']:g}, {m['hi']:g}{hi}"
+
+
+def _check_field(f, value):
+    m = f.metadata
+    ftype = _TYPES[f.type] if isinstance(f.type, str) else f.type
+    name = f.name
+    if ftype is str:
+        if value not in m["choices"]:
+            raise ValueError(f"{name} = {value!r} is not allowed (allowed: {_range_text(m, ftype)})")
+        return
+    if ftype is bool:
+        if not isinstance(value, bool):
+            raise ValueError(f"{name} = {value!r} must be true or false")
+        return
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} = {value!r} must be a number (allowed: {_range_text(m, ftype)})")
+    if ftype is int and int(value) != value:
+        raise ValueError(f"{name} = {value!r} must be an integer (allowed: {_range_text(m, ftype)})")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} = {value!r} is not a finite number (allowed: {_range_text(m, ftype)})")
+    lo, hi = m["lo"], m["hi"]
+    bad_lo = lo is not None and (value <= lo if m["lo_open"] else value < lo)
+    bad_hi = hi is not None and (value >= hi if m["hi_open"] else value > hi)
+    if bad_lo or bad_hi:
+        raise ValueError(f"{name} = {value!r} is out of range (allowed: {_range_text(m, ftype)} {m['unit']})")
