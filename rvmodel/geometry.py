@@ -1,7 +1,7 @@
 """Geometry and kinematics of the revolving vane mechanism (paper §2.1, §2.3.1).
 
 All functions take SI lengths (m) and angles in radians, and work on scalars or numpy
-arrays. θ is the rotor angle measured from the rotor–cylinder tangency point (fixed in
+arrays (they are compiled with numba and are the same code the integrator calls). θ is the rotor angle measured from the rotor–cylinder tangency point (fixed in
 space); ε = R_c − R_r is the eccentricity.
 
 References
@@ -14,9 +14,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from ._jit import jit
+
 TWO_PI = 2.0 * np.pi
 
 
+@jit
 def vane_length(theta, r_rotor, r_cyl):
     """Distance from the rotor centre to the cylinder wall along the vane, R_rc (m).
 
@@ -33,6 +36,7 @@ def vane_length(theta, r_rotor, r_cyl):
     return np.sqrt(r_cyl**2 - (eps * s) ** 2) - eps * np.cos(theta)
 
 
+@jit
 def vane_length_derivative(theta, r_rotor, r_cyl):
     """dR_rc/dθ (m/rad), analytic derivative of :func:`vane_length`."""
     eps = r_cyl - r_rotor
@@ -40,6 +44,7 @@ def vane_length_derivative(theta, r_rotor, r_cyl):
     return -(eps**2) * s * c / np.sqrt(r_cyl**2 - (eps * s) ** 2) + eps * s
 
 
+@jit
 def gamma(theta, r_rotor, r_cyl):
     """Angle γ (rad) at the wall point between the vane line and the cylinder radius.
 
@@ -49,11 +54,13 @@ def gamma(theta, r_rotor, r_cyl):
     return np.arcsin(eps * np.sin(theta) / r_cyl)
 
 
+@jit
 def cylinder_angle(theta, r_rotor, r_cyl):
     """Cylinder angle θ_c = θ − γ(θ) (rad) of a rigid vane (no slot clearance)."""
     return theta - gamma(theta, r_rotor, r_cyl)
 
 
+@jit
 def kinematic_ratio(theta, r_rotor, r_cyl):
     """Kinematic ratio k = dθ_c/dθ = R_rc / (R_c cos γ) (dimensionless).
 
@@ -66,6 +73,7 @@ def kinematic_ratio(theta, r_rotor, r_cyl):
     return 1.0 - eps * c / root
 
 
+@jit
 def kinematic_ratio_derivative(theta, r_rotor, r_cyl):
     """k'(θ) = dk/dθ (1/rad), analytic.
 
@@ -78,6 +86,7 @@ def kinematic_ratio_derivative(theta, r_rotor, r_cyl):
     return eps * s / d - eps**3 * c * c * s / d**3
 
 
+@jit
 def swept_area_integral(theta, r_rotor, r_cyl, length):
     """Swept volume S(θ) = (l/2) ∫₀^θ (R_rc² − R_r²) dφ (m³), θ in [0, 2π].
 
@@ -88,7 +97,6 @@ def swept_area_integral(theta, r_rotor, r_cyl, length):
     ∫ cos φ √(R_c² − ε² sin²φ) dφ is elementary in u = ε sin φ.
     """
     eps = r_cyl - r_rotor
-    theta = np.asarray(theta, dtype=float)
     u = eps * np.sin(theta)
     root = np.sqrt(r_cyl**2 - u**2)
     # ∫₀^θ (R_c² − ε² sin²φ + ε² cos²φ) dφ = R_c² θ + ε² sin θ cos θ
@@ -98,17 +106,20 @@ def swept_area_integral(theta, r_rotor, r_cyl, length):
     return 0.5 * length * (a - b - r_rotor**2 * theta)
 
 
+@jit
 def swept_area_rate(theta, r_rotor, r_cyl, length):
     """dS/dθ = (l/2)(R_rc² − R_r²) (m³/rad)."""
     rrc = vane_length(theta, r_rotor, r_cyl)
     return 0.5 * length * (rrc**2 - r_rotor**2)
 
 
+@jit
 def crescent_volume(r_rotor, r_cyl, length):
     """Total volume between rotor and cylinder, S(2π) = π(R_c² − R_r²) l (m³)."""
     return np.pi * (r_cyl**2 - r_rotor**2) * length
 
 
+@jit
 def chamber_volumes(theta, r_rotor, r_cyl, length, vane_thickness, dead_volume):
     """Suction and discharge chamber volumes and their θ-derivatives.
 

@@ -1,0 +1,112 @@
+"""Mass flows: port nozzles, port area schedules and internal leakage (paper §2.2, PHYSICS.md §2, §4).
+
+All flows in kg/s, pressures in Pa, temperatures in K, areas in m², angles in rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import jit
+from .fluid import KAPPA_AIR, R_AIR
+
+#: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).
+R_LINEAR = 0.9999
+
+
+@jit
+def _nozzle_forward(area, p_u, t_u, p_d):
+    """Isentropic compressible nozzle flow p_u → p_d ≥ 0 (kg/s), choked or unchoked."""
+    k = KAPPA_AIR
+    r_crit = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
+    r = p_d / p_u
+    if r < r_crit:
+        r = r_crit
+    if r > R_LINEAR:
+        # Regularised: linear in (1 - r) below a tiny Δp, matching the nozzle law at R_LINEAR.
+        psi_lin = R_LINEAR ** (2.0 / k) - R_LINEAR ** ((k + 1.0) / k)
+        m_lin = area * p_u * np.sqrt(2.0 * k / ((k - 1.0) * R_AIR * t_u) * psi_lin)
+        return m_lin * (1.0 - r) / (1.0 - R_LINEAR)
+    psi = r ** (2.0 / k) - r ** ((k + 1.0) / k)
+    return area * p_u * np.sqrt(2.0 * k / ((k - 1.0) * R_AIR * t_u) * psi)
+
+
+@jit
+def nozzle_flow(area, p1, t1, p2, t2):
+    """Signed isentropic nozzle flow from side 1 to side 2 (kg/s); backflow is negative.
+
+    ṁ = A p_u √(2κ/((κ−1) R T_u) (r^{2/κ} − r^{(κ+1)/κ})), r = max(p_d/p_u, r_crit),
+    with the upstream state upstream and a linear law for p_d/p_u > 0.9999 so that dṁ/dp
+    stays finite at Δp = 0 (PHYSICS.md §4, §9).
+
+    Parameters
+    ----------
+    area : float, m² (effective, i.e. including any discharge coefficient)
+    p1, p2 : float, Pa
+    t1, t2 : float, K
+    """
+    if area <= 0.0:
+        return 0.0
+    if p1 >= p2:
+        return _nozzle_forward(area, p1, t1, p2)
+    return -_nozzle_forward(area, p2, t2, p1)
+
+
+@jit
+def ramp(x, open_at, close_at, width):
+    """Trapezoidal opening fraction in [0, 1]: clip(min((x−open)/Δ, (close−x)/Δ), 0, 1)."""
+    f = min((x - open_at) / width, (close_at - x) / width)
+    if f < 0.0:
+        return 0.0
+    if f > 1.0:
+        return 1.0
+    return f
+
+
+@jit
+def channel_flow(p1, t1, p2, t2, gap, width, length, mu):
+    """Signed leakage through a narrow channel from side 1 to 2 (kg/s): Fanno-type flow.
+
+    Friction-dominated compressible (isothermal Fanno) flow in a plane channel of gap δ,
+    hydraulic diameter D_h = 2δ, width w and length L: p_u² − p_d² = G² R T 4 f L / D_h
+    with the Fanning factor f = max(24/Re, 0.079 Re^(−1/4)) (laminar / Blasius), G the mass
+    flux. The laminar branch is plane Poiseuille flow, ṁ = w δ³ (p_u² − p_d²)/(24 μ L R T).
+    The result is capped at the choked isentropic flow through the gap area w δ (short
+    channels). Simplification of the full Fanno solution (no kinetic-energy term, T = T_u).
+
+    Parameters
+    ----------
+    gap, width, length : float, m
+    mu : float, Pa s (dynamic viscosity)
+    """
+    if gap <= 0.0 or width <= 0.0:
+        return 0.0
+    sign = 1.0
+    pu, tu, pd = p1, t1, p2
+    if p2 > p1:
+        sign = -1.0
+        pu, tu, pd = p2, t2, p1
+    dp2 = pu * pu - pd * pd
+    dh = 2.0 * gap
+    area = gap * width
+    g_lam = gap * gap * dp2 / (24.0 * mu * length * R_AIR * tu)
+    # Blasius: G^(7/4) = dp2 D_h^(5/4) / (4 · 0.079 R T L μ^(1/4))
+    g_turb = (dp2 * dh**1.25 / (4.0 * 0.079 * R_AIR * tu * length * mu**0.25)) ** (1.0 / 1.75)
+    g = min(g_lam, g_turb)
+    m = g * area
+    m_choke = _nozzle_forward(area, pu, tu, 0.0)
+    if m > m_choke:
+        m = m_choke
+    return sign * m
+
+
+@jit
+def tangency_seal_length(gap, r_rotor, r_cyl):
+    """Equivalent channel length (m) of the rotor–cylinder tangency gap.
+
+    The gap between the two circles near the tangency line is h(x) ≈ δ + x²/(2R_eq),
+    1/R_eq = 1/R_r − 1/R_c. The laminar resistance ∫dx/h³ equals that of a uniform channel
+    of gap δ and length L_eq = (3π/8) √(2 R_eq δ). (Derived here; the paper gives no value.)
+    """
+    r_eq = 1.0 / (1.0 / r_rotor - 1.0 / r_cyl)
+    return 3.0 * np.pi / 8.0 * np.sqrt(2.0 * r_eq * max(gap, 1e-9))

@@ -1,0 +1,213 @@
+"""Properties of air: real gas (CoolProp Helmholtz EOS, tabulated) or ideal gas.
+
+The integrator needs, at every step, p, u, h, c_v and T(∂p/∂T)_ρ as functions of the
+chamber state (ρ, T). The paper uses REFPROP; here CoolProp's HEOS backend for "Air"
+(Lemmon et al. 2000 pseudo-pure fluid) is evaluated once on a uniform (ρ, T) grid through
+the explicit (ρ, T) input pair of an ``AbstractState`` (no iteration, ~2 µs a state; never
+``PropsSI``), and the integrator interpolates bilinearly. For the ideal gas the same tables
+are filled from p = ρRT, u = c_v T, so both options run the same compiled code.
+
+The interpolation error is tested against CoolProp (below 0.1 %, see tests/test_fluid.py).
+Transport properties (μ, k) depend weakly on density here and are tabulated against T at
+the mean density of the working range.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ._jit import jit
+
+#: Specific gas constant of air, J/(kg K) (CoolProp: R/M with M = 28.9586 g/mol).
+R_AIR = 8.314462618 / 0.0289586
+#: Ideal-gas heat capacity ratio of air at 300 K (-).
+KAPPA_AIR = 1.4
+CV_IDEAL = R_AIR / (KAPPA_AIR - 1.0)
+CP_IDEAL = KAPPA_AIR * CV_IDEAL
+
+# Table layout: quantity index along axis 0.
+IP, IU, IH, ICV, ITDPDT = 0, 1, 2, 3, 4
+NQ = 5
+
+RHO_MIN, RHO_MAX = 0.02, 60.0  # kg/m^3
+T_MIN, T_MAX = 120.0, 700.0  # K
+N_RHO, N_T = 601, 291
+_TABLE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FluidTables:
+    """Uniform-grid property tables for the compiled integrator.
+
+    Attributes
+    ----------
+    grid : ndarray (6,)
+        rho_min (kg/m³), d_rho (kg/m³), n_rho, T_min (K), d_T (K), n_T.
+    props : ndarray (NQ, n_rho, n_T)
+        p (Pa), u (J/kg), h (J/kg), c_v (J/(kg K)), T(∂p/∂T)_ρ (Pa).
+    transport : ndarray (3, n_T)
+        T (K), viscosity μ (Pa s), thermal conductivity k (W/(m K)).
+    kind : str
+        'real' or 'ideal'.
+    """
+
+    grid: np.ndarray
+    props: np.ndarray
+    transport: np.ndarray
+    kind: str
+
+
+def _grids():
+    rho = np.linspace(RHO_MIN, RHO_MAX, N_RHO)
+    T = np.linspace(T_MIN, T_MAX, N_T)
+    grid = np.array([RHO_MIN, rho[1] - rho[0], N_RHO, T_MIN, T[1] - T[0], N_T], dtype=float)
+    return rho, T, grid
+
+
+def _transport(T):
+    """μ(T), k(T) of air from CoolProp at 2 kg/m³ (mid working range)."""
+    import CoolProp.CoolProp as CP
+
+    st = CP.AbstractState("HEOS", "Air")
+    mu = np.empty_like(T)
+    k = np.empty_like(T)
+    for j, t in enumerate(T):
+        st.update(CP.DmassT_INPUTS, 2.0, t)
+        mu[j] = st.viscosity()
+        k[j] = st.conductivity()
+    return np.vstack([T, mu, k])
+
+
+def _build_real():
+    import CoolProp.CoolProp as CP
+
+    rho, T, grid = _grids()
+    st = CP.AbstractState("HEOS", "Air")
+    props = np.empty((NQ, rho.size, T.size))
+    for i, r in enumerate(rho):
+        for j, t in enumerate(T):
+            st.update(CP.DmassT_INPUTS, r, t)
+            props[IP, i, j] = st.p()
+            props[IU, i, j] = st.umass()
+            props[IH, i, j] = st.hmass()
+            props[ICV, i, j] = st.cvmass()
+            props[ITDPDT, i, j] = t * st.first_partial_deriv(CP.iP, CP.iT, CP.iDmass)
+    return grid, props, _transport(T)
+
+
+def _build_ideal():
+    rho, T, grid = _grids()
+    rr, tt = np.meshgrid(rho, T, indexing="ij")
+    props = np.empty((NQ, rho.size, T.size))
+    props[IP] = rr * R_AIR * tt
+    props[IU] = CV_IDEAL * tt
+    props[IH] = CP_IDEAL * tt
+    props[ICV] = CV_IDEAL
+    props[ITDPDT] = rr * R_AIR * tt
+    return grid, props, _transport(T)
+
+
+def _cache_dir() -> Path:
+    base = os.environ.get("RVMODEL_CACHE") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rvmodel"
+    )
+    return Path(base)
+
+
+@functools.lru_cache(maxsize=2)
+def tables(kind: str = "real") -> FluidTables:
+    """Property tables for ``kind`` = 'real' (CoolProp HEOS) or 'ideal'.
+
+    Real-gas tables take about 0.4 s to build and are cached on disk (``RVMODEL_CACHE``
+    or ``~/.cache/rvmodel``); a cache that cannot be written is skipped silently.
+    """
+    if kind not in ("real", "ideal"):
+        raise ValueError(f"gas = {kind!r} is not allowed (allowed: real | ideal)")
+    if kind == "ideal":
+        grid, props, transport = _build_ideal()
+        return FluidTables(grid, props, transport, kind)
+    import CoolProp
+
+    key = hashlib.sha1(
+        f"{_TABLE_VERSION}-{CoolProp.__version__}-{RHO_MIN}-{RHO_MAX}-{N_RHO}-{T_MIN}-{T_MAX}-{N_T}".encode()
+    ).hexdigest()[:12]
+    path = _cache_dir() / f"air-heos-{key}.npz"
+    try:
+        with np.load(path) as z:
+            return FluidTables(z["grid"], z["props"], z["transport"], kind)
+    except (OSError, KeyError, ValueError):
+        pass
+    grid, props, transport = _build_real()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, grid=grid, props=props, transport=transport)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return FluidTables(grid, props, transport, kind)
+
+
+def density_from_pT(p, T, kind: str = "real") -> float:
+    """Density (kg/m³) of air at pressure ``p`` (Pa) and temperature ``T`` (K).
+
+    Used once per run for the reservoir states (not in the integrator).
+    """
+    if kind == "ideal":
+        return p / (R_AIR * T)
+    import CoolProp.CoolProp as CP
+
+    st = CP.AbstractState("HEOS", "Air")
+    st.update(CP.PT_INPUTS, p, T)
+    return st.rhomass()
+
+
+@jit
+def props_at(grid, props, rho, T, out):
+    """Bilinear interpolation of the property tables at (ρ kg/m³, T K) into ``out`` (NQ,).
+
+    Outside the grid the edge cell is extrapolated linearly (the tables span 0.02-60 kg/m³
+    and 120-700 K, beyond any state of a 0-20 bar(g) air expander).
+    """
+    n_rho = int(grid[2])
+    n_t = int(grid[5])
+    x = (rho - grid[0]) / grid[1]
+    y = (T - grid[3]) / grid[4]
+    i = min(max(int(np.floor(x)), 0), n_rho - 2)
+    j = min(max(int(np.floor(y)), 0), n_t - 2)
+    fx = x - i
+    fy = y - j
+    w00 = (1.0 - fx) * (1.0 - fy)
+    w10 = fx * (1.0 - fy)
+    w01 = (1.0 - fx) * fy
+    w11 = fx * fy
+    for q in range(NQ):
+        out[q] = (
+            w00 * props[q, i, j] + w10 * props[q, i + 1, j] + w01 * props[q, i, j + 1] + w11 * props[q, i + 1, j + 1]
+        )
+
+
+@jit
+def transport_at(transport, T):
+    """Viscosity μ (Pa s) and thermal conductivity k (W/(m K)) at T (K), linear in T."""
+    n = transport.shape[1]
+    dT = transport[0, 1] - transport[0, 0]
+    y = (T - transport[0, 0]) / dT
+    j = min(max(int(np.floor(y)), 0), n - 2)
+    f = y - j
+    mu = (1.0 - f) * transport[1, j] + f * transport[1, j + 1]
+    k = (1.0 - f) * transport[2, j] + f * transport[2, j + 1]
+    return mu, k
+
+
+def state(tab: FluidTables, rho, T):
+    """Interpolated (p, u, h, c_v, T∂p/∂T|ρ) at (ρ kg/m³, T K), SI units (Python helper)."""
+    out = np.empty(NQ)
+    props_at(tab.grid, tab.props, float(rho), float(T), out)
+    return tuple(out)

@@ -1,0 +1,183 @@
+"""A compiled, adaptive, linearly implicit (Rosenbrock) integrator for one revolution.
+
+The chamber equations are stiff where a small volume meets an open port (the newborn
+pocket near θ = 0, the discharge chamber near 2π) and the motor load couples the speed
+stiffly: explicit fixed steps blow up there (PHYSICS.md §9). ROS2 (Verwer, Spee, Blom,
+Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456) is second order and L-stable; its
+Jacobian is taken by finite differences over the few states the right-hand side depends
+on, with the crank angle appended so that the explicit θ-dependence (ports, volumes) is
+treated exactly as in the autonomous form. Linear invariants (the mass books) are kept to
+round-off. The step is controlled by the embedded first-order solution and clipped to the
+output grid so that every output angle is a step end (no interpolation).
+
+scipy's LSODA on the same right-hand side is the slow reference (tests/test_solver.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ._jit import jit
+from .kernel import N_AUX, N_DYN, N_STATE, rhs
+
+GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
+ND1 = N_DYN + 1  # dynamic states plus the crank angle
+
+
+@jit
+def _lu_solve(a, b, n):
+    """Solve a x = b in place (b), Gaussian elimination with partial pivoting; a is overwritten."""
+    for c in range(n):
+        piv = c
+        big = abs(a[c, c])
+        for r in range(c + 1, n):
+            if abs(a[r, c]) > big:
+                big = abs(a[r, c])
+                piv = r
+        if piv != c:
+            for j in range(n):
+                tmp = a[c, j]
+                a[c, j] = a[piv, j]
+                a[piv, j] = tmp
+            tmp = b[c]
+            b[c] = b[piv]
+            b[piv] = tmp
+        d = a[c, c]
+        for r in range(c + 1, n):
+            f = a[r, c] / d
+            if f != 0.0:
+                for j in range(c, n):
+                    a[r, j] -= f * a[c, j]
+                b[r] -= f * b[c]
+    for r in range(n - 1, -1, -1):
+        s = b[r]
+        for j in range(r + 1, n):
+            s -= a[r, j] * b[j]
+        b[r] = s / a[r, r]
+
+
+@jit
+def _stage(r, jac, gh, k_theta, amat, k_out):
+    """k = (I − γhJ)⁻¹ (r + γh J_θ k_θ) for the dynamic block; accumulators explicitly."""
+    n = r.shape[0]
+    b = np.empty(N_DYN)
+    a = amat.copy()
+    for i in range(N_DYN):
+        b[i] = r[i] + gh * jac[i, N_DYN] * k_theta
+    _lu_solve(a, b, N_DYN)
+    for i in range(N_DYN):
+        k_out[i] = b[i]
+    for i in range(N_DYN, n):
+        s = r[i] + gh * jac[i, N_DYN] * k_theta
+        for j in range(N_DYN):
+            s += gh * jac[i, j] * b[j]
+        k_out[i] = s
+
+
+@jit
+def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, h_init, out_y, out_aux):
+    """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 rows.
+
+    Parameters
+    ----------
+    y0 : (N_STATE,) initial state        floor : (N_DYN,) magnitude floors of the error scale
+    rtol : relative tolerance            h_init : first step (rad)
+    out_y : (n_out + 1, N_STATE) output  out_aux : (n_out + 1, N_AUX) output
+
+    Returns
+    -------
+    status : 0 ok, 1 a state left its physical range (m, T, ω ≤ 0), 2 step size underflow
+    n_steps, n_rejected, h : accepted and rejected steps, last step size (rad)
+    """
+    n = N_STATE
+    y = y0.copy()
+    f0 = np.empty(n)
+    f1 = np.empty(n)
+    k1 = np.empty(n)
+    k2 = np.empty(n)
+    ytmp = np.empty(n)
+    ynew = np.empty(n)
+    aux = np.empty(N_AUX)
+    st_s = np.empty(5)
+    st_d = np.empty(5)
+    jac = np.empty((n, ND1))
+    amat = np.empty((N_DYN, N_DYN))
+    d_theta = theta_end / n_out
+    h = min(h_init, d_theta)
+    theta = 0.0
+    n_steps = 0
+    n_rej = 0
+
+    rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
+    out_y[0, :] = y
+    out_aux[0, :] = aux
+    for j in range(1, n_out + 1):
+        target = j * d_theta
+        while theta < target - 1e-12 * d_theta:
+            if h < 1e-12:
+                return 2, n_steps, n_rej, h
+            last = False
+            if theta + h >= target - 1e-9 * d_theta:
+                h = target - theta
+                last = True
+            # Jacobian by forward differences (dynamic states and θ)
+            for c in range(ND1):
+                ytmp[:] = y
+                if c < N_DYN:
+                    dlt = 1e-7 * max(abs(y[c]), floor[c])
+                    ytmp[c] += dlt
+                    rhs(theta, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+                else:
+                    dlt = 1e-7 * max(d_theta, 1e-3)
+                    rhs(theta + dlt, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+                for i in range(n):
+                    jac[i, c] = (f1[i] - f0[i]) / dlt
+            accepted = False
+            while not accepted:
+                gh = GAMMA * h
+                for i in range(N_DYN):
+                    for c in range(N_DYN):
+                        amat[i, c] = -gh * jac[i, c]
+                    amat[i, i] += 1.0
+                _stage(f0, jac, gh, 1.0, amat, k1)
+                for i in range(n):
+                    ytmp[i] = y[i] + h * k1[i]
+                ok = True
+                for i in range(N_DYN):
+                    if not (ytmp[i] > 0.0):
+                        ok = False
+                if ok:
+                    rhs(theta + h, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+                    for i in range(n):
+                        f1[i] -= 2.0 * k1[i]
+                    _stage(f1, jac, gh, -1.0, amat, k2)
+                    err = 0.0
+                    for i in range(n):
+                        ynew[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
+                    for i in range(N_DYN):
+                        if not (ynew[i] > 0.0):
+                            ok = False
+                        sc = rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i])
+                        e = 0.5 * h * (k1[i] + k2[i]) / sc
+                        err += e * e
+                    err = np.sqrt(err / N_DYN)
+                    if not np.isfinite(err):
+                        ok = False
+                if ok and err <= 1.0:
+                    accepted = True
+                    theta = target if last else theta + h
+                    y[:] = ynew
+                    n_steps += 1
+                    fac = 0.9 / np.sqrt(max(err, 1e-10))
+                    h_next = h * min(4.0, max(0.25, fac))
+                else:
+                    n_rej += 1
+                    h = h * (0.25 if not ok else max(0.2, 0.9 / np.sqrt(err)))
+                    last = False
+                    if h < 1e-12:
+                        return (1 if not ok else 2), n_steps, n_rej, h
+            rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
+            h = min(h_next, d_theta)
+        out_y[j, :] = y
+        out_aux[j, :] = aux
+    return 0, n_steps, n_rej, h

@@ -1,0 +1,185 @@
+"""The right-hand side of the expander's equations in crank angle: d/dθ = (1/ω) d/dt.
+
+The state vector (index names below) holds the two chambers, the rotor speed, the time
+and running integrals used for the mass and energy books. Parameters travel as one float
+array ``P`` (indices below) so that the compiled code takes plain arrays; the solver
+builds it from :class:`rvmodel.Parameters` in SI units.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import fluid
+from ._jit import jit
+from .chambers import temperature_rate
+from .dynamics import rigid_acceleration, rigid_load_for_constant_speed
+from .flows import channel_flow, nozzle_flow, ramp
+from .geometry import (
+    TWO_PI,
+    chamber_volumes,
+    gamma,
+    kinematic_ratio,
+    kinematic_ratio_derivative,
+    vane_length,
+)
+from .heat import heat_flow
+from .loads import friction_torque, motor_torque
+
+# --- state vector --------------------------------------------------------------------
+Y_MS, Y_TS, Y_MD, Y_TD, Y_W, Y_T = 0, 1, 2, 3, 4, 5  # kg, K, kg, K, rad/s, s
+A_MIN, A_MOUT, A_HIN, A_HOUT, A_WGAS, A_Q, A_FRIC, A_LOAD, A_LEAK = 6, 7, 8, 9, 10, 11, 12, 13, 14
+N_STATE = 15
+#: States the right-hand side depends on (the Jacobian's non-zero columns).
+N_DYN = 5
+
+# --- parameter vector ----------------------------------------------------------------
+(P_RR, P_RC, P_L, P_TV, P_V0,
+ P_AIN, P_THIO, P_THIC, P_AD, P_RAMP,
+ P_PIN, P_TIN, P_HIN, P_POUT, P_TOUT, P_HOUT,
+ P_LEAK, P_GAPR, P_GAPE, P_CDLEAK, P_LTAN,
+ P_HT, P_TWALL,
+ P_XI, P_ZETA, P_FSIGNED,
+ P_LOADKIND, P_W0, P_WSET,
+ P_IR, P_IC, P_VARIANT, P_RHOIN) = range(33)  # fmt: skip
+P_A1 = 33  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+N_PARAM = P_A1 + 6
+
+# --- auxiliary outputs ---------------------------------------------------------------
+(X_PS, X_PD, X_VS, X_VD, X_MG, X_MF, X_LOAD, X_ALPHA, X_K, X_KP,
+ X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD) = range(15)  # fmt: skip
+N_AUX = 15
+
+LEAK_NONE, LEAK_FANNO, LEAK_NOZZLE = 0, 1, 2
+LOAD_MOTOR, LOAD_CONSTANT_SPEED = 0, 1
+
+
+@jit
+def leakage(p_s, t_s, p_d, t_d, rrc, P, transport):
+    """Internal leakage suction → discharge (kg/s; negative back), paper §2.2.
+
+    Paths: the rotor–cylinder tangency gap (gap δ_r, width l, equivalent length from the
+    gap shape, see :func:`rvmodel.flows.tangency_seal_length`) and the two vane end-face
+    gaps (gap δ_e, width R_rc − R_r, length the vane thickness). Rotor end faces are not
+    modelled separately (their path is long; fold them into δ_e if needed).
+    """
+    kind = int(P[P_LEAK])
+    if kind == LEAK_NONE:
+        return 0.0
+    width_e = rrc - P[P_RR]
+    if kind == LEAK_NOZZLE:
+        area = P[P_CDLEAK] * (P[P_GAPR] * P[P_L] + 2.0 * P[P_GAPE] * width_e)
+        return nozzle_flow(area, p_s, t_s, p_d, t_d)
+    mu, _ = fluid.transport_at(transport, t_s if p_s >= p_d else t_d)
+    m = channel_flow(p_s, t_s, p_d, t_d, P[P_GAPR], P[P_L], P[P_LTAN], mu)
+    m += 2.0 * channel_flow(p_s, t_s, p_d, t_d, P[P_GAPE], width_e, P[P_TV], mu)
+    return m
+
+
+@jit
+def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
+    """dy/dθ at rotor angle θ (rad, 0..2π of the current revolution) into ``dy``.
+
+    ``aux`` receives pressures, volumes, torques and flows (X_* indices); ``st_s`` and
+    ``st_d`` are work arrays (fluid.NQ,) for the two chamber property sets.
+    """
+    rr, rc, length = P[P_RR], P[P_RC], P[P_L]
+    m_s, t_s, m_d, t_d, w = y[Y_MS], y[Y_TS], y[Y_MD], y[Y_TD], y[Y_W]
+
+    # geometry and kinematics
+    v_s, dv_s, v_d, dv_d = chamber_volumes(theta, rr, rc, length, P[P_TV], P[P_V0])
+    rrc = vane_length(theta, rr, rc)
+    k = kinematic_ratio(theta, rr, rc)
+    kp = kinematic_ratio_derivative(theta, rr, rc)
+
+    # chamber states
+    fluid.props_at(grid, props, m_s / v_s, t_s, st_s)
+    fluid.props_at(grid, props, m_d / v_d, t_d, st_d)
+    p_s, h_s = st_s[fluid.IP], st_s[fluid.IH]
+    p_d, h_d = st_d[fluid.IP], st_d[fluid.IH]
+
+    # flows (kg/s): inlet → s, d → outlet, s → d
+    a_in = P[P_AIN] * ramp(theta, P[P_THIO], P[P_THIC], P[P_RAMP])
+    a_out = P[P_AD] * ramp(theta, 0.0, TWO_PI, P[P_RAMP])
+    m_in = nozzle_flow(a_in, P[P_PIN], P[P_TIN], p_s, t_s)
+    m_out = nozzle_flow(a_out, p_d, t_d, P[P_POUT], P[P_TOUT])
+    m_leak = leakage(p_s, t_s, p_d, t_d, rrc, P, transport)
+
+    # heat (W)
+    q_s = 0.0
+    q_d = 0.0
+    if P[P_HT] > 0.0:
+        th_c = theta - gamma(theta, rr, rc)
+        side = rrc - rr
+        a_s = 2.0 * v_s / length + length * (rr * theta + rc * th_c + side)
+        a_d = 2.0 * v_d / length + length * (rr * (TWO_PI - theta) + rc * (TWO_PI - th_c) + side)
+        r_mean = 0.5 * (rr + rc)
+        mu_s, kg_s = fluid.transport_at(transport, t_s)
+        mu_d, kg_d = fluid.transport_at(transport, t_d)
+        cp_s = st_s[fluid.ICV] * fluid.KAPPA_AIR
+        cp_d = st_d[fluid.ICV] * fluid.KAPPA_AIR
+        q_s = heat_flow(m_s / v_s, t_s, v_s, a_s, w, P[P_TWALL], mu_s, kg_s, r_mean, cp_s)
+        q_d = heat_flow(m_d / v_d, t_d, v_d, a_d, w, P[P_TWALL], mu_d, kg_d, r_mean, cp_d)
+
+    # energy balances (Σ ṁ_in (h_in − h) over inflows only)
+    ex_s = 0.0
+    ex_d = 0.0
+    if m_in > 0.0:
+        ex_s += m_in * (P[P_HIN] - h_s)
+    if m_leak < 0.0:
+        ex_s += -m_leak * (h_d - h_s)
+    else:
+        ex_d += m_leak * (h_s - h_d)
+    if m_out < 0.0:
+        ex_d += -m_out * (P[P_HOUT] - h_d)
+    dm_s = m_in - m_leak
+    dm_d = m_leak - m_out
+    dt_s = temperature_rate(m_s, v_s, st_s[fluid.ICV], st_s[fluid.ITDPDT], dv_s * w, dm_s, q_s, ex_s)
+    dt_d = temperature_rate(m_d, v_d, st_d[fluid.ICV], st_d[fluid.ITDPDT], dv_d * w, dm_d, q_d, ex_d)
+
+    # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor
+    m_g = p_s * dv_s + p_d * dv_d
+    m_f = friction_torque(m_g, w, P[P_XI], P[P_ZETA], P[P_FSIGNED] > 0.0)
+    type2 = P[P_VARIANT] > 1.5
+    if int(P[P_LOADKIND]) == LOAD_CONSTANT_SPEED:
+        load_theta = rigid_load_for_constant_speed(m_g - m_f, w, k, kp, P[P_IC])
+        load_shaft = load_theta / k if type2 else load_theta
+        alpha = 0.0
+    else:
+        w_shaft = k * w if type2 else w
+        load_shaft = -motor_torque(w_shaft, P[P_W0], P[P_A1 : P_A1 + 6])
+        load_theta = k * load_shaft if type2 else load_shaft
+        alpha = rigid_acceleration(m_g - m_f, load_theta, w, k, kp, P[P_IR], P[P_IC])
+
+    inv_w = 1.0 / w
+    dy[Y_MS] = dm_s * inv_w
+    dy[Y_TS] = dt_s * inv_w
+    dy[Y_MD] = dm_d * inv_w
+    dy[Y_TD] = dt_d * inv_w
+    dy[Y_W] = alpha * inv_w
+    dy[Y_T] = inv_w
+    dy[A_MIN] = m_in * inv_w
+    dy[A_MOUT] = m_out * inv_w
+    dy[A_HIN] = m_in * (P[P_HIN] if m_in > 0.0 else h_s) * inv_w
+    dy[A_HOUT] = m_out * (h_d if m_out > 0.0 else P[P_HOUT]) * inv_w
+    dy[A_WGAS] = m_g
+    dy[A_Q] = (q_s + q_d) * inv_w
+    dy[A_FRIC] = m_f
+    dy[A_LOAD] = load_theta
+    dy[A_LEAK] = m_leak * inv_w
+
+    aux[X_PS] = p_s
+    aux[X_PD] = p_d
+    aux[X_VS] = v_s
+    aux[X_VD] = v_d
+    aux[X_MG] = m_g
+    aux[X_MF] = m_f
+    aux[X_LOAD] = load_shaft
+    aux[X_ALPHA] = alpha
+    aux[X_K] = k
+    aux[X_KP] = kp
+    aux[X_MIN] = m_in
+    aux[X_MOUT] = m_out
+    aux[X_MLEAK] = m_leak
+    aux[X_QS] = q_s
+    aux[X_QD] = q_d

@@ -1,0 +1,203 @@
+"""The result of one simulated operating point: per-angle frame, summary, CSV export."""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from . import kernel as K
+from .dynamics import torque_components
+from .geometry import TWO_PI
+
+#: Per-angle columns guaranteed in ``Result.frame`` (DESIGN.md), in this order.
+FRAME_COLUMNS = (
+    "crank_angle_deg", "time_s", "rotor_speed_rpm", "cylinder_speed_rpm", "output_torque_Nm",
+    "gas_torque_Nm", "rotor_inertia_torque_Nm", "cylinder_inertia_torque_Nm", "friction_torque_Nm",
+    "suction_pressure_bar", "discharge_pressure_bar", "suction_volume_cm3", "discharge_volume_cm3",
+    "suction_temperature_K", "discharge_temperature_K", "contact_force_N",
+)  # fmt: skip
+
+RPM = 60.0 / TWO_PI
+
+
+class PhysicsError(RuntimeError):
+    """A result that violates physics (NaN, mass or energy not closing, efficiency > 1)."""
+
+
+@dataclass
+class Result:
+    """One operating point at periodic steady state.
+
+    Attributes
+    ----------
+    params : Parameters
+    frame : pandas.DataFrame, one row per crank-angle degree 0..360 (see FRAME_COLUMNS;
+        torques are referred to the output shaft, pressures absolute)
+    summary : dict of scalars (units in the key names)
+    """
+
+    params: object
+    frame: pd.DataFrame
+    summary: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_run(cls, s, out_y, out_aux, revolutions, residual, steps, runtime_s):
+        p = s.params
+        theta = np.linspace(0.0, TWO_PI, out_y.shape[0])
+        w = out_y[:, K.Y_W]
+        k = out_aux[:, K.X_K]
+        kp = out_aux[:, K.X_KP]
+        gas, fric, rot, cyl, out = torque_components(
+            out_aux[:, K.X_MG], out_aux[:, K.X_MF], out_aux[:, K.X_ALPHA], w, k, kp,
+            s.i_rotor, s.i_cyl, p.variant,
+        )  # fmt: skip
+        frame = pd.DataFrame(
+            {
+                "crank_angle_deg": np.degrees(theta),
+                "time_s": out_y[:, K.Y_T],
+                "rotor_speed_rpm": w * RPM,
+                "cylinder_speed_rpm": k * w * RPM,
+                "output_torque_Nm": out,
+                "gas_torque_Nm": gas,
+                "rotor_inertia_torque_Nm": rot,
+                "cylinder_inertia_torque_Nm": cyl,
+                "friction_torque_Nm": fric,
+                "suction_pressure_bar": out_aux[:, K.X_PS] * 1e-5,
+                "discharge_pressure_bar": out_aux[:, K.X_PD] * 1e-5,
+                "suction_volume_cm3": out_aux[:, K.X_VS] * 1e6,
+                "discharge_volume_cm3": out_aux[:, K.X_VD] * 1e6,
+                "suction_temperature_K": out_y[:, K.Y_TS],
+                "discharge_temperature_K": out_y[:, K.Y_TD],
+                "contact_force_N": np.zeros_like(theta),
+                "kinematic_ratio": k,
+                "inlet_mass_flow_g_s": out_aux[:, K.X_MIN] * 1e3,
+                "discharge_mass_flow_g_s": out_aux[:, K.X_MOUT] * 1e3,
+                "leakage_mass_flow_g_s": out_aux[:, K.X_MLEAK] * 1e3,
+                "suction_heat_W": out_aux[:, K.X_QS],
+                "discharge_heat_W": out_aux[:, K.X_QD],
+            }
+        )
+        summary = _books(s, out_y, out_aux, out)
+        summary.update(revolutions=int(revolutions), residual=float(residual), steps_last_revolution=int(steps),
+                       knocks_per_rev=0.0, runtime_s=float(runtime_s))  # fmt: skip
+        res = cls(p, frame, summary)
+        res.check()
+        return res
+
+    # ------------------------------------------------------------------------------
+    def check(self):
+        """Raise PhysicsError if any output is NaN or the books do not close."""
+        num = self.frame.select_dtypes("number")
+        if not np.isfinite(num.to_numpy()).all():
+            bad = [c for c in num if not np.isfinite(num[c]).all()]
+            raise PhysicsError(f"non-finite values in {bad}")
+        for k, v in self.summary.items():
+            if isinstance(v, float) and not math.isfinite(v):
+                raise PhysicsError(f"summary {k} is {v}")
+        if abs(self.summary["mass_balance_error"]) > 0.01:
+            raise PhysicsError(f"mass books do not close: {self.summary['mass_balance_error']:.3%}")
+        if abs(self.summary["energy_balance_error"]) > 0.01:
+            raise PhysicsError(f"energy books do not close: {self.summary['energy_balance_error']:.3%}")
+        if self.summary["isentropic_efficiency"] > 1.0:
+            raise PhysicsError(f"isentropic efficiency {self.summary['isentropic_efficiency']:.3f} > 1")
+
+    def header_lines(self) -> list[str]:
+        lines = ["# rvmodel result: revolving vane expander, periodic steady state"]
+        lines += [f"# {k} = {v}" for k, v in self.params.to_dict().items()]
+        lines += [f"# summary.{k} = {v:.6g}" if isinstance(v, float) else f"# summary.{k} = {v}"
+                  for k, v in self.summary.items()]  # fmt: skip
+        return lines
+
+    def to_csv(self, path: str | os.PathLike | None = None, columns=None) -> str:
+        """Write the per-angle frame as CSV with a ``# name = value`` header.
+
+        The file is written to a temporary name and moved into place, so a failure never
+        leaves a half-written file. Returns the CSV text.
+        """
+        frame = self.frame if columns is None else self.frame[list(columns)]
+        buf = io.StringIO()
+        buf.write("\n".join(self.header_lines()) + "\n")
+        frame.to_csv(buf, index=False, float_format="%.6g", lineterminator="\n")
+        text = buf.getvalue()
+        if path is not None:
+            write_atomic(path, text)
+        return text
+
+
+def write_atomic(path, text: str):
+    """Write ``text`` to ``path`` via a temporary file in the same folder."""
+    path = os.fspath(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    try:
+        with open(tmp, "w", encoding="utf-8", newline="") as f:
+            f.write(text)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+
+
+def _books(s, out_y, out_aux, output_torque):
+    """Mass, energy and work books of the last revolution (units in the keys)."""
+    from . import fluid
+
+    start, end = out_y[0], out_y[-1]
+    t_rev = end[K.Y_T]
+    m_born = start[K.Y_MS]  # the newborn pocket: inlet gas in the dead volume
+    m_in = end[K.A_MIN] + m_born
+    m_out = end[K.A_MOUT] + end[K.Y_MD]  # the residual in the closing discharge dead volume goes out too
+    # first law of the two chambers over the revolution: ΔU + W = H_in − H_out + Q
+    def u(m, rho, T):
+        return m * fluid.state(s.tab, rho, T)[fluid.IU]
+
+    v_s0, v_d0 = out_aux[0, K.X_VS], out_aux[0, K.X_VD]
+    v_s1, v_d1 = out_aux[-1, K.X_VS], out_aux[-1, K.X_VD]
+    u0 = u(start[K.Y_MS], start[K.Y_MS] / v_s0, start[K.Y_TS]) + u(start[K.Y_MD], start[K.Y_MD] / v_d0, start[K.Y_TD])
+    u1 = u(end[K.Y_MS], end[K.Y_MS] / v_s1, end[K.Y_TS]) + u(end[K.Y_MD], end[K.Y_MD] / v_d1, end[K.Y_TD])
+    h_net = end[K.A_HIN] - end[K.A_HOUT]
+    w_ind = end[K.A_WGAS]
+    q = end[K.A_Q]
+    energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(end[K.A_HIN]), 1e-30)
+    w_shaft = end[K.A_LOAD]
+    dh_is = _isentropic_enthalpy_drop(s)
+    return dict(
+        peak_output_torque_Nm=float(output_torque.max()),
+        min_output_torque_Nm=float(output_torque.min()),
+        mean_output_torque_Nm=float(w_shaft / TWO_PI),
+        shaft_power_W=float(w_shaft / t_rev),
+        mean_speed_rpm=float(60.0 / t_rev),
+        min_rotor_speed_rpm=float(out_y[:, K.Y_W].min() * RPM),
+        max_rotor_speed_rpm=float(out_y[:, K.Y_W].max() * RPM),
+        mass_flow_g_s=float(m_in / t_rev * 1e3),
+        mass_per_rev_g=float(m_in * 1e3),
+        mass_balance_error=float((m_in - m_out) / m_in),
+        leakage_per_rev_g=float(end[K.A_LEAK] * 1e3),
+        indicated_work_J=float(w_ind),
+        shaft_work_J=float(w_shaft),
+        friction_work_J=float(end[K.A_FRIC]),
+        heat_J=float(q),
+        energy_balance_error=float(energy_err),
+        isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 else 0.0,
+        indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 else 0.0,
+        motor_zero_torque_speed_rpm=float(s.P[K.P_W0] * RPM),
+    )
+
+
+def _isentropic_enthalpy_drop(s):
+    """h(p_in, T_in) − h(p_out, s_in) (J/kg): the ideal work per kg of inlet air."""
+    if s.params.gas == "ideal":
+        from .fluid import CP_IDEAL, KAPPA_AIR
+
+        return CP_IDEAL * s.t_in * (1.0 - (s.p_out / s.p_in) ** ((KAPPA_AIR - 1.0) / KAPPA_AIR))
+    import CoolProp.CoolProp as CP
+
+    st = CP.AbstractState("HEOS", "Air")
+    st.update(CP.PT_INPUTS, s.p_in, s.t_in)
+    h1, s1 = st.hmass(), st.smass()
+    st.update(CP.PSmass_INPUTS, s.p_out, s1)
+    return h1 - st.hmass()

@@ -1,0 +1,193 @@
+"""Periodic steady state of the expander: revolutions are run until they repeat (PHYSICS.md §6).
+
+One revolution integrates both chambers from θ = 0 to 2π. At 2π the vane passes the
+tangency line: the suction pocket becomes the discharge chamber of the next revolution
+and a new pocket is born with inlet gas in the dead volume V₀ (PHYSICS.md §2). The run
+stops when the cycle-to-cycle change of the chamber states, the revolution time (mean
+speed) and the peak output torque is below ``steady_tol``; the number of revolutions and
+that residual are reported.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import fluid, kernel as K
+from .flows import tangency_seal_length
+from .geometry import TWO_PI, chamber_volumes
+from .integrator import integrate
+from .parameters import P_ATM_BAR, Parameters
+from .result import Result
+
+#: Output rows per revolution (1° steps, 0..360° inclusive).
+N_OUT = 360
+
+
+class ConvergenceError(RuntimeError):
+    """The periodic steady state was not reached (or the integration failed).
+
+    Attributes: ``residual`` (last cycle-to-cycle change), ``revolutions``.
+    """
+
+    def __init__(self, message, residual=float("nan"), revolutions=0):
+        super().__init__(message)
+        self.residual = residual
+        self.revolutions = revolutions
+
+
+class Setup:
+    """SI quantities and the parameter vector derived from :class:`Parameters` (internal)."""
+
+    def __init__(self, p: Parameters):
+        self.params = p
+        self.tab = fluid.tables(p.gas)
+        mm = 1e-3
+        self.r_r, self.r_c = p.rotor_radius_mm * mm, p.cylinder_radius_mm * mm
+        self.length, self.t_vane = p.chamber_length_mm * mm, p.vane_thickness_mm * mm
+        self.v0 = p.dead_volume_cm3 * 1e-6
+        self.p_in = (P_ATM_BAR + p.inlet_pressure_bar_g) * 1e5
+        self.p_out = p.outlet_pressure_bar * 1e5
+        self.t_in = p.inlet_temperature_K
+        self.t_out = p.inlet_temperature_K  # outlet reservoir (ambient) for backflow: assumption
+        self.rho_in = fluid.density_from_pT(self.p_in, self.t_in, p.gas)
+        self.rho_out = fluid.density_from_pT(self.p_out, self.t_out, p.gas)
+        self.h_in = fluid.state(self.tab, self.rho_in, self.t_in)[fluid.IH]
+        self.h_out = fluid.state(self.tab, self.rho_out, self.t_out)[fluid.IH]
+        self.omega_set = p.speed_rpm * TWO_PI / 60.0
+        fw = p.flywheel_inertia_kgm2
+        self.i_rotor = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
+        self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
+
+        P = np.zeros(K.N_PARAM)
+        P[K.P_RR], P[K.P_RC], P[K.P_L], P[K.P_TV], P[K.P_V0] = (
+            self.r_r, self.r_c, self.length, self.t_vane, self.v0)  # fmt: skip
+        deg = np.pi / 180.0
+        P[K.P_AIN] = p.inlet_area_mm2 * 1e-6
+        P[K.P_THIO] = p.inlet_open_deg * deg
+        P[K.P_THIC] = p.inlet_cutoff_deg * deg
+        P[K.P_AD] = p.discharge_area_mm2 * 1e-6
+        P[K.P_RAMP] = p.port_ramp_deg * deg
+        P[K.P_PIN], P[K.P_TIN], P[K.P_HIN] = self.p_in, self.t_in, self.h_in
+        P[K.P_POUT], P[K.P_TOUT], P[K.P_HOUT] = self.p_out, self.t_out, self.h_out
+        P[K.P_LEAK] = {"none": K.LEAK_NONE, "fanno": K.LEAK_FANNO, "nozzle": K.LEAK_NOZZLE}[p.leakage_model]
+        P[K.P_GAPR] = p.radial_gap_um * 1e-6
+        P[K.P_GAPE] = p.end_gap_um * 1e-6
+        P[K.P_CDLEAK] = p.leak_flow_coefficient
+        P[K.P_LTAN] = tangency_seal_length(P[K.P_GAPR], self.r_r, self.r_c)
+        P[K.P_HT] = 1.0 if p.heat_transfer else 0.0
+        P[K.P_TWALL] = p.wall_temperature_K
+        P[K.P_XI], P[K.P_ZETA] = p.friction_xi, p.friction_zeta_Nms
+        P[K.P_FSIGNED] = 1.0 if p.friction_form == "paper" else 0.0
+        P[K.P_LOADKIND] = K.LOAD_MOTOR if p.load == "motor" else K.LOAD_CONSTANT_SPEED
+        P[K.P_W0] = self.omega_set
+        P[K.P_WSET] = self.omega_set
+        P[K.P_IR], P[K.P_IC] = self.i_rotor, self.i_cyl
+        P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
+        P[K.P_RHOIN] = self.rho_in
+        P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
+        self.P = P
+        # error-scale floors: newborn pocket mass, inlet temperature, set speed
+        self.floor = np.array([self.rho_in * self.v0, self.t_in, self.rho_in * self.v0, self.t_in, self.omega_set])
+
+    def volumes_at_zero(self):
+        v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
+        return v_s, v_d
+
+
+def _initial_state(s: Setup):
+    v_s, v_d = s.volumes_at_zero()
+    y = np.zeros(K.N_STATE)
+    y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
+    y[K.Y_MD], y[K.Y_TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
+    y[K.Y_W] = s.omega_set
+    return y
+
+
+def _next_state(s: Setup, y_end):
+    """Start of the next revolution: the suction pocket becomes the discharge chamber."""
+    v_s, _ = s.volumes_at_zero()
+    y = np.zeros(K.N_STATE)
+    y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
+    y[K.Y_MD], y[K.Y_TD] = y_end[K.Y_MS], y_end[K.Y_TS]
+    y[K.Y_W] = y_end[K.Y_W]
+    return y
+
+
+def run_revolution(s: Setup, y0, h_init=1e-3):
+    """Integrate one revolution from ``y0``; returns (out_y, out_aux, stats)."""
+    out_y = np.empty((N_OUT + 1, K.N_STATE))
+    out_aux = np.empty((N_OUT + 1, K.N_AUX))
+    status, n_steps, n_rej, h = integrate(
+        y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
+        s.params.rtol, s.floor, h_init, out_y, out_aux,
+    )  # fmt: skip
+    if status != 0:
+        theta = np.degrees(TWO_PI * np.argmax(~np.isfinite(out_y[:, 0])) / N_OUT) if status else 0.0
+        what = "a chamber state or the speed left its physical range" if status == 1 else "the step size underflowed"
+        stall = " (the expander stalls: the gas torque cannot drive this load and inertia)" if (
+            status == 1 and np.nanmin(out_y[: max(1, int(theta)), K.Y_W]) < 0.05 * s.omega_set) else ""  # fmt: skip
+        raise ConvergenceError(f"integration failed: {what}{stall}")
+    return out_y, out_aux, (n_steps, n_rej, h)
+
+
+def simulate(params: Parameters | None = None) -> Result:
+    """Periodic steady state of one operating point.
+
+    Parameters
+    ----------
+    params : Parameters, optional (defaults: the paper's prototype at 3 bar(g), 240 rpm)
+
+    Returns
+    -------
+    Result with ``.frame`` (one row per crank angle degree), ``.summary`` and ``.to_csv``.
+
+    Raises
+    ------
+    ValueError  for invalid parameters (raised by :class:`Parameters`).
+    ConvergenceError  if the revolutions do not repeat within ``max_revolutions`` or the
+        integration fails (e.g. the expander stalls); the message carries the residual.
+    """
+    t0 = time.perf_counter()
+    p = params if params is not None else Parameters()
+    if not isinstance(p, Parameters):
+        raise TypeError("simulate() takes an rvmodel.Parameters")
+    if p.slot_clearance_mm > 0.0:
+        raise NotImplementedError("slot_clearance_mm > 0 (vane knocking) is not implemented yet")
+    s = Setup(p)
+    y0 = _initial_state(s)
+    motor = p.load == "motor"
+    prev = None
+    residual = np.inf
+    h = 1e-3
+    steps = 0
+    for rev in range(1, p.max_revolutions + 1):
+        out_y, out_aux, (n_steps, _, h) = run_revolution(s, y0, h)
+        steps += n_steps
+        end = out_y[-1]
+        t_rev = end[K.Y_T]
+        omega_mean = TWO_PI / t_rev
+        torque = out_aux[:, K.X_LOAD]
+        marks = np.array([end[K.Y_MS], end[K.Y_TS], end[K.Y_W], t_rev, torque.max(), torque.min()])
+        if prev is not None:
+            scale = np.maximum(np.abs(prev), [s.rho_in * s.v0, s.t_in, s.omega_set, 1e-3, 1e-2, 1e-2])
+            residual = float(np.max(np.abs(marks - prev) / scale))
+        speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
+        if motor:
+            # the frequency controller: shift the zero-torque speed until the mean speed is the set one
+            s.P[K.P_W0] += s.omega_set - omega_mean
+        if prev is not None and max(residual, speed_error) < p.steady_tol:
+            break
+        prev = marks
+        y0 = _next_state(s, end)
+    else:
+        raise ConvergenceError(
+            f"no periodic steady state after {p.max_revolutions} revolutions "
+            f"(residual {max(residual, speed_error):.3g} > steady_tol {p.steady_tol:g})",
+            residual=max(residual, speed_error), revolutions=p.max_revolutions,
+        )  # fmt: skip
+    if motor:
+        s.P[K.P_W0] -= s.omega_set - omega_mean  # report the zero-torque speed actually used
+    return Result.from_run(s, out_y, out_aux, rev, max(residual, speed_error), steps,
+                           time.perf_counter() - t0)  # fmt: skip
