@@ -37,17 +37,24 @@ def rigid_load_for_constant_speed(drive, omega, k, kp, i_cyl):
     return drive - i_cyl * k * kp * omega * omega
 
 
-def torque_components(gas, friction, alpha, omega, k, kp, i_rotor, i_cyl, variant):
+def torque_components(gas, friction, alpha, alpha_c, k, i_rotor, i_cyl, variant):
     """Torque components the paper plots (Fig. 7, 12), referred to the output shaft (N·m).
 
     Type-I (shaft on the rotor):  M_out = M_g − M_f − I_r θ̈ − I_c θ̈_c k.
     Type-II (shaft on the cylinder), each θ-torque divided by k (virtual work):
         M_out = (M_g − M_f − I_r θ̈)/k − I_c θ̈_c.
-    θ̈_c = k θ̈ + k' ω². Returns gas, friction, rotor inertia, cylinder inertia and output
-    torque; output = gas − friction − rotor inertia − cylinder inertia in both variants.
-    Works on numpy arrays.
+    For the rigid vane θ̈_c = k θ̈ + k' ω². With a slot clearance the same identities hold
+    with the actual accelerations, because the vane's torques on cylinder and rotor are in
+    the ratio −1/k (PHYSICS.md §7). Returns gas, friction, rotor inertia, cylinder inertia
+    and output torque; output = gas − friction − rotor inertia − cylinder inertia in both
+    variants. Works on numpy arrays.
+
+    Parameters
+    ----------
+    gas, friction : N·m (referred to θ)    alpha, alpha_c : rad/s² (rotor, cylinder)
+    k : - (kinematic ratio)                i_rotor, i_cyl : kg·m² (with the flywheel)
+    variant : 'I' or 'II'
     """
-    alpha_c = k * alpha + kp * omega * omega
     if variant == "I":
         g, f, r, c = gas, friction, i_rotor * alpha, i_cyl * alpha_c * k
     else:

@@ -22,6 +22,7 @@ from .kernel import N_AUX, N_DYN, N_STATE, rhs
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 ND1 = N_DYN + 1  # dynamic states plus the crank angle
+N_POSITIVE = 5  # m_s, T_s, m_d, T_d and ω must stay positive
 
 
 @jit
@@ -57,30 +58,31 @@ def _lu_solve(a, b, n):
 
 
 @jit
-def _stage(r, jac, gh, k_theta, amat, k_out):
+def _stage(r, jac, gh, k_theta, amat, k_out, nd):
     """k = (I − γhJ)⁻¹ (r + γh J_θ k_θ) for the dynamic block; accumulators explicitly."""
     n = r.shape[0]
-    b = np.empty(N_DYN)
-    a = amat.copy()
-    for i in range(N_DYN):
-        b[i] = r[i] + gh * jac[i, N_DYN] * k_theta
-    _lu_solve(a, b, N_DYN)
-    for i in range(N_DYN):
+    b = np.empty(nd)
+    a = amat[:nd, :nd].copy()
+    for i in range(nd):
+        b[i] = r[i] + gh * jac[i, nd] * k_theta
+    _lu_solve(a, b, nd)
+    for i in range(nd):
         k_out[i] = b[i]
-    for i in range(N_DYN, n):
-        s = r[i] + gh * jac[i, N_DYN] * k_theta
-        for j in range(N_DYN):
+    for i in range(nd, n):
+        s = r[i] + gh * jac[i, nd] * k_theta
+        for j in range(nd):
             s += gh * jac[i, j] * b[j]
         k_out[i] = s
 
 
 @jit
-def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, h_init, out_y, out_aux):
+def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux):
     """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 rows.
 
     Parameters
     ----------
     y0 : (N_STATE,) initial state        floor : (N_DYN,) magnitude floors of the error scale
+    nd : number of leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
     rtol : relative tolerance            h_init : first step (rad)
     out_y : (n_out + 1, N_STATE) output  out_aux : (n_out + 1, N_AUX) output
 
@@ -121,46 +123,47 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, h_in
                 h = target - theta
                 last = True
             # Jacobian by forward differences (dynamic states and θ)
-            for c in range(ND1):
+            for c in range(nd + 1):
                 ytmp[:] = y
-                if c < N_DYN:
+                if c < nd:
                     dlt = 1e-7 * max(abs(y[c]), floor[c])
                     ytmp[c] += dlt
                     rhs(theta, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
                 else:
                     dlt = 1e-7 * max(d_theta, 1e-3)
                     rhs(theta + dlt, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+                col = c if c < nd else nd
                 for i in range(n):
-                    jac[i, c] = (f1[i] - f0[i]) / dlt
+                    jac[i, col] = (f1[i] - f0[i]) / dlt
             accepted = False
             while not accepted:
                 gh = GAMMA * h
-                for i in range(N_DYN):
-                    for c in range(N_DYN):
+                for i in range(nd):
+                    for c in range(nd):
                         amat[i, c] = -gh * jac[i, c]
                     amat[i, i] += 1.0
-                _stage(f0, jac, gh, 1.0, amat, k1)
+                _stage(f0, jac, gh, 1.0, amat, k1, nd)
                 for i in range(n):
                     ytmp[i] = y[i] + h * k1[i]
                 ok = True
-                for i in range(N_DYN):
+                for i in range(N_POSITIVE):
                     if not (ytmp[i] > 0.0):
                         ok = False
                 if ok:
                     rhs(theta + h, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
                     for i in range(n):
                         f1[i] -= 2.0 * k1[i]
-                    _stage(f1, jac, gh, -1.0, amat, k2)
+                    _stage(f1, jac, gh, -1.0, amat, k2, nd)
                     err = 0.0
                     for i in range(n):
                         ynew[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
-                    for i in range(N_DYN):
-                        if not (ynew[i] > 0.0):
+                    for i in range(nd):
+                        if i < N_POSITIVE and not (ynew[i] > 0.0):
                             ok = False
                         sc = rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i])
                         e = 0.5 * h * (k1[i] + k2[i]) / sc
                         err += e * e
-                    err = np.sqrt(err / N_DYN)
+                    err = np.sqrt(err / nd)
                     if not np.isfinite(err):
                         ok = False
                 if ok and err <= 1.0:

@@ -27,11 +27,16 @@ from .heat import heat_flow
 from .loads import friction_torque, motor_torque
 
 # --- state vector --------------------------------------------------------------------
-Y_MS, Y_TS, Y_MD, Y_TD, Y_W, Y_T = 0, 1, 2, 3, 4, 5  # kg, K, kg, K, rad/s, s
-A_MIN, A_MOUT, A_HIN, A_HOUT, A_WGAS, A_Q, A_FRIC, A_LOAD, A_LEAK = 6, 7, 8, 9, 10, 11, 12, 13, 14
-N_STATE = 15
-#: States the right-hand side depends on (the Jacobian's non-zero columns).
-N_DYN = 5
+# chambers (kg, K), rotor speed ω (rad/s), cylinder mismatch φ = θ_c − (θ − γ) (rad) and
+# cylinder speed ω_c (rad/s) (both used only with a slot clearance), time (s), then the books.
+Y_MS, Y_TS, Y_MD, Y_TD, Y_W, Y_PHI, Y_WC, Y_T = 0, 1, 2, 3, 4, 5, 6, 7
+A_MIN, A_MOUT, A_HIN, A_HOUT, A_WGAS, A_Q, A_FRIC, A_LOAD, A_LEAK = 8, 9, 10, 11, 12, 13, 14, 15, 16
+N_STATE = 17
+#: States the right-hand side depends on (the Jacobian's non-zero columns): the first
+#: N_DYN_RIGID for the rigid vane, the first N_DYN_CLEARANCE with a slot clearance.
+N_DYN_RIGID = 5
+N_DYN_CLEARANCE = 7
+N_DYN = N_DYN_CLEARANCE  # the largest
 
 # --- parameter vector ----------------------------------------------------------------
 (P_RR, P_RC, P_L, P_TV, P_V0,
@@ -47,8 +52,8 @@ N_PARAM = P_A1 + 6
 
 # --- auxiliary outputs ---------------------------------------------------------------
 (X_PS, X_PD, X_VS, X_VD, X_MG, X_MF, X_LOAD, X_ALPHA, X_K, X_KP,
- X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD) = range(15)  # fmt: skip
-N_AUX = 15
+ X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD, X_ALPHA_C, X_FC) = range(17)  # fmt: skip
+N_AUX = 17
 
 LEAK_NONE, LEAK_FANNO, LEAK_NOZZLE = 0, 1, 2
 LOAD_MOTOR, LOAD_CONSTANT_SPEED = 0, 1
@@ -150,6 +155,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
         load_shaft = -motor_torque(w_shaft, P[P_W0], P[P_A1 : P_A1 + 6])
         load_theta = k * load_shaft if type2 else load_shaft
         alpha = rigid_acceleration(m_g - m_f, load_theta, w, k, kp, P[P_IR], P[P_IC])
+    alpha_c = k * alpha + kp * w * w  # rigid vane: θ̈_c = k θ̈ + k' ω²
+    contact = 0.0
 
     inv_w = 1.0 / w
     dy[Y_MS] = dm_s * inv_w
@@ -157,6 +164,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dy[Y_MD] = dm_d * inv_w
     dy[Y_TD] = dt_d * inv_w
     dy[Y_W] = alpha * inv_w
+    dy[Y_PHI] = 0.0
+    dy[Y_WC] = alpha_c * inv_w
     dy[Y_T] = inv_w
     dy[A_MIN] = m_in * inv_w
     dy[A_MOUT] = m_out * inv_w
@@ -183,3 +192,5 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     aux[X_MLEAK] = m_leak
     aux[X_QS] = q_s
     aux[X_QD] = q_d
+    aux[X_ALPHA_C] = alpha_c
+    aux[X_FC] = contact

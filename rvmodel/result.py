@@ -51,9 +51,8 @@ class Result:
         theta = np.linspace(0.0, TWO_PI, out_y.shape[0])
         w = out_y[:, K.Y_W]
         k = out_aux[:, K.X_K]
-        kp = out_aux[:, K.X_KP]
         gas, fric, rot, cyl, out = torque_components(
-            out_aux[:, K.X_MG], out_aux[:, K.X_MF], out_aux[:, K.X_ALPHA], w, k, kp,
+            out_aux[:, K.X_MG], out_aux[:, K.X_MF], out_aux[:, K.X_ALPHA], out_aux[:, K.X_ALPHA_C], k,
             s.i_rotor, s.i_cyl, p.variant,
         )  # fmt: skip
         frame = pd.DataFrame(
@@ -61,7 +60,7 @@ class Result:
                 "crank_angle_deg": np.degrees(theta),
                 "time_s": out_y[:, K.Y_T],
                 "rotor_speed_rpm": w * RPM,
-                "cylinder_speed_rpm": k * w * RPM,
+                "cylinder_speed_rpm": out_y[:, K.Y_WC] * RPM,
                 "output_torque_Nm": out,
                 "gas_torque_Nm": gas,
                 "rotor_inertia_torque_Nm": rot,
@@ -73,7 +72,7 @@ class Result:
                 "discharge_volume_cm3": out_aux[:, K.X_VD] * 1e6,
                 "suction_temperature_K": out_y[:, K.Y_TS],
                 "discharge_temperature_K": out_y[:, K.Y_TD],
-                "contact_force_N": np.zeros_like(theta),
+                "contact_force_N": out_aux[:, K.X_FC],
                 "kinematic_ratio": k,
                 "inlet_mass_flow_g_s": out_aux[:, K.X_MIN] * 1e3,
                 "discharge_mass_flow_g_s": out_aux[:, K.X_MOUT] * 1e3,

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import fluid, kernel as K
 from .flows import tangency_seal_length
-from .geometry import TWO_PI, chamber_volumes
+from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .integrator import integrate
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
@@ -89,7 +89,10 @@ class Setup:
         P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
         self.P = P
         # error-scale floors: newborn pocket mass, inlet temperature, set speed
-        self.floor = np.array([self.rho_in * self.v0, self.t_in, self.rho_in * self.v0, self.t_in, self.omega_set])
+        self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
+        m0 = self.rho_in * self.v0
+        self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set])
+        self.n_dyn = K.N_DYN_RIGID
 
     def volumes_at_zero(self):
         v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
@@ -102,6 +105,7 @@ def _initial_state(s: Setup):
     y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
     y[K.Y_MD], y[K.Y_TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
     y[K.Y_W] = s.omega_set
+    y[K.Y_WC] = s.omega_set * s.k0
     return y
 
 
@@ -112,6 +116,7 @@ def _next_state(s: Setup, y_end):
     y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
     y[K.Y_MD], y[K.Y_TD] = y_end[K.Y_MS], y_end[K.Y_TS]
     y[K.Y_W] = y_end[K.Y_W]
+    y[K.Y_PHI], y[K.Y_WC] = y_end[K.Y_PHI], y_end[K.Y_WC]
     return y
 
 
@@ -121,7 +126,7 @@ def run_revolution(s: Setup, y0, h_init=1e-3):
     out_aux = np.empty((N_OUT + 1, K.N_AUX))
     status, n_steps, n_rej, h = integrate(
         y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
-        s.params.rtol, s.floor, h_init, out_y, out_aux,
+        s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux,
     )  # fmt: skip
     if status != 0:
         theta = np.degrees(TWO_PI * np.argmax(~np.isfinite(out_y[:, 0])) / N_OUT) if status else 0.0
