@@ -1,0 +1,307 @@
+"""Assembly of the dashboard: controls, plots and the page template over one state.
+
+``Dashboard()`` builds everything for one session and runs the model once, synchronously,
+so the first page already shows plots. Under ``panel serve`` :meth:`Dashboard.serve`
+additionally moves later model runs off the event loop and turns model errors into
+notifications. Nothing here is created at import time: every session gets its own objects.
+"""
+
+from __future__ import annotations
+
+import io
+
+import panel as pn
+from bokeh.models import Range1d
+
+from .compute import SessionRunner, cached_simulate
+from .state import ADVANCED_FIELDS, PRESETS, RIGID_NOTE, DashboardState, describe, run_label
+from .views import (
+    ComponentsPlot,
+    PressurePlot,
+    PVPlot,
+    SectionView,
+    SpeedPlot,
+    SummaryView,
+    TorquePlot,
+    file_tag,
+)
+
+PRESET_PROMPT = "Choose a preset…"
+SLIDER_FORMATS = {
+    "inlet_pressure_bar_g": "0.0",
+    "speed_rpm": "0",
+    "flywheel_inertia_kgm2": "0.0000",
+    "slot_clearance_mm": "0.000",
+}
+
+
+class Controls(pn.viewable.Viewer):
+    """Sliders, presets, the advanced section, pin, upload and the whole-run download.
+
+    Sliders commit to the state on release (``value_throttled``), and while being dragged
+    when the last model run was fast (``state.fast``); presets and other code that set the
+    state move the sliders.
+    """
+
+    def __init__(self, state: DashboardState, **params):
+        super().__init__(**params)
+        self.state = state
+        self.widgets: dict[str, pn.widgets.Widget] = {}
+        for name in SLIDER_FORMATS:
+            prm = state.param[name]
+            w = pn.widgets.FloatSlider(
+                label=prm.label, start=prm.bounds[0], end=prm.bounds[1], step=prm.step,
+                value=getattr(state, name), format=SLIDER_FORMATS[name],
+                sizing_mode="stretch_width",
+            )
+            self._link(w, name)
+        self.widgets["variant"] = pn.widgets.RadioButtonGroup(
+            label="Variant", options={"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"},
+            value=state.variant, color="primary", variant="outline", sizing_mode="stretch_width",
+            description=state.param["variant"].doc,
+        )
+        self._link(self.widgets["variant"], "variant", throttled=False)
+        self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
+        self.preset = pn.widgets.Select(
+            label="Preset (paper's cases)", options=[PRESET_PROMPT, *PRESETS], value=PRESET_PROMPT,
+            sizing_mode="stretch_width",
+        )
+        self.preset.param.watch(self._on_preset, "value")
+
+        self.advanced_widgets: dict[str, pn.widgets.Widget] = {}
+        groups: dict[str, list] = {}
+        for f in ADVANCED_FIELDS:
+            d = describe(f.name)
+            w = self._advanced_widget(f.name, d)
+            self.advanced_widgets[f.name] = w
+            groups.setdefault(f.group, []).append(w)
+        self.advanced = pn.Card(
+            *[
+                item
+                for group, ws in groups.items()
+                for item in (pn.pane.Markdown(f"**{group}**", margin=(6, 10, 0, 10)), *ws)
+            ],
+            title="Advanced: parameters the paper does not give",
+            collapsed=True,
+            sizing_mode="stretch_width",
+        )
+
+        self.pin_button = pn.widgets.Button(label="Pin this run", icon="pin", color="primary",
+                                            sizing_mode="stretch_width")
+        self.unpin_button = pn.widgets.Button(label="Unpin", color="light", sizing_mode="stretch_width",
+                                              disabled=True)
+        self.pin_button.on_click(lambda e: state.pin())
+        self.unpin_button.on_click(lambda e: state.unpin())
+        self.pinned_text = pn.pane.Markdown("", styles={"font-size": "85%", "color": "#666"}, margin=(0, 10))
+
+        self.upload = pn.widgets.FileInput(accept=".csv,text/csv", multiple=False, sizing_mode="stretch_width",
+                                           label="Measured trace (CSV)")
+        self.upload.param.watch(self._on_upload, "value")
+        self.upload_alert = pn.pane.Alert("", alert_type="success", visible=False, sizing_mode="stretch_width",
+                                          margin=(0, 10), name="upload_message")
+        self.clear_trace = pn.widgets.Button(label="Remove trace", color="light", disabled=True,
+                                             sizing_mode="stretch_width")
+        self.clear_trace.on_click(lambda e: state.clear_trace())
+
+        self.run_download = pn.widgets.FileDownload(
+            callback=self._run_csv, filename="run.csv", label="CSV: whole run (all columns)", icon="download",
+            embed=False, color="primary", sizing_mode="stretch_width"
+        )
+        self.spinner = pn.indicators.LoadingSpinner(value=False, size=18, color="primary", margin=(8, 4, 0, 10),
+)
+        self.status = pn.pane.Markdown("", margin=(2, 4), styles={"font-size": "85%"})
+        self.error_alert = pn.pane.Alert("", alert_type="danger", visible=False, sizing_mode="stretch_width",
+                                         margin=(0, 10), name="model_error")
+
+        state.param.watch(self._show_computing, "computing")
+        state.param.watch(self._show_error, ["error"])
+        state.param.watch(self._show_note, ["note", "slot_clearance_mm"])
+        state.param.watch(self._show_pin, ["pinned"])
+        state.param.watch(self._show_upload, ["upload_message", "upload_ok", "trace"])
+        self._show_computing()
+        self._show_note()
+        self._show_error()
+
+    # --- linking ------------------------------------------------------------------------
+    def _link(self, widget, name: str, throttled: bool = True) -> None:
+        state = self.state
+        self.widgets[name] = widget
+
+        def commit(event):
+            setattr(state, name, event.new)
+
+        def drag(event):
+            if state.fast:
+                setattr(state, name, event.new)
+
+        if throttled:
+            widget.param.watch(commit, "value_throttled")
+            widget.param.watch(drag, "value")
+        else:
+            widget.param.watch(commit, "value")
+
+        def follow(event):
+            widget.value = event.new
+
+        state.param.watch(follow, name)
+
+    def _advanced_widget(self, name: str, d: dict):
+        prm = self.state.param[name]
+        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. Source: {d['provenance']}."
+        if isinstance(getattr(self.state, name), bool):
+            w = pn.widgets.Checkbox(label=prm.label, value=getattr(self.state, name))
+        elif prm.__class__.__name__ == "Selector":
+            w = pn.widgets.Select(label=prm.label, options=list(prm.objects), value=getattr(self.state, name),
+                                  description=desc, sizing_mode="stretch_width")
+        else:
+            lo, hi = prm.softbounds or (None, None)
+            w = pn.widgets.FloatInput(label=prm.label, value=getattr(self.state, name), step=prm.step,
+                                      description=desc, sizing_mode="stretch_width",
+                                      placeholder=f"{lo:g} … {hi:g}" if lo is not None else "")
+        self._link(w, name, throttled=False)
+        # _link registered it among the main widgets; keep the two sets apart
+        self.widgets.pop(name)
+        return w
+
+    # --- callbacks ---------------------------------------------------------------------
+    def _on_preset(self, event) -> None:
+        if event.new in PRESETS:
+            self.state.apply_preset(event.new)
+            self.preset.value = PRESET_PROMPT
+
+    def _on_upload(self, event) -> None:
+        if event.new is not None:
+            self.state.load_trace(event.new, self.upload.filename or "upload.csv")
+
+    def _run_csv(self):
+        res = self.state.result
+        self.run_download.filename = f"run_{file_tag(self.state)}.csv"
+        return io.StringIO(res.to_csv() if res is not None else "")
+
+    def _show_computing(self, *events) -> None:
+        self.spinner.value = self.state.computing
+        self.status.object = "computing…" if self.state.computing else ""
+
+    def _show_error(self, *events) -> None:
+        self.error_alert.object = self.state.error
+        self.error_alert.visible = bool(self.state.error)
+
+    def _show_note(self, *events) -> None:
+        if self.state.note == RIGID_NOTE:
+            self.clearance_note.object = RIGID_NOTE
+        elif self.state.slot_clearance_mm == 0:
+            self.clearance_note.object = "Clearance 0: rigid vane."
+        else:
+            self.clearance_note.object = ""
+
+    def _show_pin(self, *events) -> None:
+        pin = self.state.pinned
+        self.unpin_button.disabled = pin is None
+        self.pinned_text.object = f"Pinned: {run_label(pin.params)}" if pin is not None else ""
+
+    def _show_upload(self, *events) -> None:
+        s = self.state
+        self.upload_alert.object = s.upload_message
+        self.upload_alert.alert_type = "success" if s.upload_ok else "danger"
+        self.upload_alert.visible = bool(s.upload_message)
+        self.clear_trace.disabled = s.trace is None
+
+    def __panel__(self):
+        w = self.widgets
+        return pn.Column(
+            pn.Row(self.spinner, self.status, height=30),
+            self.error_alert,
+            self.preset,
+            w["inlet_pressure_bar_g"],
+            w["speed_rpm"],
+            w["flywheel_inertia_kgm2"],
+            w["variant"],
+            w["slot_clearance_mm"],
+            self.clearance_note,
+            self.advanced,
+            pn.pane.Markdown("**Compare**", margin=(8, 10, 0, 10)),
+            pn.Row(self.pin_button, self.unpin_button, sizing_mode="stretch_width"),
+            self.pinned_text,
+            pn.pane.Markdown("**Measured trace** (CSV, format of measured/README.md)", margin=(8, 10, 0, 10)),
+            self.upload,
+            self.upload_alert,
+            self.clear_trace,
+            pn.pane.Markdown("**Export**", margin=(8, 10, 0, 10)),
+            self.run_download,
+            sizing_mode="stretch_width",
+        )
+
+
+class Dashboard(pn.viewable.Viewer):
+    """The whole page over one :class:`DashboardState`."""
+
+    def __init__(self, state: DashboardState | None = None, simulate=None, **params):
+        super().__init__(**params)
+        self.state = state if state is not None else DashboardState(simulate=simulate or cached_simulate)
+        if self.state.result is None:
+            self.state.update()
+        s = self.state
+        self.x_range = Range1d(0, 360, bounds=(0, 360))
+        self.torque = TorquePlot(s, self.x_range)
+        self.components = ComponentsPlot(s, self.x_range)
+        self.speeds = SpeedPlot(s, self.x_range)
+        self.pressures = PressurePlot(s, self.x_range)
+        self.pv = PVPlot(s)
+        self.section = SectionView(s)
+        self.summary = SummaryView(s)
+        self.controls = Controls(s)
+        self.player = pn.widgets.Player(
+            label="Crank angle, deg", start=0, end=359, step=3, value=s.crank_angle_deg, interval=120,
+            loop_policy="loop", show_loop_controls=False, show_value=True, width=330, value_align="start",
+        )
+        self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
+        s.param.watch(self._notify, "error_count")
+
+    @property
+    def plots(self):
+        """The plot views, by the name of their main data source."""
+        return {
+            "torque": self.torque,
+            "components": self.components,
+            "speed": self.speeds,
+            "pressure": self.pressures,
+            "pv": self.pv,
+            "section_chambers": self.section,
+        }
+
+    def serve(self) -> "Dashboard":
+        """Set up for a served session: run the model off the event loop from now on."""
+        doc = pn.state.curdoc
+        if doc is not None and doc.session_context is not None:
+            self.state.runner = SessionRunner(doc)
+        return self
+
+    def _notify(self, event) -> None:
+        notes = pn.state.notifications
+        if notes is not None and self.state.error:
+            notes.error(self.state.error + " — the plots show the last good run.", duration=8000)
+
+    def main_area(self):
+        section = pn.Column(
+            pn.pane.Bokeh(self.section.figure),
+            self.player,
+            self.section.download,
+        )
+        return [
+            pn.Row(section, pn.Column(self.summary, width=340), self.torque, sizing_mode="stretch_width"),
+            pn.Row(self.components, self.speeds, sizing_mode="stretch_width"),
+            pn.Row(self.pressures, self.pv, sizing_mode="stretch_width"),
+        ]
+
+    def template(self):
+        return pn.template.FastListTemplate(
+            title="Revolving vane air expander — torque dashboard (rvmodel)",
+            sidebar=[self.controls],
+            main=self.main_area(),
+            sidebar_width=340,
+            accent="#1f77b4",
+            header_background="#1f4e79",
+        )
+
+    def __panel__(self):
+        return pn.Row(pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width"))

@@ -1,0 +1,294 @@
+"""The dashboard's state: one ``param.Parameterized`` per browser session, no Panel imports.
+
+It holds the operating point the user chose (the parameters the controls edit), the last good
+model result, a pinned run, an uploaded measured trace and the messages the page shows. It
+calls :func:`rvmodel.simulate` (through a cache supplied by the app) and holds no physics.
+The views in :mod:`app.views` read it; :mod:`app.main` only assembles.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import param
+
+import rvmodel
+from rvmodel import measured
+
+log = logging.getLogger(__name__)
+
+DEFAULTS = rvmodel.Parameters()
+_DESCRIBE = {d["name"]: d for d in rvmodel.Parameters.describe()}
+
+#: The five main controls (sliders / a switch); values go unchanged into rvmodel.Parameters.
+MAIN_FIELDS = ("inlet_pressure_bar_g", "speed_rpm", "flywheel_inertia_kgm2", "variant", "slot_clearance_mm")
+
+
+@dataclass(frozen=True)
+class AdvancedField:
+    """A parameter the paper does not give, shown in the "advanced" section.
+
+    ``soft`` is the range offered in the page (a teaching choice, not a limit): rvmodel's own
+    validation decides what is allowed and its message is shown when it refuses a value.
+    """
+
+    name: str
+    group: str
+    soft: tuple[float, float] | None = None
+    step: float | None = None
+
+
+ADVANCED_FIELDS = (
+    AdvancedField("friction_xi", "Friction (Eq. 22)", (0.0, 0.9), 0.01),
+    AdvancedField("friction_zeta_Nms", "Friction (Eq. 22)", (0.0, 0.05), 5e-4),
+    AdvancedField("friction_form", "Friction (Eq. 22)"),
+    AdvancedField("leakage_model", "Leakage"),
+    AdvancedField("radial_gap_um", "Leakage", (0.0, 100.0), 1.0),
+    AdvancedField("end_gap_um", "Leakage", (0.0, 100.0), 1.0),
+    AdvancedField("inlet_area_mm2", "Ports", (1.0, 100.0), 1.0),
+    AdvancedField("inlet_cutoff_deg", "Ports", (60.0, 300.0), 1.0),
+    AdvancedField("discharge_area_mm2", "Ports", (5.0, 200.0), 1.0),
+    AdvancedField("rotor_inertia_kgm2", "Inertias and load", (1e-5, 5e-3), 1e-5),
+    AdvancedField("cylinder_inertia_kgm2", "Inertias and load", (1e-4, 1e-2), 1e-4),
+    AdvancedField("load", "Inertias and load"),
+    AdvancedField("motor_a1", "Inertias and load", (-5.0, -0.01), 0.01),
+    AdvancedField("gas", "Gas and heat transfer"),
+    AdvancedField("heat_transfer", "Gas and heat transfer"),
+    AdvancedField("rotor_radius_mm", "Geometry (paper Table 2)", (10.0, 60.0), 0.5),
+    AdvancedField("cylinder_radius_mm", "Geometry (paper Table 2)", (10.0, 70.0), 0.5),
+    AdvancedField("chamber_length_mm", "Geometry (paper Table 2)", (5.0, 100.0), 0.5),
+    AdvancedField("vane_thickness_mm", "Geometry (paper Table 2)", (1.0, 10.0), 0.1),
+    AdvancedField("vane_length_mm", "Geometry (paper Table 2)", (5.0, 40.0), 0.5),
+)
+ADVANCED_NAMES = tuple(f.name for f in ADVANCED_FIELDS)
+MODEL_FIELDS = MAIN_FIELDS + ADVANCED_NAMES
+
+
+def describe(name: str) -> dict:
+    """rvmodel's description of a parameter (name, default, unit, provenance, allowed, doc)."""
+    return _DESCRIBE[name]
+
+
+def _advanced_param(f: AdvancedField) -> param.Parameter:
+    d = describe(f.name)
+    default = getattr(DEFAULTS, f.name)
+    doc = f"{d['doc']} Unit: {d['unit']}. Allowed: {d['allowed']}. Source: {d['provenance']}."
+    label = f.name if d["unit"] in ("-", "") else f"{f.name} ({d['unit']})"
+    if isinstance(default, bool):
+        return param.Boolean(default, doc=doc, label=label)
+    if isinstance(default, str):
+        choices = [c.strip() for c in d["allowed"].split("|")]
+        return param.Selector(default=default, objects=choices, doc=doc, label=label)
+    # No hard bounds: a value rvmodel refuses is reported by rvmodel, not by the widget.
+    return param.Number(float(default), softbounds=f.soft, step=f.step, doc=doc, label=label)
+
+
+#: Presets: the paper's six Table-3 operating points (Fig. 6a-f) and its design cases.
+TABLE3_PRESETS = {
+    f"Table 3 / Fig. 6{letter}: {rpm} rpm, {bar} bar(g)": dict(speed_rpm=float(rpm), inlet_pressure_bar_g=float(bar))
+    for letter, rpm, bar in (("a", 120, 2), ("b", 120, 3), ("c", 236, 2), ("d", 240, 3), ("e", 360, 2), ("f", 360, 3))
+}
+#: The paper does not give the flywheel of Fig. 11; 2e-3 kg m² (about the cylinder's inertia) is a choice.
+DESIGN_PRESETS = {
+    "Fig. 11: 600 rpm, 5 bar(g), Type-I, no flywheel": dict(
+        speed_rpm=600.0, inlet_pressure_bar_g=5.0, variant="I", flywheel_inertia_kgm2=0.0
+    ),
+    "Fig. 11: 600 rpm, 5 bar(g), Type-I, flywheel 2e-3 kg m² (assumed)": dict(
+        speed_rpm=600.0, inlet_pressure_bar_g=5.0, variant="I", flywheel_inertia_kgm2=2e-3
+    ),
+    "Fig. 12: 600 rpm, 5 bar(g), Type-II": dict(
+        speed_rpm=600.0, inlet_pressure_bar_g=5.0, variant="II", flywheel_inertia_kgm2=0.0
+    ),
+}
+PRESETS = {
+    name: {"variant": "I", "flywheel_inertia_kgm2": 0.0, "slot_clearance_mm": 0.0, **values}
+    for name, values in {**TABLE3_PRESETS, **DESIGN_PRESETS}.items()
+}
+
+RIGID_NOTE = "Vane-slot clearance is not modelled yet: the rigid model (clearance 0) is in use."
+
+
+def run_label(p: rvmodel.Parameters) -> str:
+    """Short human description of an operating point, for legends and file headers."""
+    text = f"Type-{p.variant}, {p.speed_rpm:g} rpm, {p.inlet_pressure_bar_g:g} bar(g)"
+    if p.flywheel_inertia_kgm2:
+        text += f", flywheel {p.flywheel_inertia_kgm2:g} kg m²"
+    if p.slot_clearance_mm:
+        text += f", clearance {p.slot_clearance_mm:g} mm"
+    return text
+
+
+class DashboardState(param.Parameterized):
+    """Operating point, last good result, pinned run and uploaded trace of one session.
+
+    Changing any model parameter calls :meth:`request_update`: synchronously by default
+    (unit tests, scripts), or through ``runner`` (the served app runs the model on a worker
+    thread and applies the result on the session's event loop, see :mod:`app.compute`).
+    A parameter set the model rejects, or a model error, sets :attr:`error` and bumps
+    :attr:`error_count`; :attr:`result` keeps the last good run.
+    """
+
+    # --- main controls ----------------------------------------------------------------
+    inlet_pressure_bar_g = param.Number(
+        DEFAULTS.inlet_pressure_bar_g, bounds=(0.5, 8.0), step=0.1, label="Inlet pressure, bar (gauge)",
+        doc="Inlet reservoir pressure above atmospheric. Paper: 2-3 bar(g) measured, 5 bar(g) design study.",
+    )
+    speed_rpm = param.Number(
+        DEFAULTS.speed_rpm, bounds=(60.0, 1200.0), step=1.0, label="Speed, rev/min",
+        doc="Mean shaft speed. Paper: 120-360 rpm measured, 240-600 rpm studied.",
+    )
+    flywheel_inertia_kgm2 = param.Number(
+        DEFAULTS.flywheel_inertia_kgm2, bounds=(0.0, 0.01), step=1e-4, label="Flywheel inertia, kg m²",
+        doc="Flywheel added to the shaft member (paper Fig. 11).",
+    )
+    variant = param.Selector(
+        default=DEFAULTS.variant, objects=["I", "II"], label="Variant",
+        doc="Type-I: shaft on the rotor (the prototype). Type-II: shaft on the cylinder (paper Fig. 12).",
+    )
+    slot_clearance_mm = param.Number(
+        DEFAULTS.slot_clearance_mm, bounds=(0.0, 0.2), step=0.005, label="Slot clearance, mm",
+        doc="Total vane-slot clearance; 0 = rigid vane. Causes vane knocking (paper §4.4).",
+    )
+
+    # --- advanced: parameters the paper does not give (declared from ADVANCED_FIELDS) --
+    locals().update({f.name: _advanced_param(f) for f in ADVANCED_FIELDS})
+
+    # --- view state -------------------------------------------------------------------
+    crank_angle_deg = param.Integer(0, bounds=(0, 359), label="Crank angle, deg")
+
+    # --- outputs (set by the state itself, read by the views) -------------------------
+    result = param.Parameter(None, doc="Last good rvmodel.Result.")
+    pinned = param.Parameter(None, doc="A pinned rvmodel.Result overlaid on the plots, or None.")
+    trace = param.Parameter(None, doc="Uploaded measured trace (DataFrame of rvmodel.measured.load_trace).")
+    trace_name = param.String("")
+    upload_message = param.String("", doc="Result of the last upload, shown in the page.")
+    upload_ok = param.Boolean(True)
+    error = param.String("", doc="Message of the last failed run; empty after a good run.")
+    error_count = param.Integer(0, doc="Number of failed runs so far (a change means: notify).")
+    note = param.String("", doc="Remark on the shown run (e.g. rigid model used for a clearance).")
+    computing = param.Boolean(False)
+    model_runtime_s = param.Number(None, allow_None=True, doc="rvmodel's runtime of the shown result.")
+
+    def __init__(self, simulate: Callable | None = None, **params):
+        super().__init__(**params)
+        self._simulate = simulate or rvmodel.simulate
+        self.runner: Callable[[DashboardState], None] | None = None
+        self._clearance_supported: bool | None = None
+        self.param.watch(self._on_model_change, list(MODEL_FIELDS))
+
+    # --- model parameters ---------------------------------------------------------------
+    def model_values(self) -> dict:
+        """The model parameters as the controls hold them, {field: value}."""
+        return {name: getattr(self, name) for name in MODEL_FIELDS}
+
+    def parameters(self) -> rvmodel.Parameters:
+        """rvmodel.Parameters of the controls; raises ValueError (rvmodel's message) if refused."""
+        return DEFAULTS.replace(**self.model_values())
+
+    @property
+    def fast(self) -> bool:
+        """True if the model is fast enough to follow a slider while it is dragged."""
+        return self.model_runtime_s is not None and self.model_runtime_s < 0.15
+
+    # --- running the model --------------------------------------------------------------
+    def run(self, p: rvmodel.Parameters):
+        """Run the model for ``p``; thread-safe (touches no state). Returns (result, note).
+
+        While rvmodel has no vane-slot clearance model (simulate raises NotImplementedError
+        for slot_clearance_mm > 0) the rigid model is run instead and the note says so.
+        """
+        if p.slot_clearance_mm > 0 and self._clearance_supported is False:
+            return self._simulate(p.replace(slot_clearance_mm=0.0)), RIGID_NOTE
+        try:
+            res = self._simulate(p)
+        except NotImplementedError:
+            if p.slot_clearance_mm <= 0:
+                raise
+            self._clearance_supported = False
+            return self._simulate(p.replace(slot_clearance_mm=0.0)), RIGID_NOTE
+        if p.slot_clearance_mm > 0:
+            self._clearance_supported = True
+        return res, ""
+
+    def apply(self, res, note: str = "") -> None:
+        """Show a good result."""
+        runtime = res.summary.get("runtime_s")
+        self.param.update(
+            result=res,
+            note=note,
+            error="",
+            model_runtime_s=float(runtime) if runtime is not None else None,
+        )
+
+    def fail(self, exc: BaseException) -> None:
+        """Report a refused parameter set or a model error; the last good result stays."""
+        kind = "Parameters refused" if isinstance(exc, ValueError) else "Model error"
+        self.param.update(error=f"{kind}: {exc}", error_count=self.error_count + 1)
+
+    def update(self) -> None:
+        """Run the model for the current controls now (synchronously) and show the result."""
+        try:
+            p = self.parameters()
+            res, note = self.run(p)
+        except (ValueError, RuntimeError, ArithmeticError) as exc:
+            self.fail(exc)
+            return
+        except Exception as exc:  # a bug in the model must not take the page down
+            log.exception("rvmodel.simulate failed")
+            self.fail(RuntimeError(f"{type(exc).__name__}: {exc}"))
+            return
+        self.apply(res, note)
+
+    def request_update(self) -> None:
+        if self.runner is None:
+            self.update()
+        else:
+            self.runner(self)
+
+    def _on_model_change(self, *events) -> None:
+        self.request_update()
+
+    # --- presets, pin, upload ---------------------------------------------------------
+    def apply_preset(self, name: str) -> None:
+        """Set the controls to one of :data:`PRESETS` (one model run)."""
+        self.param.update(**PRESETS[name])
+
+    def pin(self) -> None:
+        """Pin the shown run so that the next runs are drawn over it."""
+        if self.result is not None:
+            self.pinned = self.result
+
+    def unpin(self) -> None:
+        self.pinned = None
+
+    def load_trace(self, data: bytes | str, filename: str = "upload.csv") -> bool:
+        """Overlay a measured trace (format of measured/README.md).
+
+        A malformed file sets :attr:`upload_message` to rvmodel's line-numbered message and
+        changes nothing else (a trace shown before stays). Returns True on success.
+        """
+        try:
+            df = measured.load_trace(data)
+        except measured.MeasuredDataError as exc:
+            self.param.update(upload_ok=False, upload_message=f"{filename} was not loaded: {exc}")
+            return False
+        cols = ", ".join(df.columns)
+        self.param.update(
+            trace=df,
+            trace_name=filename,
+            upload_ok=True,
+            upload_message=f"{filename}: {len(df)} points ({cols}) overlaid.",
+        )
+        return True
+
+    def clear_trace(self) -> None:
+        self.param.update(trace=None, trace_name="", upload_ok=True, upload_message="")
+
+    def table3_case(self) -> dict | None:
+        """The paper's Table-3 row nearest to the shown run (measured and paper peaks)."""
+        if self.result is None:
+            return None
+        p = self.result.params
+        return measured.nearest_table3_case(p.speed_rpm, p.inlet_pressure_bar_g)

@@ -1,0 +1,631 @@
+"""The dashboard's views: small classes, each owning one Bokeh figure and its named sources.
+
+Every view reads one :class:`app.state.DashboardState`, keeps its ``ColumnDataSource``s up
+to date in place (so the browser receives data patches, not new figures) and writes a CSV of
+exactly those sources. Source names (``name=``) are unique in a page so that tests can find
+them with ``Bokeh.documents[0].get_model_by_name(...)``.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+
+import numpy as np
+import pandas as pd
+import panel as pn
+from bokeh.models import (
+    ColorBar,
+    ColumnDataSource,
+    HoverTool,
+    Label,
+    LinearColorMapper,
+    Range1d,
+    Span,
+)
+from bokeh.palettes import Category10_10, Viridis256
+from bokeh.plotting import figure
+
+from rvmodel.parameters import P_ATM_BAR
+from rvmodel.section import cross_section
+
+from .state import DashboardState, run_label
+
+C = Category10_10
+PLOT_HEIGHT = 290
+TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
+
+
+def _empty(columns) -> dict:
+    return {c: [] for c in columns}
+
+
+def header_lines(state: DashboardState, title: str, extra: dict | None = None) -> str:
+    """'# name = value' lines: what the file is, the run's parameters, then plot extras."""
+    lines = [f"# rvmodel dashboard: {title}"]
+    res = state.result
+    if res is not None:
+        lines.append(f"# run = {run_label(res.params)}")
+        if state.note:
+            lines.append(f"# note = {state.note}")
+        lines += [f"# {k} = {v}" for k, v in res.params.to_dict().items()]
+    for k, v in (extra or {}).items():
+        lines.append(f"# {k} = {v}")
+    return "\n".join(lines) + "\n"
+
+
+def sources_frame(parts) -> pd.DataFrame:
+    """Side-by-side frame of (prefix, source) pairs; empty sources are left out."""
+    frames = []
+    for prefix, src in parts:
+        df = pd.DataFrame(dict(src.data))
+        if len(df) == 0:
+            continue
+        frames.append(df.add_prefix(prefix) if prefix else df)
+    if not frames:
+        return pd.DataFrame()
+    return pd.concat(frames, axis=1)
+
+
+def file_tag(state: DashboardState) -> str:
+    if state.result is None:
+        return "no-run"
+    p = state.result.params
+    return f"{p.speed_rpm:g}rpm_{p.inlet_pressure_bar_g:g}barg_type{p.variant}"
+
+
+class PlotView(pn.viewable.Viewer):
+    """Base of the plot views: a figure, its sources, a CSV download."""
+
+    title = "plot"
+    slug = "plot"
+
+    def __init__(self, state: DashboardState, **params):
+        super().__init__(**params)
+        self.state = state
+        self.download = pn.widgets.FileDownload(
+            callback=self._csv_file,
+            filename=f"{self.slug}.csv",
+            label=f"CSV: {self.title}",
+            icon="download",
+            embed=False,
+            color="light",
+            sizing_mode="stretch_width",
+        )
+
+    # what goes into the CSV, in order: (column prefix, source)
+    def csv_parts(self):
+        raise NotImplementedError
+
+    def csv_extra(self) -> dict:
+        return {}
+
+    def frame(self) -> pd.DataFrame:
+        return sources_frame(self.csv_parts())
+
+    def csv(self) -> str:
+        """The plotted data as CSV text: '# ' header lines, then the sources' columns."""
+        return header_lines(self.state, self.title, self.csv_extra()) + self.frame().to_csv(index=False)
+
+    def _csv_file(self):
+        self.download.filename = f"{self.slug}_{file_tag(self.state)}.csv"
+        return io.StringIO(self.csv())
+
+    def __panel__(self):
+        return pn.Column(
+            pn.pane.Bokeh(self.figure, sizing_mode="stretch_width"),
+            self.download,
+            sizing_mode="stretch_width",
+        )
+
+
+class CrankPlot(PlotView):
+    """A plot over crank angle 0-360° with a cursor at the player's angle."""
+
+    def __init__(self, state, x_range: Range1d, y_label: str, **params):
+        super().__init__(state, **params)
+        self.figure = figure(
+            title=self.title,
+            height=PLOT_HEIGHT,
+            sizing_mode="stretch_width",
+            x_range=x_range,
+            x_axis_label="crank (rotor) angle θ, deg",
+            y_axis_label=y_label,
+            tools=TOOLS,
+            toolbar_location="right",
+        )
+        self.figure.xaxis.ticker = list(range(0, 361, 45))
+        self.cursor = Span(location=state.crank_angle_deg, dimension="height", line_color="#444",
+                           line_dash="dotted", line_width=1.5)
+        self.figure.add_layout(self.cursor)
+        state.param.watch(self._move_cursor, "crank_angle_deg")
+
+    def _move_cursor(self, event):
+        self.cursor.location = event.new
+
+    def _finish_legend(self):
+        self.figure.legend.click_policy = "hide"
+        self.figure.legend.label_text_font_size = "8pt"
+        self.figure.legend.background_fill_alpha = 0.7
+        self.figure.legend.spacing = 0
+        self.figure.legend.padding = 4
+
+
+class TorquePlot(CrankPlot):
+    """Output torque, the nearest Table-3 measured and paper peaks, a pinned run and a trace."""
+
+    title = "Output torque"
+    slug = "output_torque"
+    COLS = ("crank_angle_deg", "output_torque_Nm")
+
+    def __init__(self, state, x_range, **params):
+        super().__init__(state, x_range, "output torque, N·m", **params)
+        f = self.figure
+        self.source = ColumnDataSource(_empty(self.COLS), name="torque")
+        self.pinned_source = ColumnDataSource(_empty(self.COLS), name="torque_pinned")
+        self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "torque_Nm")), name="torque_trace")
+        self.ref_source = ColumnDataSource(
+            _empty(("crank_angle_deg", "measured_peak_Nm", "paper_peak_Nm")), name="torque_table3"
+        )
+        self.zero = Span(location=0, dimension="width", line_color="#999", line_width=1)
+        f.add_layout(self.zero)
+        main = f.line("crank_angle_deg", "output_torque_Nm", source=self.source, line_width=2.5,
+                      color=C[0], legend_label="model")
+        f.line("crank_angle_deg", "output_torque_Nm", source=self.pinned_source, line_width=2,
+               color="#888", line_dash="dashed", legend_label="pinned run")
+        f.scatter("crank_angle_deg", "torque_Nm", source=self.trace_source, size=3, color=C[3],
+                  legend_label="uploaded trace")
+        f.line("crank_angle_deg", "measured_peak_Nm", source=self.ref_source, color=C[2], line_width=1.5,
+               line_dash="dashed", legend_label="measured peak (Table 3)")
+        f.line("crank_angle_deg", "paper_peak_Nm", source=self.ref_source, color=C[1], line_width=1.5,
+               line_dash="dotdash", legend_label="paper's calculated peak")
+        self.case_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="8pt",
+                                text_color="#555")
+        f.add_layout(self.case_label)
+        f.add_tools(HoverTool(renderers=[main], mode="vline",
+                              tooltips=[("θ", "@crank_angle_deg{0}°"), ("output", "@output_torque_Nm{0.000} N·m")]))
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        state.param.watch(self._update_pinned, ["pinned"])
+        state.param.watch(self._update_trace, ["trace"])
+        self._update()
+        self._update_pinned()
+        self._update_trace()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        fr = res.frame
+        self.source.data = {c: fr[c].to_numpy() for c in self.COLS}
+        case = self.state.table3_case()
+        self.ref_source.data = dict(
+            crank_angle_deg=np.array([0.0, 360.0]),
+            measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
+            paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
+        )
+        self.case_label.text = (
+            f"peaks of the nearest Table-3 case: {case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
+        )
+
+    def _update_pinned(self, *events):
+        pin = self.state.pinned
+        self.pinned_source.data = (
+            _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
+        )
+
+    def _update_trace(self, *events):
+        tr = self.state.trace
+        self.trace_source.data = (
+            _empty(("crank_angle_deg", "torque_Nm")) if tr is None
+            else {c: tr[c].to_numpy() for c in ("crank_angle_deg", "torque_Nm")}
+        )
+
+    def csv_parts(self):
+        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
+
+    def csv_extra(self):
+        extra = {}
+        case = self.state.table3_case()
+        if case is not None:
+            extra["table3_case"] = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
+            extra["table3_measured_peak_Nm"] = case["measured_peak_Nm"]
+            extra["table3_paper_peak_Nm"] = case["paper_peak_Nm"]
+        if self.state.pinned is not None:
+            extra["pinned_run"] = run_label(self.state.pinned.params)
+        if self.state.trace is not None:
+            extra["trace_file"] = self.state.trace_name
+        return extra
+
+
+class ComponentsPlot(CrankPlot):
+    """Torque components (paper Figs. 7, 12b)."""
+
+    title = "Torque components"
+    slug = "torque_components"
+    SERIES = (
+        ("gas_torque_Nm", "gas", C[0], "solid"),
+        ("cylinder_inertia_torque_Nm", "cylinder inertia", C[1], "solid"),
+        ("rotor_inertia_torque_Nm", "rotor inertia", C[2], "solid"),
+        ("friction_torque_Nm", "friction", C[4], "solid"),
+        ("output_torque_Nm", "output", "black", "dashed"),
+    )
+
+    def __init__(self, state, x_range, **params):
+        super().__init__(state, x_range, "torque, N·m", **params)
+        self.COLS = ("crank_angle_deg",) + tuple(s[0] for s in self.SERIES)
+        self.source = ColumnDataSource(_empty(self.COLS), name="components")
+        f = self.figure
+        f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))
+        renderers = [
+            f.line("crank_angle_deg", col, source=self.source, color=color, line_width=2, line_dash=dash,
+                   legend_label=label)
+            for col, label, color, dash in self.SERIES
+        ]
+        f.add_tools(HoverTool(renderers=[renderers[-1]], mode="vline", tooltips=[("θ", "@crank_angle_deg{0}°")] + [
+            (label, f"@{col}{{0.000}} N·m") for col, label, *_ in self.SERIES]))
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        self._update()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is not None:
+            self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
+
+    def csv_parts(self):
+        return [("", self.source)]
+
+
+class SpeedPlot(CrankPlot):
+    """Rotor and cylinder speed over the revolution (paper Fig. 8), pinned run and trace."""
+
+    title = "Rotor and cylinder speed"
+    slug = "speeds"
+    COLS = ("crank_angle_deg", "rotor_speed_rpm", "cylinder_speed_rpm")
+
+    def __init__(self, state, x_range, **params):
+        super().__init__(state, x_range, "speed, rev/min", **params)
+        f = self.figure
+        self.source = ColumnDataSource(_empty(self.COLS), name="speed")
+        self.pinned_source = ColumnDataSource(_empty(self.COLS), name="speed_pinned")
+        self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "speed_rpm")), name="speed_trace")
+        rotor = f.line("crank_angle_deg", "rotor_speed_rpm", source=self.source, color=C[0], line_width=2.5,
+                       legend_label="rotor")
+        f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.source, color=C[1], line_width=2.5,
+               legend_label="cylinder")
+        f.line("crank_angle_deg", "rotor_speed_rpm", source=self.pinned_source, color=C[0], line_width=1.5,
+               line_dash="dashed", alpha=0.6, legend_label="rotor (pinned)")
+        f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.pinned_source, color=C[1], line_width=1.5,
+               line_dash="dashed", alpha=0.6, legend_label="cylinder (pinned)")
+        f.scatter("crank_angle_deg", "speed_rpm", source=self.trace_source, size=3, color=C[3],
+                  legend_label="uploaded trace")
+        f.add_tools(HoverTool(renderers=[rotor], mode="vline", tooltips=[
+            ("θ", "@crank_angle_deg{0}°"), ("rotor", "@rotor_speed_rpm{0.0} rpm"),
+            ("cylinder", "@cylinder_speed_rpm{0.0} rpm")]))
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        state.param.watch(self._update_pinned, ["pinned"])
+        state.param.watch(self._update_trace, ["trace"])
+        self._update()
+        self._update_pinned()
+        self._update_trace()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is not None:
+            self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
+
+    def _update_pinned(self, *events):
+        pin = self.state.pinned
+        self.pinned_source.data = (
+            _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
+        )
+
+    def _update_trace(self, *events):
+        tr = self.state.trace
+        cols = ("crank_angle_deg", "speed_rpm")
+        ok = tr is not None and "speed_rpm" in tr.columns
+        self.trace_source.data = {c: tr[c].to_numpy() for c in cols} if ok else _empty(cols)
+
+    def csv_parts(self):
+        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
+
+
+class PressurePlot(CrankPlot):
+    """Suction and discharge chamber pressures against crank angle."""
+
+    title = "Chamber pressures"
+    slug = "pressures"
+    COLS = ("crank_angle_deg", "suction_pressure_bar", "discharge_pressure_bar")
+
+    def __init__(self, state, x_range, **params):
+        super().__init__(state, x_range, "pressure, bar (absolute)", **params)
+        f = self.figure
+        self.source = ColumnDataSource(_empty(self.COLS), name="pressure")
+        s = f.line("crank_angle_deg", "suction_pressure_bar", source=self.source, color=C[3], line_width=2.5,
+                   legend_label="suction / expansion chamber")
+        f.line("crank_angle_deg", "discharge_pressure_bar", source=self.source, color=C[9], line_width=2.5,
+               legend_label="discharge chamber")
+        self.inlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[3], line_dash="dotted")
+        self.outlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[9], line_dash="dotted")
+        f.add_layout(self.inlet_span)
+        f.add_layout(self.outlet_span)
+        f.add_tools(HoverTool(renderers=[s], mode="vline", tooltips=[
+            ("θ", "@crank_angle_deg{0}°"), ("suction", "@suction_pressure_bar{0.000} bar"),
+            ("discharge", "@discharge_pressure_bar{0.000} bar")]))
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        self._update()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
+        self.inlet_span.location = P_ATM_BAR + res.params.inlet_pressure_bar_g
+        self.outlet_span.location = res.params.outlet_pressure_bar
+
+    def csv_parts(self):
+        return [("", self.source)]
+
+    def csv_extra(self):
+        res = self.state.result
+        if res is None:
+            return {}
+        return {"inlet_pressure_bar_abs": P_ATM_BAR + res.params.inlet_pressure_bar_g}
+
+
+class PVPlot(PlotView):
+    """p-V indicator diagram of one gas pocket over its two revolutions."""
+
+    title = "p–V indicator diagram"
+    slug = "pv_diagram"
+    COLS = ("pocket_angle_deg", "chamber", "volume_cm3", "pressure_bar")
+
+    def __init__(self, state, **params):
+        super().__init__(state, **params)
+        self.figure = figure(title=self.title, height=PLOT_HEIGHT, sizing_mode="stretch_width",
+                             x_axis_label="chamber volume, cm³", y_axis_label="pressure, bar (absolute)",
+                             tools=TOOLS)
+        self.source = ColumnDataSource(_empty(self.COLS), name="pv")
+        self.cursor_source = ColumnDataSource(_empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor")
+        line = self.figure.line("volume_cm3", "pressure_bar", source=self.source, color=C[0], line_width=2.5,
+                                legend_label="one pocket: suction then discharge")
+        self.figure.scatter("volume_cm3", "pressure_bar", source=self.cursor_source, size=9, color=C[3],
+                            legend_label="chambers at the cursor")
+        self.figure.add_tools(HoverTool(renderers=[line], tooltips=[
+            ("pocket age", "@pocket_angle_deg{0}°"), ("chamber", "@chamber"), ("V", "@volume_cm3{0.00} cm³"),
+            ("p", "@pressure_bar{0.000} bar")]))
+        self.figure.legend.label_text_font_size = "8pt"
+        self.figure.legend.background_fill_alpha = 0.7
+        state.param.watch(self._update, ["result"])
+        state.param.watch(self._update_cursor, ["crank_angle_deg"])
+        self._update()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        fr = res.frame
+        ang = fr["crank_angle_deg"].to_numpy()
+        self.source.data = dict(
+            pocket_angle_deg=np.concatenate([ang, ang + 360.0]),
+            chamber=np.array(["suction"] * len(fr) + ["discharge"] * len(fr)),
+            volume_cm3=np.concatenate([fr["suction_volume_cm3"], fr["discharge_volume_cm3"]]),
+            pressure_bar=np.concatenate([fr["suction_pressure_bar"], fr["discharge_pressure_bar"]]),
+        )
+        self._update_cursor()
+
+    def _update_cursor(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        row = res.frame.iloc[int(self.state.crank_angle_deg)]
+        self.cursor_source.data = dict(
+            volume_cm3=[row["suction_volume_cm3"], row["discharge_volume_cm3"]],
+            pressure_bar=[row["suction_pressure_bar"], row["discharge_pressure_bar"]],
+            chamber=["suction", "discharge"],
+        )
+
+    def csv_parts(self):
+        return [("", self.source)]
+
+
+class SectionView(PlotView):
+    """The machine's cross-section to scale at the cursor angle, chambers shaded by pressure."""
+
+    title = "Cross-section at the cursor angle"
+    slug = "cross_section"
+
+    def __init__(self, state, **params):
+        super().__init__(state, **params)
+        self._geometry = None
+        # Equal frame width and height with equal ranges: drawn to scale.
+        self.figure = figure(title=self.title, frame_width=300, frame_height=300, x_range=Range1d(-50, 50),
+                             y_range=Range1d(-50, 50), tools="pan,wheel_zoom,reset,save",
+                             x_axis_label="x, mm", y_axis_label="y, mm", toolbar_location="below")
+        self.figure.grid.visible = False
+        self.mapper = LinearColorMapper(palette=Viridis256, low=P_ATM_BAR, high=P_ATM_BAR + 3.0)
+        self.body_source = ColumnDataSource(dict(x=[0.0], y=[0.0], inner=[1.0], outer=[1.0]), name="section_body")
+        self.chamber_source = ColumnDataSource(
+            dict(xs=[[], []], ys=[[], []], chamber=["suction", "discharge"], pressure_bar=[np.nan, np.nan],
+                 volume_cm3=[np.nan, np.nan]),
+            name="section_chambers",
+        )
+        self.parts_source = ColumnDataSource(
+            dict(xs=[[], [], []], ys=[[], [], []], part=["slot", "rotor", "vane"],
+                 color=["white", "#c9ccd1", "#30343a"]),
+            name="section_parts",
+        )
+        self.points_source = ColumnDataSource(dict(x=[], y=[], label=[]), name="section_points")
+        f = self.figure
+        f.annulus("x", "y", inner_radius="inner", outer_radius="outer", source=self.body_source,
+                  fill_color="#8d939b", line_color="#555")
+        chambers = f.patches("xs", "ys", source=self.chamber_source,
+                             fill_color={"field": "pressure_bar", "transform": self.mapper},
+                             line_color="#333", fill_alpha=0.9)
+        f.patches("xs", "ys", source=self.parts_source, fill_color="color", line_color="#333")
+        f.scatter("x", "y", source=self.points_source, size=6, color="#d62728")
+        f.text("x", "y", text="label", source=self.points_source, text_font_size="8pt", x_offset=4, y_offset=-2)
+        f.add_tools(HoverTool(renderers=[chambers], tooltips=[
+            ("chamber", "@chamber"), ("p", "@pressure_bar{0.000} bar"), ("V", "@volume_cm3{0.00} cm³")]))
+        f.add_layout(ColorBar(color_mapper=self.mapper, title="bar (abs)", width=8, label_standoff=4,
+                              title_text_font_size="8pt", major_label_text_font_size="8pt"), "right")
+        self.angle_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="9pt")
+        f.add_layout(self.angle_label)
+        state.param.watch(self._update, ["result"])
+        state.param.watch(self._update_angle, ["crank_angle_deg"])
+        self._update()
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        p = res.params
+        geom = (p.rotor_radius_mm, p.cylinder_radius_mm, p.vane_length_mm, p.vane_thickness_mm)
+        if geom != self._geometry:
+            self._geometry = geom
+            r_out = p.cylinder_radius_mm + p.vane_length_mm + 0.1 * p.cylinder_radius_mm
+            self.body_source.data = dict(x=[0.0], y=[0.0], inner=[p.cylinder_radius_mm], outer=[r_out])
+            lim = r_out * 1.08
+            for rng in (self.figure.x_range, self.figure.y_range):
+                rng.start, rng.end = -lim, lim
+        self.mapper.low = p.outlet_pressure_bar
+        self.mapper.high = P_ATM_BAR + p.inlet_pressure_bar_g
+        self._update_angle()
+
+    def section(self):
+        p = self.state.result.params
+        mm = 1e-3
+        return cross_section(
+            math.radians(self.state.crank_angle_deg),
+            p.rotor_radius_mm * mm,
+            p.cylinder_radius_mm * mm,
+            p.vane_length_mm * mm,
+            p.vane_thickness_mm * mm,
+            slot_clearance=p.slot_clearance_mm * mm,
+        )
+
+    def _update_angle(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        s = self.section()
+        k = 1e3  # m -> mm
+        row = res.frame.iloc[int(self.state.crank_angle_deg)]
+        self.chamber_source.data = dict(
+            xs=[s.suction[0] * k, s.discharge[0] * k],
+            ys=[s.suction[1] * k, s.discharge[1] * k],
+            chamber=["suction", "discharge"],
+            pressure_bar=[float(row["suction_pressure_bar"]), float(row["discharge_pressure_bar"])],
+            volume_cm3=[float(row["suction_volume_cm3"]), float(row["discharge_volume_cm3"])],
+        )
+        self.parts_source.data = dict(
+            xs=[s.slot[0] * k, s.rotor[0] * k, s.vane[0] * k],
+            ys=[s.slot[1] * k, s.rotor[1] * k, s.vane[1] * k],
+            part=["slot", "rotor", "vane"],
+            color=["white", "#c9ccd1", "#30343a"],
+        )
+        self.points_source.data = dict(
+            x=[s.tangency[0] * k, s.rotor_centre[0] * k, 0.0],
+            y=[s.tangency[1] * k, s.rotor_centre[1] * k, 0.0],
+            label=["T", "O_r", "O_c"],
+        )
+        self.angle_label.text = (
+            f"θ = {self.state.crank_angle_deg}°, θ_c = {math.degrees(s.theta_c):.1f}°   "
+            f"p_s = {row['suction_pressure_bar']:.2f}, p_d = {row['discharge_pressure_bar']:.2f} bar"
+        )
+
+    def frame(self) -> pd.DataFrame:
+        """Outline points, long format: part, x_mm, y_mm."""
+        rows = []
+        for src, key in ((self.chamber_source, "chamber"), (self.parts_source, "part")):
+            for name, xs, ys in zip(src.data[key], src.data["xs"], src.data["ys"], strict=True):
+                rows.append(pd.DataFrame(dict(part=name, x_mm=np.asarray(xs, float), y_mm=np.asarray(ys, float))))
+        return pd.concat(rows, ignore_index=True)
+
+    def csv_parts(self):
+        return []
+
+    def csv_extra(self):
+        d = self.chamber_source.data
+        return {
+            "crank_angle_deg": self.state.crank_angle_deg,
+            "suction_pressure_bar": d["pressure_bar"][0],
+            "discharge_pressure_bar": d["pressure_bar"][1],
+        }
+
+
+SUMMARY_ROWS = (
+    ("peak_output_torque_Nm", "Peak output torque", "N·m", "{:.3f}"),
+    ("min_output_torque_Nm", "Minimum output torque", "N·m", "{:.3f}"),
+    ("mean_output_torque_Nm", "Mean output torque", "N·m", "{:.3f}"),
+    ("shaft_power_W", "Shaft power", "W", "{:.1f}"),
+    ("mass_flow_g_s", "Mass flow", "g/s", "{:.2f}"),
+    ("knocks_per_rev", "Knocks per revolution", "", "{:g}"),
+    ("mean_speed_rpm", "Mean speed", "rpm", "{:.1f}"),
+    ("runtime_s", "Model runtime", "s", "{:.3f}"),
+)
+
+
+def _fmt(fmt, v):
+    if v is None:
+        return "–"
+    try:
+        return fmt.format(v)
+    except (TypeError, ValueError):
+        return str(v)
+
+
+class SummaryView(pn.viewable.Viewer):
+    """Summary figures of the shown run (and of the pinned run beside them)."""
+
+    def __init__(self, state: DashboardState, **params):
+        super().__init__(**params)
+        self.state = state
+        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", name="summary")
+        self.download = pn.widgets.FileDownload(callback=self._csv_file, filename="summary.csv", embed=False,
+                                                label="CSV: summary", color="light", icon="download",
+                                                sizing_mode="stretch_width")
+        state.param.watch(self._update, ["result", "pinned", "note"])
+        self._update()
+
+    def frame(self) -> pd.DataFrame:
+        rows = []
+        for key, label, unit, _ in SUMMARY_ROWS:
+            row = dict(quantity=key, label=label, unit=unit,
+                       value=(self.state.result.summary.get(key) if self.state.result else None))
+            if self.state.pinned is not None:
+                row["pinned_value"] = self.state.pinned.summary.get(key)
+            rows.append(row)
+        return pd.DataFrame(rows)
+
+    def _csv_file(self):
+        self.download.filename = f"summary_{file_tag(self.state)}.csv"
+        return io.StringIO(header_lines(self.state, "summary") + self.frame().to_csv(index=False))
+
+    def _update(self, *events):
+        res, pin = self.state.result, self.state.pinned
+        if res is None:
+            return
+        head = "<th></th><th>this run</th>" + ("<th>pinned</th>" if pin is not None else "")
+        body = []
+        for key, label, unit, fmt in SUMMARY_ROWS:
+            cells = f"<td>{_fmt(fmt, res.summary.get(key))} {unit}</td>"
+            if pin is not None:
+                cells += f"<td>{_fmt(fmt, pin.summary.get(key))} {unit}</td>"
+            body.append(f"<tr><td>{label}</td>{cells}</tr>")
+        caption = run_label(res.params)
+        if pin is not None:
+            caption += f"<br><span style='color:#888'>pinned: {run_label(pin.params)}</span>"
+        note = f"<p class='rv-note'>{self.state.note}</p>" if self.state.note else ""
+        self.pane.object = (
+            "<style>.rv-sum td,.rv-sum th{padding:1px 8px;text-align:right}"
+            ".rv-sum td:first-child{text-align:left}.rv-note{color:#a15c00;font-size:90%}</style>"
+            f"<div style='font-size:90%'><b>{caption}</b></div>"
+            f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{''.join(body)}</table>{note}"
+        )
+
+    def __panel__(self):
+        return pn.Column(self.pane, self.download, sizing_mode="stretch_width")
