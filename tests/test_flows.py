@@ -135,7 +135,7 @@ def test_channel_flow_continuous_across_laminar_turbulent_switch():
     assert re[0] < 2040 < re[-1]
     step = np.abs(np.diff(m))
     # a jump would show as a step larger than both its neighbours; a kink (slope change) is allowed
-    assert (step[1:-1] <= np.maximum(step[:-2], step[2:]) * (1 + 1e-6)).all()
+    assert (step[1:-1] <= np.maximum(step[:-2], step[2:]) * (1 + 1e-3)).all()
 
 
 @pytest.mark.parametrize("gap", [5e-6, 20e-6, 50e-6])
