@@ -86,7 +86,7 @@ class Controls(pn.viewable.Viewer):
             sizing_mode="stretch_width",
         )
 
-        self.pin_button = pn.widgets.Button(label="Pin this run", icon="pin", color="primary",
+        self.pin_button = pn.widgets.Button(label="Pin this run", color="primary",
                                             sizing_mode="stretch_width")
         self.unpin_button = pn.widgets.Button(label="Unpin", color="light", sizing_mode="stretch_width",
                                               disabled=True)
@@ -104,7 +104,7 @@ class Controls(pn.viewable.Viewer):
         self.clear_trace.on_click(lambda e: state.clear_trace())
 
         self.run_download = pn.widgets.FileDownload(
-            callback=self._run_csv, filename="run.csv", label="CSV: whole run (all columns)", icon="download",
+            callback=self._run_csv, filename="run.csv", label="CSV: whole run (all columns)",
             embed=False, color="primary", sizing_mode="stretch_width"
         )
         self.spinner = pn.indicators.LoadingSpinner(value=False, size=18, color="primary", margin=(8, 4, 0, 10),
@@ -180,6 +180,7 @@ class Controls(pn.viewable.Viewer):
 
     def _show_computing(self, *events) -> None:
         self.spinner.value = self.state.computing
+        self.spinner.visible = self.state.computing
         self.status.object = "computing…" if self.state.computing else ""
 
     def _show_error(self, *events) -> None:
@@ -286,9 +287,12 @@ class Dashboard(pn.viewable.Viewer):
             pn.pane.Bokeh(self.section.figure),
             self.player,
             self.section.download,
+            width=440,
+            sizing_mode="fixed",
         )
         return [
-            pn.Row(section, pn.Column(self.summary, width=340), self.torque, sizing_mode="stretch_width"),
+            pn.Row(section, pn.Column(self.summary, self.torque, sizing_mode="stretch_width"),
+                   sizing_mode="stretch_width"),
             pn.Row(self.components, self.speeds, sizing_mode="stretch_width"),
             pn.Row(self.pressures, self.pv, sizing_mode="stretch_width"),
         ]
@@ -301,6 +305,7 @@ class Dashboard(pn.viewable.Viewer):
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",
+            font_url="",  # no Google Fonts: the page must work offline (lab networks, Docker)
         )
 
     def __panel__(self):

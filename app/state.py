@@ -9,6 +9,7 @@ The views in :mod:`app.views` read it; :mod:`app.main` only assembles.
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -107,6 +108,9 @@ PRESETS = {
     for name, values in {**TABLE3_PRESETS, **DESIGN_PRESETS}.items()
 }
 
+#: A model run faster than this (s) lets the plots follow a slider while it is dragged.
+FAST_RUN_S = 0.15
+
 RIGID_NOTE = "Vane-slot clearance is not modelled yet: the rigid model (clearance 0) is in use."
 
 
@@ -156,7 +160,7 @@ class DashboardState(param.Parameterized):
     locals().update({f.name: _advanced_param(f) for f in ADVANCED_FIELDS})
 
     # --- view state -------------------------------------------------------------------
-    crank_angle_deg = param.Integer(0, bounds=(0, 359), label="Crank angle, deg")
+    crank_angle_deg = param.Integer(90, bounds=(0, 359), label="Crank angle, deg")
 
     # --- outputs (set by the state itself, read by the views) -------------------------
     result = param.Parameter(None, doc="Last good rvmodel.Result.")
@@ -176,6 +180,7 @@ class DashboardState(param.Parameterized):
         self._simulate = simulate or rvmodel.simulate
         self.runner: Callable[[DashboardState], None] | None = None
         self._clearance_supported: bool | None = None
+        self._runtimes: deque[float] = deque(maxlen=3)
         self.param.watch(self._on_model_change, list(MODEL_FIELDS))
 
     # --- model parameters ---------------------------------------------------------------
@@ -189,8 +194,13 @@ class DashboardState(param.Parameterized):
 
     @property
     def fast(self) -> bool:
-        """True if the model is fast enough to follow a slider while it is dragged."""
-        return self.model_runtime_s is not None and self.model_runtime_s < 0.15
+        """True if the model is fast enough to follow a slider while it is dragged.
+
+        Judged by the quickest of the last three runs shown (rvmodel's own runtime_s), so
+        the first run of a process, which compiles the model's kernels, does not count
+        against it for long.
+        """
+        return bool(self._runtimes) and min(self._runtimes) < FAST_RUN_S
 
     # --- running the model --------------------------------------------------------------
     def run(self, p: rvmodel.Parameters):
@@ -215,6 +225,8 @@ class DashboardState(param.Parameterized):
     def apply(self, res, note: str = "") -> None:
         """Show a good result."""
         runtime = res.summary.get("runtime_s")
+        if runtime is not None:
+            self._runtimes.append(float(runtime))
         self.param.update(
             result=res,
             note=note,

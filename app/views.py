@@ -23,6 +23,7 @@ from bokeh.models import (
     Range1d,
     Span,
 )
+from bokeh.core.property.vectorization import value
 from bokeh.palettes import Category10_10, Viridis256
 from bokeh.plotting import figure
 
@@ -38,6 +39,19 @@ TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 def _empty(columns) -> dict:
     return {c: [] for c in columns}
+
+
+def _legend_item(fig, renderer):
+    """The legend entry of ``renderer`` in ``fig``."""
+    for item in fig.legend.items:
+        if renderer in item.renderers:
+            return item
+    raise LookupError("renderer has no legend entry")
+
+
+def _show_if_data(item, source) -> None:
+    """Hide the legend entry of an overlay while its source is empty (no pinned run, no trace)."""
+    item.visible = len(next(iter(source.data.values()), [])) > 0
 
 
 def header_lines(state: DashboardState, title: str, extra: dict | None = None) -> str:
@@ -87,7 +101,7 @@ class PlotView(pn.viewable.Viewer):
             callback=self._csv_file,
             filename=f"{self.slug}.csv",
             label=f"CSV: {self.title}",
-            icon="download",
+           
             embed=False,
             color="light",
             sizing_mode="stretch_width",
@@ -122,11 +136,13 @@ class PlotView(pn.viewable.Viewer):
 class CrankPlot(PlotView):
     """A plot over crank angle 0-360° with a cursor at the player's angle."""
 
+    height = PLOT_HEIGHT
+
     def __init__(self, state, x_range: Range1d, y_label: str, **params):
         super().__init__(state, **params)
         self.figure = figure(
             title=self.title,
-            height=PLOT_HEIGHT,
+            height=self.height,
             sizing_mode="stretch_width",
             x_range=x_range,
             x_axis_label="crank (rotor) angle θ, deg",
@@ -156,6 +172,7 @@ class TorquePlot(CrankPlot):
 
     title = "Output torque"
     slug = "output_torque"
+    height = 360
     COLS = ("crank_angle_deg", "output_torque_Nm")
 
     def __init__(self, state, x_range, **params):
@@ -171,20 +188,21 @@ class TorquePlot(CrankPlot):
         f.add_layout(self.zero)
         main = f.line("crank_angle_deg", "output_torque_Nm", source=self.source, line_width=2.5,
                       color=C[0], legend_label="model")
-        f.line("crank_angle_deg", "output_torque_Nm", source=self.pinned_source, line_width=2,
-               color="#888", line_dash="dashed", legend_label="pinned run")
-        f.scatter("crank_angle_deg", "torque_Nm", source=self.trace_source, size=3, color=C[3],
-                  legend_label="uploaded trace")
-        f.line("crank_angle_deg", "measured_peak_Nm", source=self.ref_source, color=C[2], line_width=1.5,
-               line_dash="dashed", legend_label="measured peak (Table 3)")
-        f.line("crank_angle_deg", "paper_peak_Nm", source=self.ref_source, color=C[1], line_width=1.5,
-               line_dash="dotdash", legend_label="paper's calculated peak")
-        self.case_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="8pt",
-                                text_color="#555")
-        f.add_layout(self.case_label)
+        pinned = f.line("crank_angle_deg", "output_torque_Nm", source=self.pinned_source, line_width=2,
+                        color="#888", line_dash="dashed", legend_label="pinned run")
+        trace = f.scatter("crank_angle_deg", "torque_Nm", source=self.trace_source, size=4, color=C[3],
+                          legend_label="uploaded trace")
+        measured_line = f.line("crank_angle_deg", "measured_peak_Nm", source=self.ref_source, color=C[2],
+                               line_width=1.5, line_dash="dashed", legend_label="measured peak (Table 3)")
+        paper_line = f.line("crank_angle_deg", "paper_peak_Nm", source=self.ref_source, color=C[1], line_width=1.5,
+                            line_dash="dotdash", legend_label="paper's calculated peak")
         f.add_tools(HoverTool(renderers=[main], mode="vline",
                               tooltips=[("θ", "@crank_angle_deg{0}°"), ("output", "@output_torque_Nm{0.000} N·m")]))
         self._finish_legend()
+        self._measured_item = _legend_item(f, measured_line)
+        self._paper_item = _legend_item(f, paper_line)
+        self._pinned_item = _legend_item(f, pinned)
+        self._trace_item = _legend_item(f, trace)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_pinned, ["pinned"])
         state.param.watch(self._update_trace, ["trace"])
@@ -204,15 +222,17 @@ class TorquePlot(CrankPlot):
             measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
             paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
         )
-        self.case_label.text = (
-            f"peaks of the nearest Table-3 case: {case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
-        )
+        where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
+        self._measured_item.label = value(f"measured peak, Table 3 ({where})")
+        self._paper_item.label = value(f"paper's calculated peak ({where})")
 
     def _update_pinned(self, *events):
         pin = self.state.pinned
         self.pinned_source.data = (
             _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
         )
+        _show_if_data(self._pinned_item, self.pinned_source)
+        self._pinned_item.label = value("pinned: " + run_label(pin.params) if pin is not None else "pinned run")
 
     def _update_trace(self, *events):
         tr = self.state.trace
@@ -220,6 +240,7 @@ class TorquePlot(CrankPlot):
             _empty(("crank_angle_deg", "torque_Nm")) if tr is None
             else {c: tr[c].to_numpy() for c in ("crank_angle_deg", "torque_Nm")}
         )
+        _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
         return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
@@ -294,16 +315,18 @@ class SpeedPlot(CrankPlot):
                        legend_label="rotor")
         f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.source, color=C[1], line_width=2.5,
                legend_label="cylinder")
-        f.line("crank_angle_deg", "rotor_speed_rpm", source=self.pinned_source, color=C[0], line_width=1.5,
-               line_dash="dashed", alpha=0.6, legend_label="rotor (pinned)")
-        f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.pinned_source, color=C[1], line_width=1.5,
-               line_dash="dashed", alpha=0.6, legend_label="cylinder (pinned)")
-        f.scatter("crank_angle_deg", "speed_rpm", source=self.trace_source, size=3, color=C[3],
-                  legend_label="uploaded trace")
+        p1 = f.line("crank_angle_deg", "rotor_speed_rpm", source=self.pinned_source, color=C[0], line_width=1.5,
+                    line_dash="dashed", alpha=0.6, legend_label="rotor (pinned)")
+        p2 = f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.pinned_source, color=C[1],
+                    line_width=1.5, line_dash="dashed", alpha=0.6, legend_label="cylinder (pinned)")
+        trace = f.scatter("crank_angle_deg", "speed_rpm", source=self.trace_source, size=4, color=C[3],
+                          legend_label="uploaded trace")
         f.add_tools(HoverTool(renderers=[rotor], mode="vline", tooltips=[
             ("θ", "@crank_angle_deg{0}°"), ("rotor", "@rotor_speed_rpm{0.0} rpm"),
             ("cylinder", "@cylinder_speed_rpm{0.0} rpm")]))
         self._finish_legend()
+        self._pinned_items = [_legend_item(f, p1), _legend_item(f, p2)]
+        self._trace_item = _legend_item(f, trace)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_pinned, ["pinned"])
         state.param.watch(self._update_trace, ["trace"])
@@ -321,12 +344,15 @@ class SpeedPlot(CrankPlot):
         self.pinned_source.data = (
             _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
         )
+        for item in self._pinned_items:
+            _show_if_data(item, self.pinned_source)
 
     def _update_trace(self, *events):
         tr = self.state.trace
         cols = ("crank_angle_deg", "speed_rpm")
         ok = tr is not None and "speed_rpm" in tr.columns
         self.trace_source.data = {c: tr[c].to_numpy() for c in cols} if ok else _empty(cols)
+        _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
         return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
@@ -565,7 +591,7 @@ SUMMARY_ROWS = (
     ("mass_flow_g_s", "Mass flow", "g/s", "{:.2f}"),
     ("knocks_per_rev", "Knocks per revolution", "", "{:g}"),
     ("mean_speed_rpm", "Mean speed", "rpm", "{:.1f}"),
-    ("runtime_s", "Model runtime", "s", "{:.3f}"),
+    ("runtime_s", "Model run time", "s", "{:.2f}"),
 )
 
 
@@ -586,7 +612,7 @@ class SummaryView(pn.viewable.Viewer):
         self.state = state
         self.pane = pn.pane.HTML("", sizing_mode="stretch_width", name="summary")
         self.download = pn.widgets.FileDownload(callback=self._csv_file, filename="summary.csv", embed=False,
-                                                label="CSV: summary", color="light", icon="download",
+                                                label="CSV: summary", color="light",
                                                 sizing_mode="stretch_width")
         state.param.watch(self._update, ["result", "pinned", "note"])
         self._update()
@@ -609,23 +635,27 @@ class SummaryView(pn.viewable.Viewer):
         res, pin = self.state.result, self.state.pinned
         if res is None:
             return
-        head = "<th></th><th>this run</th>" + ("<th>pinned</th>" if pin is not None else "")
-        body = []
-        for key, label, unit, fmt in SUMMARY_ROWS:
-            cells = f"<td>{_fmt(fmt, res.summary.get(key))} {unit}</td>"
-            if pin is not None:
-                cells += f"<td>{_fmt(fmt, pin.summary.get(key))} {unit}</td>"
-            body.append(f"<tr><td>{label}</td>{cells}</tr>")
-        caption = run_label(res.params)
+        head = "<th></th>" + "".join(
+            f"<th>{label}{', ' + unit if unit else ''}</th>" for _, label, unit, _ in SUMMARY_ROWS
+        )
+        rows = [("this run: " + run_label(res.params), res)]
         if pin is not None:
-            caption += f"<br><span style='color:#888'>pinned: {run_label(pin.params)}</span>"
+            rows.append(("pinned: " + run_label(pin.params), pin))
+        body = "".join(
+            f"<tr><td>{name}</td>"
+            + "".join(f"<td>{_fmt(fmt, r.summary.get(key))}</td>" for key, _, _, fmt in SUMMARY_ROWS)
+            + "</tr>"
+            for name, r in rows
+        )
         note = f"<p class='rv-note'>{self.state.note}</p>" if self.state.note else ""
         self.pane.object = (
-            "<style>.rv-sum td,.rv-sum th{padding:1px 8px;text-align:right}"
-            ".rv-sum td:first-child{text-align:left}.rv-note{color:#a15c00;font-size:90%}</style>"
-            f"<div style='font-size:90%'><b>{caption}</b></div>"
-            f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{''.join(body)}</table>{note}"
+            "<style>.rv-sum{border-collapse:collapse;font-size:88%;width:100%}"
+            ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;border-bottom:1px solid #ddd}"
+            ".rv-sum th{font-weight:600;color:#444;vertical-align:bottom}"
+            ".rv-sum td:first-child{text-align:left;max-width:16em}"
+            ".rv-note{color:#a15c00;font-size:88%;margin:2px 0}</style>"
+            f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{body}</table>{note}"
         )
 
     def __panel__(self):
-        return pn.Column(self.pane, self.download, sizing_mode="stretch_width")
+        return pn.Column(self.pane, pn.Row(self.download, width=200), sizing_mode="stretch_width")

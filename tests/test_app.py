@@ -1,0 +1,344 @@
+"""The dashboard without a server: build it, move widgets, read the plots' data sources."""
+
+from __future__ import annotations
+
+import io
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an installed package
+    sys.path.insert(0, str(ROOT))
+
+import rvmodel  # noqa: E402
+from app.compute import SessionRunner, cached_simulate  # noqa: E402
+from app.dashboard import Dashboard  # noqa: E402
+from app.state import PRESETS, RIGID_NOTE, DashboardState  # noqa: E402
+
+GOOD_TRACE = (ROOT / "measured" / "example_trace.csv").read_bytes()
+BAD_TRACE = b"crank_angle_deg,torque_Nm\n0,0.1\n5,abc\n10,0.3\n"
+
+
+def snapshot(dash: Dashboard) -> dict:
+    """Copies of every plot source's data."""
+    out = {}
+    for view in [dash.torque, dash.components, dash.speeds, dash.pressures, dash.pv, dash.section]:
+        for name, src in vars(view).items():
+            if name.endswith("source"):
+                out[src.name] = {k: np.array(v, dtype=object).copy() for k, v in src.data.items()}
+    return out
+
+
+def same(a: dict, b: dict) -> bool:
+    if a.keys() != b.keys():
+        return False
+    for k in a:
+        if a[k].keys() != b[k].keys():
+            return False
+        for c in a[k]:
+            x, y = a[k][c], b[k][c]
+            if x.shape != y.shape or not all(
+                np.array_equal(np.asarray(p, dtype=float), np.asarray(q, dtype=float), equal_nan=True)
+                if not isinstance(p, str) else p == q
+                for p, q in zip(x, y, strict=True)
+            ):
+                return False
+    return True
+
+
+def read_csv(text: str) -> pd.DataFrame:
+    return pd.read_csv(io.StringIO(text), comment="#")
+
+
+@pytest.fixture
+def dash():
+    return Dashboard()
+
+
+def test_builds_with_named_sources_and_data(dash):
+    assert dash.state.error == ""
+    n = len(dash.state.result.frame)
+    assert n == 361
+    for name in ["torque", "components", "speed", "pressure"]:
+        src = dash.plots[name].source
+        assert src.name == name
+        assert len(src.data["crank_angle_deg"]) == n
+    assert len(dash.pv.source.data["volume_cm3"]) == 2 * n
+    assert dash.template() is not None
+    # every crank-angle plot shares one x range, and has a hover tool
+    figs = [dash.torque.figure, dash.components.figure, dash.speeds.figure, dash.pressures.figure]
+    assert all(f.x_range is dash.x_range for f in figs)
+    assert all(any(t.__class__.__name__ == "HoverTool" for t in f.tools) for f in figs + [dash.pv.figure])
+
+
+def test_higher_inlet_pressure_raises_peak_torque(dash):
+    w = dash.controls.widgets["inlet_pressure_bar_g"]
+    w.value = 2.0
+    low = np.max(dash.torque.source.data["output_torque_Nm"])
+    w.value = 4.0
+    high = np.max(dash.torque.source.data["output_torque_Nm"])
+    assert dash.state.result.params.inlet_pressure_bar_g == 4.0
+    assert high > low * 1.3
+    assert np.max(dash.components.source.data["gas_torque_Nm"]) > low
+
+
+def test_type_ii_moves_the_peak(dash):
+    """Paper §5.3, Fig. 12: at 600 rpm, 5 bar(g) Type-II keeps the peak value but moves it earlier."""
+    dash.state.apply_preset("Fig. 11: 600 rpm, 5 bar(g), Type-I, no flywheel")
+    d = dash.torque.source.data
+    angle_i = d["crank_angle_deg"][np.argmax(d["output_torque_Nm"])]
+    torque_i = np.array(d["output_torque_Nm"])
+    dash.controls.widgets["variant"].value = "II"
+    d = dash.torque.source.data
+    angle_ii = d["crank_angle_deg"][np.argmax(d["output_torque_Nm"])]
+    assert dash.state.result.params.variant == "II"
+    assert angle_ii < angle_i
+    assert np.max(np.abs(np.array(d["output_torque_Nm"]) - torque_i)) > 0.1
+
+
+def test_speed_plot_shows_cylinder_swinging_about_rotor(dash):
+    d = dash.speeds.source.data
+    cyl, rot = np.array(d["cylinder_speed_rpm"]), np.array(d["rotor_speed_rpm"])
+    assert np.ptp(cyl) > np.ptp(rot)  # Fig. 8: the cylinder speed swings about ±17 %
+    assert 0.25 < np.ptp(cyl) / np.mean(cyl) < 0.7  # k alone gives 0.34; the rotor speed varies too
+
+
+def test_csv_downloads_hold_exactly_the_plotted_data(dash):
+    dash.state.load_trace(GOOD_TRACE, "example_trace.csv")
+    dash.state.pin()
+    dash.controls.widgets["flywheel_inertia_kgm2"].value = 2e-3
+    for view in [dash.torque, dash.components, dash.speeds, dash.pressures, dash.pv]:
+        text = view.download.callback().getvalue()
+        assert "# inlet_pressure_bar_g = 3.0" in text and "# flywheel_inertia_kgm2 = 0.002" in text
+        df = read_csv(text)
+        expected = view.frame()
+        assert list(df.columns) == list(expected.columns)
+        for col in df.columns:
+            if not pd.api.types.is_numeric_dtype(df[col]):
+                assert list(df[col]) == list(expected[col])
+            else:
+                assert np.allclose(df[col], expected[col], equal_nan=True, rtol=1e-12)
+        # and the frame is the sources' data, column for column
+        main = view.source.data
+        for col in main:
+            assert np.array_equal(np.asarray(expected[col][: len(main[col])]), np.asarray(main[col]))
+        assert view.download.filename.endswith("240rpm_3barg_typeI.csv")
+    torque = read_csv(dash.torque.download.callback().getvalue())
+    assert {"pinned_output_torque_Nm", "trace_torque_Nm"} <= set(torque.columns)
+    assert torque["trace_torque_Nm"].notna().sum() == len(dash.state.trace)
+    text = dash.torque.csv()
+    assert "# table3_measured_peak_Nm = 0.718" in text
+    # the cross-section CSV holds the outlines drawn
+    sec = read_csv(dash.section.download.callback().getvalue())
+    assert set(sec["part"]) == {"suction", "discharge", "slot", "rotor", "vane"}
+    assert len(sec[sec.part == "suction"]) == len(dash.section.chamber_source.data["xs"][0])
+    # the whole-run CSV is rvmodel's own
+    assert dash.controls.run_download.callback().getvalue() == dash.state.result.to_csv()
+
+
+def test_bad_upload_shows_message_and_changes_nothing(dash):
+    before = snapshot(dash)
+    up = dash.controls.upload
+    up.filename = "bad.csv"
+    up.value = BAD_TRACE
+    assert dash.controls.upload_alert.visible
+    assert dash.controls.upload_alert.alert_type == "danger"
+    assert "line 3" in dash.controls.upload_alert.object and "bad.csv" in dash.controls.upload_alert.object
+    assert dash.state.trace is None
+    assert same(before, snapshot(dash))
+    # a good file overlays the trace; a bad one afterwards keeps it
+    up.filename = "example_trace.csv"
+    up.value = GOOD_TRACE
+    assert dash.controls.upload_alert.alert_type == "success"
+    n = len(dash.torque.trace_source.data["torque_Nm"])
+    assert n > 10 and len(dash.speeds.trace_source.data["speed_rpm"]) == n
+    with_trace = snapshot(dash)
+    up.filename = "bad2.csv"
+    up.value = b"\xff\xfe not utf-8"
+    assert "bad2.csv" in dash.controls.upload_alert.object
+    assert same(with_trace, snapshot(dash))
+    dash.controls.clear_trace.clicks += 1
+    assert len(dash.torque.trace_source.data["torque_Nm"]) == 0
+
+
+def test_rejected_parameters_keep_last_plots(dash):
+    before = snapshot(dash)
+    dash.controls.advanced_widgets["rotor_radius_mm"].value = 36.0  # larger than the bore
+    assert "rotor_radius_mm" in dash.state.error and dash.state.error_count == 1
+    assert dash.controls.error_alert.visible
+    assert same(before, snapshot(dash))
+    dash.controls.advanced_widgets["rotor_radius_mm"].value = 29.0
+    assert dash.state.error == "" and not dash.controls.error_alert.visible
+
+
+def test_model_error_keeps_last_plots():
+    calls = []
+
+    def simulate(p):
+        calls.append(p)
+        if p.inlet_pressure_bar_g > 4:
+            raise rvmodel.ConvergenceError("no periodic state")
+        return cached_simulate(p)
+
+    dash = Dashboard(simulate=simulate)
+    before = snapshot(dash)
+    dash.controls.widgets["inlet_pressure_bar_g"].value = 5.0
+    assert dash.state.error.startswith("Model error: no periodic state")
+    assert same(before, snapshot(dash))
+    assert dash.state.result.params.inlet_pressure_bar_g == 3.0
+
+
+def test_presets_set_controls_in_one_run():
+    calls = []
+    dash = Dashboard(simulate=lambda p: calls.append(p) or cached_simulate(p))
+    assert len(PRESETS) == 9
+    for name, values in PRESETS.items():
+        n = len(calls)
+        dash.controls.preset.value = name
+        assert len(calls) == n + 1, name
+        for k, v in values.items():
+            assert getattr(dash.state.result.params, k) == v
+            assert dash.controls.widgets[k].value == v
+        assert dash.controls.preset.value.startswith("Choose")
+
+
+def test_pin_overlays_previous_run(dash):
+    dash.controls.pin_button.clicks += 1
+    pinned = np.array(dash.torque.source.data["output_torque_Nm"])
+    dash.controls.widgets["flywheel_inertia_kgm2"].value = 2e-3
+    assert np.array_equal(dash.torque.pinned_source.data["output_torque_Nm"], pinned)
+    assert not np.array_equal(dash.torque.source.data["output_torque_Nm"], pinned)
+    assert len(dash.speeds.pinned_source.data["rotor_speed_rpm"]) == 361
+    assert "pinned" in dash.summary.pane.object
+    dash.controls.unpin_button.clicks += 1
+    assert len(dash.torque.pinned_source.data["output_torque_Nm"]) == 0
+
+
+def test_player_moves_cursor_and_cross_section(dash):
+    dash.player.value = 200
+    assert dash.state.crank_angle_deg == 200
+    for view in [dash.torque, dash.components, dash.speeds, dash.pressures]:
+        assert view.cursor.location == 200
+    row = dash.state.result.frame.iloc[200]
+    assert dash.pv.cursor_source.data["volume_cm3"][0] == row["suction_volume_cm3"]
+    d = dash.section.chamber_source.data
+    assert d["pressure_bar"] == [row["suction_pressure_bar"], row["discharge_pressure_bar"]]
+    xs_200 = np.array(d["xs"][0])
+    dash.player.value = 250
+    assert len(dash.section.chamber_source.data["xs"][0]) == len(xs_200)
+    assert not np.allclose(dash.section.chamber_source.data["xs"][0], xs_200)
+
+
+def test_clearance_slider(dash):
+    dash.controls.widgets["slot_clearance_mm"].value = 0.02
+    assert dash.state.error == ""
+    if dash.state.note == RIGID_NOTE:
+        assert dash.state.result.params.slot_clearance_mm == 0.0
+        assert "rigid" in dash.controls.clearance_note.object
+    else:  # the clearance model is in: vane knocking is counted
+        assert dash.state.result.params.slot_clearance_mm == 0.02
+        assert "knocks_per_rev" in dash.state.result.summary
+
+
+def test_sessions_are_independent():
+    a, b = Dashboard(), Dashboard()
+    torque_b = np.array(b.torque.source.data["output_torque_Nm"])
+    a.controls.widgets["inlet_pressure_bar_g"].value = 4.5
+    a.player.value = 10
+    assert b.state.inlet_pressure_bar_g == 3.0 and b.state.crank_angle_deg == 90
+    assert np.array_equal(b.torque.source.data["output_torque_Nm"], torque_b)
+
+
+def _drag(widget, value):
+    """What the browser sends while a slider is dragged: value, without value_throttled."""
+    widget._process_events({"value": value})
+
+
+def test_slow_model_updates_on_release_only():
+    import time
+
+    def slow(p):
+        res = cached_simulate(p)
+        summary = dict(res.summary, runtime_s=1.0)
+        return type("R", (), dict(frame=res.frame, summary=summary, params=res.params, to_csv=res.to_csv))()
+
+    dash = Dashboard(simulate=slow)
+    w = dash.controls.widgets["inlet_pressure_bar_g"]
+    _drag(w, 3.5)
+    assert w.value == 3.5 and dash.state.inlet_pressure_bar_g == 3.0
+    t0 = time.perf_counter()
+    w._process_events({"value_throttled": 3.5})
+    assert dash.state.result.params.inlet_pressure_bar_g == 3.5
+    assert time.perf_counter() - t0 < 5
+
+
+def test_fast_model_follows_the_drag(dash):
+    w = dash.controls.widgets["speed_rpm"]
+    w.value = 250.0  # one run after the first (compiling) one
+    assert dash.state.fast, "rvmodel runs in under 0.15 s once compiled"
+    _drag(w, 300.0)
+    assert dash.state.result.params.speed_rpm == 300.0
+
+
+class FakeDoc:
+    """Stands in for a session's document: runs next-tick callbacks when asked."""
+
+    def __init__(self):
+        self.callbacks, self.lock = [], threading.Lock()
+        self.session_context = None
+
+    def add_next_tick_callback(self, cb):
+        with self.lock:
+            self.callbacks.append(cb)
+
+    def run(self):
+        with self.lock:
+            cbs, self.callbacks = self.callbacks, []
+        for cb in cbs:
+            cb()
+
+
+def test_runner_applies_only_the_newest_request(dash):
+    doc = FakeDoc()
+    dash.state.runner = SessionRunner(doc)
+    for bar in (3.3, 3.6, 3.9):
+        dash.state.inlet_pressure_bar_g = bar
+        assert dash.state.computing
+    import time
+
+    deadline = time.time() + 30
+    while len(doc.callbacks) < 3 and time.time() < deadline:
+        time.sleep(0.01)
+    doc.run()
+    assert not dash.state.computing
+    assert dash.state.result.params.inlet_pressure_bar_g == 3.9
+    # a refused value is reported at once, without a run
+    dash.state.cylinder_radius_mm = 20.0
+    assert "cylinder_radius_mm" in dash.state.error and not dash.state.computing
+
+
+def test_results_are_cached_per_parameter_set():
+    p = rvmodel.Parameters().replace(inlet_pressure_bar_g=2.7)
+    assert cached_simulate(p) is cached_simulate(rvmodel.Parameters().replace(inlet_pressure_bar_g=2.7))
+    assert cached_simulate(p) is not cached_simulate(p.replace(speed_rpm=250.0))
+
+
+def test_state_has_no_panel_dependency():
+    import ast
+
+    for name in ["state.py"]:
+        tree = ast.parse((ROOT / "app" / name).read_text())
+        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        assert "panel" not in imported and "bokeh" not in imported
+
+
+def test_state_alone_runs_the_model():
+    s = DashboardState()
+    s.update()
+    assert s.result.summary["peak_output_torque_Nm"] > 0
