@@ -1,0 +1,370 @@
+"""Periodic steady state (rvmodel.simulate): conservation, torque closure, kinematics, trends, outputs.
+
+Each invariant is checked twice where possible: against the solver's own books (summary) and
+independently from the per-angle frame columns.
+"""
+
+import io
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import rvmodel
+from rvmodel import Parameters, fluid, geometry
+from rvmodel.result import FRAME_COLUMNS
+from rvmodel.solver import ConvergenceError
+
+RPM = 60.0 / (2.0 * np.pi)
+SUMMARY_KEYS = ("peak_output_torque_Nm", "min_output_torque_Nm", "mean_output_torque_Nm", "shaft_power_W",
+                "mean_speed_rpm", "mass_flow_g_s", "indicated_work_J", "revolutions", "residual",
+                "knocks_per_rev", "runtime_s")  # fmt: skip
+# adiabatic, leak-free, constant speed: the "clean" cycle of PHYSICS.md §9
+CLEAN = dict(heat_transfer=False, leakage_model="none", load="constant_speed")
+
+
+@pytest.fixture(scope="module")
+def base():
+    """The default prototype: real gas, heat transfer, Fanno leakage, motor load, Type-I, 3 bar(g), 240 rpm."""
+    return rvmodel.simulate(Parameters())
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Cache of simulations shared by the tests of this module, keyed by the parameter changes."""
+    cache = {}
+
+    def get(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in cache:
+            cache[key] = rvmodel.simulate(Parameters(**kw))
+        return cache[key]
+
+    return get
+
+
+VARIANTS = [dict(), dict(flywheel_inertia_kgm2=5e-3), dict(variant="II"),
+            dict(variant="II", flywheel_inertia_kgm2=5e-3)]  # fmt: skip
+VARIANT_IDS = ["I", "I+flywheel", "II", "II+flywheel"]
+
+
+def _rho(p_bar, t, gas="real"):
+    return np.array([fluid.density_from_pT(p * 1e5, x, gas) for p, x in zip(np.atleast_1d(p_bar), np.atleast_1d(t),
+                                                                          strict=True)])  # fmt: skip
+
+
+# --- mass ------------------------------------------------------------------------------------------
+
+
+def test_mass_balance_summary(base):
+    assert abs(base.summary["mass_balance_error"]) < 1e-3
+
+
+def test_mass_balance_from_frame(base):
+    """Recompute the books from the frame: trapezoid ∫ṁ dt of the flow columns, and chamber masses ρ(p, T)V.
+
+    The 1° frame resolves the port blow-down only roughly, so the trapezoid sums carry a few
+    per cent; the chamber-state books (pocket mass at hand-over) are tighter.
+    """
+    f, s = base.frame, base.summary
+    t = f.time_s.to_numpy()
+    m_in_flow = np.trapezoid(f.inlet_mass_flow_g_s, t)
+    m_out_flow = np.trapezoid(f.discharge_mass_flow_g_s, t)
+    m_leak = np.trapezoid(f.leakage_mass_flow_g_s, t)
+    # chamber masses (g) from the frame's pressure, temperature and volume, through CoolProp
+    ms = _rho(f.suction_pressure_bar, f.suction_temperature_K) * f.suction_volume_cm3.to_numpy() * 1e-3
+    md = _rho(f.discharge_pressure_bar, f.discharge_temperature_K) * f.discharge_volume_cm3.to_numpy() * 1e-3
+    # periodic hand-over: the pocket leaving suction at 360° is the one entering discharge at 0°
+    assert md[0] == pytest.approx(ms[-1], rel=1e-3)
+    # suction chamber books: born + in − leak = pocket at 360°, against the summary
+    m_per_rev = s["mass_per_rev_g"]
+    assert ms[-1] == pytest.approx(m_per_rev - s["leakage_per_rev_g"], rel=2e-3)
+    assert ms[0] + m_in_flow - m_leak == pytest.approx(ms[-1], rel=0.03)
+    # discharge books: what enters at 0° plus leakage leaves through the port or stays in V0
+    assert md[0] + m_leak - m_out_flow == pytest.approx(md[-1], rel=0.5, abs=0.03 * m_per_rev)
+    # in = out from the flow columns alone
+    assert ms[0] + m_in_flow == pytest.approx(m_out_flow + md[-1], rel=0.05)
+    assert ms[0] + m_in_flow == pytest.approx(m_per_rev, rel=0.03)
+    assert s["mass_flow_g_s"] == pytest.approx(m_per_rev * s["mean_speed_rpm"] / 60.0, rel=1e-9)
+
+
+# --- energy ----------------------------------------------------------------------------------------
+
+
+def test_energy_balance_summary(base):
+    assert abs(base.summary["energy_balance_error"]) < 5e-3
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_indicated_work_is_loop_integral_of_p_dV(runs, kw):
+    """∮p dV of the frame's pressure and volume columns (both chambers) equals indicated_work_J."""
+    r = runs(**kw)
+    f = r.frame
+    w = np.trapezoid(f.suction_pressure_bar * 1e5, f.suction_volume_cm3 * 1e-6) + np.trapezoid(
+        f.discharge_pressure_bar * 1e5, f.discharge_volume_cm3 * 1e-6
+    )
+    assert w == pytest.approx(r.summary["indicated_work_J"], rel=1e-2)
+    # and the gas torque column integrates to the same work
+    w_torque = np.trapezoid(f.gas_torque_Nm * (f.kinematic_ratio if kw.get("variant") == "II" else 1.0),
+                            np.radians(f.crank_angle_deg))  # fmt: skip
+    assert w_torque == pytest.approx(r.summary["indicated_work_J"], rel=1e-2)
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_shaft_work_is_indicated_minus_friction(runs, kw):
+    """Over a periodic revolution the kinetic energy returns: W_shaft = W_ind − W_friction."""
+    s = runs(**kw).summary
+    assert s["shaft_work_J"] == pytest.approx(s["indicated_work_J"] - s["friction_work_J"], rel=1e-3)
+    assert s["mean_output_torque_Nm"] == pytest.approx(s["shaft_work_J"] / (2 * np.pi), rel=1e-9)
+    assert s["shaft_power_W"] == pytest.approx(s["shaft_work_J"] * s["mean_speed_rpm"] / 60, rel=1e-6)
+    assert 0 < s["isentropic_efficiency"] < s["indicated_efficiency"] < 1
+
+
+def test_closed_pocket_isentropic_ideal(runs):
+    """First law of the closed pocket (inlet shut after 163°, adiabatic, leak-free): p V^κ = const."""
+    r = runs(gas="ideal", **CLEAN)
+    f = r.frame[r.frame.crank_angle_deg >= r.params.inlet_cutoff_deg + 1.0]
+    pvk = f.suction_pressure_bar * f.suction_volume_cm3**fluid.KAPPA_AIR
+    assert pvk.max() / pvk.min() - 1.0 < 1e-4
+    # the pocket really expands (volume ratio ≈ 2.6) and cools
+    assert f.suction_volume_cm3.iloc[-1] / f.suction_volume_cm3.iloc[0] > 2.4
+    assert f.suction_temperature_K.iloc[-1] < 0.75 * r.params.inlet_temperature_K
+
+
+def test_closed_pocket_isentropic_real(runs):
+    """Same with the real gas: the CoolProp entropy s(p, T) of the closed pocket stays constant."""
+    import CoolProp.CoolProp as CP
+
+    r = runs(**CLEAN)
+    f = r.frame[r.frame.crank_angle_deg >= r.params.inlet_cutoff_deg + 1.0]
+    st = CP.AbstractState("HEOS", "Air")
+    s = []
+    for p, t in zip(f.suction_pressure_bar, f.suction_temperature_K, strict=True):
+        st.update(CP.PT_INPUTS, p * 1e5, t)
+        s.append(st.smass())
+    assert np.ptp(s) < 1e-4 * fluid.R_AIR  # J/(kg K)
+
+
+def test_closed_pocket_first_law_with_heat(runs):
+    """Real gas with heat transfer, leak-free: ΔU = ∫Q̇ dt − ∫p dV for the closed pocket (frame columns)."""
+    import CoolProp.CoolProp as CP
+
+    r = runs(leakage_model="none", load="constant_speed")
+    f = r.frame[r.frame.crank_angle_deg >= r.params.inlet_cutoff_deg + 1.0]
+    st = CP.AbstractState("HEOS", "Air")
+    u = []
+    for p, t, v in zip(f.suction_pressure_bar, f.suction_temperature_K, f.suction_volume_cm3, strict=True):
+        st.update(CP.PT_INPUTS, p * 1e5, t)
+        u.append(st.umass() * st.rhomass() * v * 1e-6)
+    q = np.trapezoid(f.suction_heat_W, f.time_s)
+    w = np.trapezoid(f.suction_pressure_bar * 1e5, f.suction_volume_cm3 * 1e-6)
+    assert abs(q) > 0.05 * w  # heat transfer is on and matters
+    assert u[-1] - u[0] == pytest.approx(q - w, rel=1e-3)
+
+
+# --- torques and kinematics ------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_torque_components_close(runs, kw):
+    f = runs(**kw).frame
+    closing = (f.gas_torque_Nm - f.friction_torque_Nm - f.rotor_inertia_torque_Nm - f.cylinder_inertia_torque_Nm
+               - f.output_torque_Nm)  # fmt: skip
+    assert np.abs(closing).max() < 1e-9 * max(1.0, f.gas_torque_Nm.abs().max())
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_output_torque_is_the_motor_load(runs, kw):
+    """Independent of the torque bookkeeping: M_out = −M_m(ω_shaft) = −a₁(ω_shaft − ω₀) (Eq. 23, linear)."""
+    r = runs(**kw)
+    f, s, p = r.frame, r.summary, r.params
+    shaft = f.cylinder_speed_rpm if p.variant == "II" else f.rotor_speed_rpm
+    expected = -p.motor_a1 * (shaft - s["motor_zero_torque_speed_rpm"]) / RPM
+    # cylinder_speed_rpm is an integrated state (drifts ~1e-6 from k ω within the step tolerance)
+    np.testing.assert_allclose(f.output_torque_Nm, expected, atol=1e-3 * f.output_torque_Nm.abs().max())
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_inertia_torques_match_speed_derivatives(runs, kw):
+    """I_r dω/dt and I_c dω_c/dt from the speed columns (np.gradient in time) match the inertia torques."""
+    r = runs(**kw)
+    f, p = r.frame, r.params
+    fw = p.flywheel_inertia_kgm2
+    i_r = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
+    i_c = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
+    t = f.time_s.to_numpy()
+    alpha = np.gradient(f.rotor_speed_rpm.to_numpy() / RPM, t)
+    alpha_c = np.gradient(f.cylinder_speed_rpm.to_numpy() / RPM, t)
+    k = f.kinematic_ratio.to_numpy()
+    if p.variant == "I":
+        rot, cyl = i_r * alpha, i_c * alpha_c * k
+    else:
+        rot, cyl = i_r * alpha / k, i_c * alpha_c
+    inner = slice(5, -5)  # one-sided differences at the ends
+    scale_r = np.abs(f.rotor_inertia_torque_Nm).max()
+    scale_c = np.abs(f.cylinder_inertia_torque_Nm).max()
+    assert scale_c > 0.01
+    np.testing.assert_allclose(rot[inner], f.rotor_inertia_torque_Nm.to_numpy()[inner], atol=0.05 * scale_r)
+    np.testing.assert_allclose(cyl[inner], f.cylinder_inertia_torque_Nm.to_numpy()[inner], atol=0.05 * scale_c)
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_cylinder_speed_ratio_is_kinematic_ratio(runs, kw):
+    f = runs(**kw).frame
+    p = runs(**kw).params
+    k = geometry.kinematic_ratio(np.radians(f.crank_angle_deg.to_numpy()), p.rotor_radius_mm * 1e-3,
+                                 p.cylinder_radius_mm * 1e-3)  # fmt: skip
+    # ω_c is integrated as a state of its own (for the clearance model), so it matches k ω to the step tolerance
+    np.testing.assert_allclose(f.cylinder_speed_rpm / f.rotor_speed_rpm, k, rtol=2e-5)
+    np.testing.assert_allclose(f.kinematic_ratio, k, rtol=1e-12)
+
+
+def test_cylinder_inertia_torque_magnitude(runs):
+    """PHYSICS.md §8: amplitude ≈ I_c (ε/R_c) ω² (order of magnitude) at constant speed."""
+    r = runs(speed_rpm=360.0, **CLEAN)
+    p = r.params
+    w = p.speed_rpm / RPM
+    amp = p.cylinder_inertia_kgm2 * (6.0 / 35.0) * w**2
+    got = r.frame.cylinder_inertia_torque_Nm.abs().max()
+    assert 0.5 * amp < got < 2.0 * amp
+
+
+# --- gas model -------------------------------------------------------------------------------------
+
+
+def test_real_and_ideal_gas_agree_at_2_bar_g(runs):
+    real = runs(inlet_pressure_bar_g=2.0).summary
+    ideal = runs(inlet_pressure_bar_g=2.0, gas="ideal").summary
+    for key in ("peak_output_torque_Nm", "mean_output_torque_Nm", "indicated_work_J"):
+        assert ideal[key] == pytest.approx(real[key], rel=1e-2), key
+    assert ideal["mass_per_rev_g"] == pytest.approx(real["mass_per_rev_g"], rel=1e-2)
+
+
+# --- loads and speed -------------------------------------------------------------------------------
+
+
+def test_constant_speed_load_holds_rotor_speed(runs):
+    r = runs(load="constant_speed")
+    f, p = r.frame, r.params
+    np.testing.assert_allclose(f.rotor_speed_rpm, p.speed_rpm, rtol=1e-12)
+    assert r.summary["mean_speed_rpm"] == pytest.approx(p.speed_rpm, rel=1e-9)
+    assert (f.rotor_inertia_torque_Nm == 0.0).all()
+
+
+@pytest.mark.xfail(strict=True, reason="constant_speed with variant II holds the ROTOR speed, not the shaft "
+                   "(cylinder) speed: kernel.rhs sets alpha = 0 regardless of variant")
+def test_constant_speed_load_holds_shaft_speed_type2(runs):
+    """PHYSICS.md §5: the ideal speed controller holds the shaft speed; the Type-II shaft is the cylinder."""
+    r = runs(load="constant_speed", variant="II")
+    np.testing.assert_allclose(r.frame.cylinder_speed_rpm, r.params.speed_rpm, rtol=1e-9)
+
+
+@pytest.mark.parametrize("speed", [120.0, 240.0, 360.0])
+def test_motor_load_mean_speed_is_set_speed(runs, speed):
+    r = runs(speed_rpm=speed)
+    f = r.frame
+    assert r.summary["mean_speed_rpm"] == pytest.approx(speed, rel=1e-3)
+    t_rev = f.time_s.iloc[-1] - f.time_s.iloc[0]
+    assert 60.0 / t_rev == pytest.approx(speed, rel=1e-3)
+    # the speed genuinely fluctuates under the motor load, around the set speed
+    assert f.rotor_speed_rpm.min() < speed < f.rotor_speed_rpm.max()
+
+
+def test_flywheel_reduces_speed_fluctuation(runs):
+    def swing(**kw):
+        s = runs(**kw).summary
+        return s["max_rotor_speed_rpm"] - s["min_rotor_speed_rpm"]
+
+    assert swing(flywheel_inertia_kgm2=5e-3) < 0.95 * swing()
+    assert swing(flywheel_inertia_kgm2=5e-2) < swing(flywheel_inertia_kgm2=5e-3)
+
+
+def test_periodic_state_reported(base):
+    s, f, p = base.summary, base.frame, base.params
+    assert isinstance(s["revolutions"], int) and 2 <= s["revolutions"] <= p.max_revolutions
+    assert 0.0 <= s["residual"] < p.steady_tol
+    # independently: the last revolution repeats (speed at 0° and 360°)
+    assert f.rotor_speed_rpm.iloc[-1] == pytest.approx(f.rotor_speed_rpm.iloc[0], rel=1e-3)
+    # the hand-over: the discharge chamber at 0° holds the suction pocket of 360°
+    assert f.discharge_pressure_bar.iloc[0] == pytest.approx(f.suction_pressure_bar.iloc[-1], rel=1e-3)
+    assert f.discharge_temperature_K.iloc[0] == pytest.approx(f.suction_temperature_K.iloc[-1], rel=1e-3)
+
+
+def test_convergence_error_carries_residual():
+    with pytest.raises(ConvergenceError) as info:
+        rvmodel.simulate(Parameters(max_revolutions=2, steady_tol=1e-9))
+    err = info.value
+    assert math.isfinite(err.residual) and err.residual > 1e-9
+    assert f"{err.residual:.3g}" in str(err)
+    assert err.revolutions == 2
+
+
+# --- trends ----------------------------------------------------------------------------------------
+
+
+def test_indicated_work_rises_with_inlet_pressure(runs):
+    w = [runs(inlet_pressure_bar_g=pg, **CLEAN).summary["indicated_work_J"] for pg in (2.0, 3.0, 4.0)]
+    assert w[0] < w[1] < w[2]
+
+
+def test_indicated_work_falls_slightly_with_speed(runs):
+    w = np.array([runs(speed_rpm=n, **CLEAN).summary["indicated_work_J"] for n in (120.0, 240.0, 360.0)])
+    assert w[0] > w[1] > w[2]
+    assert w[2] > 0.95 * w[0]  # slightly: port throttling only
+
+
+def test_leakage_and_heat_change_the_cycle_in_the_right_direction(runs):
+    clean = runs(**CLEAN).summary
+    leaky = runs(heat_transfer=False, load="constant_speed").summary
+    assert leaky["leakage_per_rev_g"] > 0
+    assert clean["leakage_per_rev_g"] == 0
+    assert leaky["indicated_work_J"] < clean["indicated_work_J"]
+    assert leaky["mass_per_rev_g"] > clean["mass_per_rev_g"]  # leakage passes more air per revolution
+
+
+# --- outputs ---------------------------------------------------------------------------------------
+
+
+def test_frame_has_all_columns_and_rows(base):
+    f = base.frame
+    for c in FRAME_COLUMNS:
+        assert c in f.columns, c
+    assert len(f) >= 360
+    assert f.crank_angle_deg.iloc[0] == 0.0 and f.crank_angle_deg.iloc[-1] == pytest.approx(360.0)
+    assert (np.diff(f.crank_angle_deg) > 0).all()
+    assert (np.diff(f.time_s) > 0).all()
+    assert (f.contact_force_N == 0.0).all()  # rigid vane
+    assert (f.suction_volume_cm3 > 0).all() and (f.discharge_volume_cm3 > 0).all()
+    assert f.suction_pressure_bar.max() <= 1.01325 + base.params.inlet_pressure_bar_g + 1e-6
+
+
+def test_summary_has_all_keys(base):
+    for k in SUMMARY_KEYS:
+        assert k in base.summary, k
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_no_nan_anywhere(runs, kw):
+    r = runs(**kw)
+    assert np.isfinite(r.frame.select_dtypes("number").to_numpy()).all()
+    for k, v in r.summary.items():
+        if isinstance(v, (int, float)):
+            assert math.isfinite(v), k
+
+
+def test_to_csv_round_trip(base, tmp_path):
+    path = tmp_path / "run.csv"
+    text = base.to_csv(path)
+    assert path.read_text(encoding="utf-8") == text
+    back = pd.read_csv(path, comment="#")
+    assert list(back.columns) == list(base.frame.columns)
+    assert len(back) == len(base.frame)
+    for c in FRAME_COLUMNS:
+        np.testing.assert_allclose(back[c], base.frame[c], rtol=1e-5, atol=1e-9)
+    header = [line for line in text.splitlines() if line.startswith("#")]
+    for name, value in base.params.to_dict().items():
+        assert any(line.startswith(f"# {name} = {value}") for line in header), name
+    assert any("indicated_work_J" in line for line in header)
+    # also from a text buffer without a path
+    assert pd.read_csv(io.StringIO(base.to_csv()), comment="#").shape == back.shape
