@@ -14,7 +14,11 @@ m_b R_b φ̇_b² lacks a square on R_b; it belongs to the vane-bush variant, not
 
 from __future__ import annotations
 
+import numpy as np
+
 from ._jit import jit
+from .contact import contact_force, effective_mass
+from .loads import motor_torque
 
 
 @jit
@@ -32,9 +36,88 @@ def rigid_acceleration(drive, load_theta, omega, k, kp, i_rotor, i_cyl):
 
 
 @jit
-def rigid_load_for_constant_speed(drive, omega, k, kp, i_cyl):
-    """Load torque referred to θ (N·m) that holds ω constant (ideal speed controller)."""
-    return drive - i_cyl * k * kp * omega * omega
+def rigid_dynamics(drive, omega, k, kp, i_rotor, i_cyl, type2, constant_speed, coeffs, omega_zero):
+    """Rigid vane: accelerations and load for the motor or the ideal speed controller.
+
+    The ideal speed controller holds the *shaft* speed constant: the rotor's for Type-I,
+    the cylinder's for Type-II (then ω = ω_set/k and θ̈ = −k' ω²/k, so θ̈_c = 0), and the
+    load is whatever torque keeps it so. The motor load is Eq. 23 at the shaft speed.
+
+    Returns
+    -------
+    alpha, alpha_c : rad/s² (rotor, cylinder)
+    load_shaft : N·m, torque delivered to the load at the shaft (= −M_m)
+    load_theta : N·m, the same referred to θ (virtual work: × k for Type-II)
+    """
+    if constant_speed:
+        alpha = -kp * omega * omega / k if type2 else 0.0
+        load_theta = drive - (i_rotor + i_cyl * k * k) * alpha - i_cyl * k * kp * omega * omega
+        load_shaft = load_theta / k if type2 else load_theta
+    else:
+        w_shaft = k * omega if type2 else omega
+        load_shaft = -motor_torque(w_shaft, omega_zero, coeffs)
+        load_theta = k * load_shaft if type2 else load_shaft
+        alpha = rigid_acceleration(drive, load_theta, omega, k, kp, i_rotor, i_cyl)
+    return alpha, k * alpha + kp * omega * omega, load_shaft, load_theta
+
+
+@jit
+def slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl):
+    """Slot-normal displacement s = R_c cos γ · φ (m) of the vane and its rate ds/dt (m/s).
+
+    φ = θ_c − (θ − γ(θ)) (rad) is the cylinder's lead over the rigid-vane position, so
+    dφ/dt = ω_c − k ω; R_c cos γ = √(R_c² − ε² sin²θ).
+    """
+    eps = r_cyl - r_rotor
+    sn, cs = np.sin(theta), np.cos(theta)
+    d = np.sqrt(r_cyl * r_cyl - eps * eps * sn * sn)
+    dd = -eps * eps * sn * cs / d  # d(R_c cos γ)/dθ
+    k = 1.0 - eps * cs / d
+    return d * phi, d * (omega_c - k * omega) + dd * omega * phi
+
+
+@jit
+def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl, type2,
+                       constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta):  # fmt: skip
+    """Rotor and cylinder as two degrees of freedom coupled by the vane–slot contact (§7).
+
+    I_r θ̈_r = M_g − M_f − [load on rotor] + Q_r,   I_c θ̈_c = −[load on cylinder] + Q_c,
+    Q_c = −sgn(s) F R_c cos γ,  Q_r = +sgn(s) F R_rc. The ideal speed controller holds
+    the shaft member's speed (θ̈ = 0 of the rotor for Type-I, of the cylinder for Type-II).
+
+    Returns
+    -------
+    alpha, alpha_c : rad/s²
+    load_shaft : N·m at the shaft       load_theta : N·m, shaft power / ω (for the work books)
+    contact : N, signed by the slot wall (+ for s > 0)      phi_dot : rad/s
+    """
+    s_n, s_dot = slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl)
+    lever_c = np.sqrt(r_cyl * r_cyl - (r_cyl - r_rotor) ** 2 * np.sin(theta) ** 2)
+    m_eff = effective_mass(lever_c, r_rc, i_cyl, i_rotor)
+    damping = 2.0 * zeta * np.sqrt(stiffness * m_eff)
+    f = contact_force(s_n, s_dot, half_clearance, stiffness, damping)
+    sg = 1.0 if s_n >= 0.0 else -1.0
+    q_c = -sg * f * lever_c
+    q_r = sg * f * r_rc
+    if type2:
+        if constant_speed:
+            alpha_c = 0.0
+            load_shaft = q_c
+        else:
+            load_shaft = -motor_torque(omega_c, omega_zero, coeffs)
+            alpha_c = (q_c - load_shaft) / i_cyl
+        alpha = (drive + q_r) / i_rotor
+        load_theta = load_shaft * omega_c / omega
+    else:
+        if constant_speed:
+            alpha = 0.0
+            load_shaft = drive + q_r
+        else:
+            load_shaft = -motor_torque(omega, omega_zero, coeffs)
+            alpha = (drive - load_shaft + q_r) / i_rotor
+        alpha_c = q_c / i_cyl
+        load_theta = load_shaft
+    return alpha, alpha_c, load_shaft, load_theta, sg * f, omega_c - k * omega
 
 
 def torque_components(gas, friction, alpha, alpha_c, k, i_rotor, i_cyl, variant):

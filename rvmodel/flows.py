@@ -12,23 +12,26 @@ from .fluid import KAPPA_AIR, R_AIR
 
 #: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).
 R_LINEAR = 0.9999
+_K = KAPPA_AIR
+R_CRIT = (2.0 / (_K + 1.0)) ** (_K / (_K - 1.0))
+_C_NOZZLE = 2.0 * _K / ((_K - 1.0) * R_AIR)
+_PSI_LIN = R_LINEAR ** (2.0 / _K) - R_LINEAR ** ((_K + 1.0) / _K)
+#: Choked mass flux per p_u/√T_u: √(κ/R) (2/(κ+1))^((κ+1)/(2(κ−1))), in kg K^½/(N s).
+C_CHOKED = np.sqrt(_K / R_AIR) * (2.0 / (_K + 1.0)) ** ((_K + 1.0) / (2.0 * (_K - 1.0)))
 
 
 @jit
 def _nozzle_forward(area, p_u, t_u, p_d):
     """Isentropic compressible nozzle flow p_u → p_d ≥ 0 (kg/s), choked or unchoked."""
-    k = KAPPA_AIR
-    r_crit = (2.0 / (k + 1.0)) ** (k / (k - 1.0))
     r = p_d / p_u
-    if r < r_crit:
-        r = r_crit
+    if r <= R_CRIT:
+        return area * p_u * C_CHOKED / np.sqrt(t_u)
     if r > R_LINEAR:
         # Regularised: linear in (1 - r) below a tiny Δp, matching the nozzle law at R_LINEAR.
-        psi_lin = R_LINEAR ** (2.0 / k) - R_LINEAR ** ((k + 1.0) / k)
-        m_lin = area * p_u * np.sqrt(2.0 * k / ((k - 1.0) * R_AIR * t_u) * psi_lin)
+        m_lin = area * p_u * np.sqrt(_C_NOZZLE / t_u * _PSI_LIN)
         return m_lin * (1.0 - r) / (1.0 - R_LINEAR)
-    psi = r ** (2.0 / k) - r ** ((k + 1.0) / k)
-    return area * p_u * np.sqrt(2.0 * k / ((k - 1.0) * R_AIR * t_u) * psi)
+    x = r ** (1.0 / _K)  # psi = r^(2/κ) − r^((κ+1)/κ) = x² − r x
+    return area * p_u * np.sqrt(_C_NOZZLE / t_u * (x * x - r * x))
 
 
 @jit
@@ -63,6 +66,10 @@ def ramp(x, open_at, close_at, width):
     return f
 
 
+#: Reynolds number where 24/Re = 0.079 Re^(−1/4) (laminar and Blasius friction agree).
+RE_CROSS = (24.0 / 0.079) ** (4.0 / 3.0)
+
+
 @jit
 def channel_flow(p1, t1, p2, t2, gap, width, length, mu):
     """Signed leakage through a narrow channel from side 1 to 2 (kg/s): Fanno-type flow.
@@ -89,15 +96,14 @@ def channel_flow(p1, t1, p2, t2, gap, width, length, mu):
     dp2 = pu * pu - pd * pd
     dh = 2.0 * gap
     area = gap * width
-    g_lam = gap * gap * dp2 / (24.0 * mu * length * R_AIR * tu)
-    # Blasius: G^(7/4) = dp2 D_h^(5/4) / (4 · 0.079 R T L μ^(1/4))
-    g_turb = (dp2 * dh**1.25 / (4.0 * 0.079 * R_AIR * tu * length * mu**0.25)) ** (1.0 / 1.75)
-    g = min(g_lam, g_turb)
-    m = g * area
-    m_choke = _nozzle_forward(area, pu, tu, 0.0)
-    if m > m_choke:
-        m = m_choke
-    return sign * m
+    g = gap * gap * dp2 / (24.0 * mu * length * R_AIR * tu)  # laminar
+    if g * dh / mu > RE_CROSS:
+        # Blasius: G^(7/4) = dp2 D_h^(5/4) / (4 · 0.079 R T L μ^(1/4)); it has the larger
+        # friction factor exactly when the laminar flux's Re exceeds RE_CROSS
+        g_turb = (dp2 * dh**1.25 / (4.0 * 0.079 * R_AIR * tu * length * mu**0.25)) ** (1.0 / 1.75)
+        g = min(g, g_turb)
+    g_choke = pu * C_CHOKED / np.sqrt(tu)
+    return sign * min(g, g_choke) * area
 
 
 @jit

@@ -5,7 +5,7 @@ pocket near θ = 0, the discharge chamber near 2π) and the motor load couples t
 stiffly: explicit fixed steps blow up there (PHYSICS.md §9). ROS2 (Verwer, Spee, Blom,
 Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456) is second order and L-stable; its
 Jacobian is taken by finite differences over the few states the right-hand side depends
-on, with the crank angle appended so that the explicit θ-dependence (ports, volumes) is
+on (and reused for a few steps), with the crank angle appended so that the explicit θ-dependence (ports, volumes) is
 treated exactly as in the autonomous form. Linear invariants (the mass books) are kept to
 round-off. The step is controlled by the embedded first-order solution and clipped to the
 output grid so that every output angle is a step end (no interpolation).
@@ -18,11 +18,16 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
-from .kernel import N_AUX, N_DYN, N_STATE, rhs
+from .contact import KNOCK_SPEED_MIN
+from .kernel import N_AUX, N_DYN, N_DYN_RIGID, N_STATE, X_FC, contact_state, rhs
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 ND1 = N_DYN + 1  # dynamic states plus the crank angle
 N_POSITIVE = 5  # m_s, T_s, m_d, T_d and ω must stay positive
+#: Accepted steps a Jacobian is kept for. ROS2 is a W-method (order 2 for any matrix in
+#: place of the Jacobian, Verwer et al. 1999), so reuse costs no order; a rejected step
+#: refreshes it.
+JAC_REUSE = 3
 
 
 @jit
@@ -76,7 +81,24 @@ def _stage(r, jac, gh, k_theta, amat, k_out, nd):
 
 
 @jit
-def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux):
+def _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux, st_s, st_d):
+    """Forward-difference Jacobian of dy/dθ over the nd dynamic states and θ (last column)."""
+    n = y.shape[0]
+    for c in range(nd + 1):
+        ytmp[:] = y
+        if c < nd:
+            dlt = 1e-7 * max(abs(y[c]), floor[c])
+            ytmp[c] += dlt
+            rhs(theta, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+        else:
+            dlt = 1e-7 * max(d_theta, 1e-3)
+            rhs(theta + dlt, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+        for i in range(n):
+            jac[i, c] = (f1[i] - f0[i]) / dlt
+
+
+@jit
+def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux, events):
     """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 rows.
 
     Parameters
@@ -85,11 +107,15 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     nd : number of leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
     rtol : relative tolerance            h_init : first step (rad)
     out_y : (n_out + 1, N_STATE) output  out_aux : (n_out + 1, N_AUX) output
+    events : (max_events, 2) output: crank angle (rad) and approach speed (m/s) of each
+        vane knock (a contact onset faster than KNOCK_SPEED_MIN; clearance model only)
 
     Returns
     -------
     status : 0 ok, 1 a state left its physical range (m, T, ω ≤ 0), 2 step size underflow
     n_steps, n_rejected, h : accepted and rejected steps, last step size (rad)
+    n_events : knocks found (may exceed the rows of ``events``; the rest are not stored)
+    f_max : largest contact force magnitude at any step end (N)
     """
     n = N_STATE
     y = y0.copy()
@@ -109,6 +135,11 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     theta = 0.0
     n_steps = 0
     n_rej = 0
+    n_ev = 0
+    f_max = 0.0
+    knocks = nd > N_DYN_RIGID
+    jac_age = JAC_REUSE
+    delta_old, v_old = contact_state(theta, y, P) if knocks else (0.0, 0.0)
 
     rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
     out_y[0, :] = y
@@ -117,24 +148,14 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
         target = j * d_theta
         while theta < target - 1e-12 * d_theta:
             if h < 1e-12:
-                return 2, n_steps, n_rej, h
+                return 2, n_steps, n_rej, h, n_ev, f_max
             last = False
             if theta + h >= target - 1e-9 * d_theta:
                 h = target - theta
                 last = True
-            # Jacobian by forward differences (dynamic states and θ)
-            for c in range(nd + 1):
-                ytmp[:] = y
-                if c < nd:
-                    dlt = 1e-7 * max(abs(y[c]), floor[c])
-                    ytmp[c] += dlt
-                    rhs(theta, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
-                else:
-                    dlt = 1e-7 * max(d_theta, 1e-3)
-                    rhs(theta + dlt, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
-                col = c if c < nd else nd
-                for i in range(n):
-                    jac[i, col] = (f1[i] - f0[i]) / dlt
+            if jac_age >= JAC_REUSE:
+                _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux, st_s, st_d)
+                jac_age = 0
             accepted = False
             while not accepted:
                 gh = GAMMA * h
@@ -168,6 +189,7 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                         ok = False
                 if ok and err <= 1.0:
                     accepted = True
+                    jac_age += 1
                     theta = target if last else theta + h
                     y[:] = ynew
                     n_steps += 1
@@ -177,10 +199,23 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                     n_rej += 1
                     h = h * (0.25 if not ok else max(0.2, 0.9 / np.sqrt(err)))
                     last = False
+                    if jac_age > 0:  # a stale Jacobian may be the cause: refresh it
+                        _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux,
+                                  st_s, st_d)  # fmt: skip
+                        jac_age = 0
                     if h < 1e-12:
-                        return (1 if not ok else 2), n_steps, n_rej, h
+                        return (1 if not ok else 2), n_steps, n_rej, h, n_ev, f_max
             rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
+            if knocks:
+                f_max = max(f_max, abs(aux[X_FC]))
+                delta, v = contact_state(theta, y, P)
+                if delta_old <= 0.0 < delta and max(v, v_old) > KNOCK_SPEED_MIN:
+                    if n_ev < events.shape[0]:
+                        events[n_ev, 0] = theta
+                        events[n_ev, 1] = max(v, v_old)
+                    n_ev += 1
+                delta_old, v_old = delta, v
             h = min(h_next, d_theta)
         out_y[j, :] = y
         out_aux[j, :] = aux
-    return 0, n_steps, n_rej, h
+    return 0, n_steps, n_rej, h, n_ev, f_max

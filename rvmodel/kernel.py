@@ -13,7 +13,7 @@ import numpy as np
 from . import fluid
 from ._jit import jit
 from .chambers import temperature_rate
-from .dynamics import rigid_acceleration, rigid_load_for_constant_speed
+from .dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
 from .flows import channel_flow, nozzle_flow, ramp
 from .geometry import (
     TWO_PI,
@@ -24,7 +24,7 @@ from .geometry import (
     vane_length,
 )
 from .heat import heat_flow
-from .loads import friction_torque, motor_torque
+from .loads import friction_torque
 
 # --- state vector --------------------------------------------------------------------
 # chambers (kg, K), rotor speed ω (rad/s), cylinder mismatch φ = θ_c − (θ − γ) (rad) and
@@ -46,8 +46,9 @@ N_DYN = N_DYN_CLEARANCE  # the largest
  P_HT, P_TWALL,
  P_XI, P_ZETA, P_FSIGNED,
  P_LOADKIND, P_W0, P_WSET,
- P_IR, P_IC, P_VARIANT, P_RHOIN) = range(33)  # fmt: skip
-P_A1 = 33  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+ P_IR, P_IC, P_VARIANT, P_RHOIN,
+ P_CLEAR, P_KC, P_ZETAC) = range(36)  # fmt: skip
+P_A1 = 36  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
 N_PARAM = P_A1 + 6
 
 # --- auxiliary outputs ---------------------------------------------------------------
@@ -79,6 +80,15 @@ def leakage(p_s, t_s, p_d, t_d, rrc, P, transport):
     m = channel_flow(p_s, t_s, p_d, t_d, P[P_GAPR], P[P_L], P[P_LTAN], mu)
     m += 2.0 * channel_flow(p_s, t_s, p_d, t_d, P[P_GAPE], width_e, P[P_TV], mu)
     return m
+
+
+@jit
+def contact_state(theta, y, P):
+    """Penetration δ = |s| − c (m) and approach speed dδ/dt (m/s) of the vane in its slot."""
+    rr, rc = P[P_RR], P[P_RC]
+    s_n, s_dot = slot_displacement(theta, y[Y_PHI], y[Y_WC], y[Y_W], rr, rc)
+    delta = abs(s_n) - P[P_CLEAR]
+    return delta, (s_dot if s_n >= 0.0 else -s_dot)
 
 
 @jit
@@ -146,17 +156,18 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     m_g = p_s * dv_s + p_d * dv_d
     m_f = friction_torque(m_g, w, P[P_XI], P[P_ZETA], P[P_FSIGNED] > 0.0)
     type2 = P[P_VARIANT] > 1.5
-    if int(P[P_LOADKIND]) == LOAD_CONSTANT_SPEED:
-        load_theta = rigid_load_for_constant_speed(m_g - m_f, w, k, kp, P[P_IC])
-        load_shaft = load_theta / k if type2 else load_theta
-        alpha = 0.0
+    constant_speed = int(P[P_LOADKIND]) == LOAD_CONSTANT_SPEED
+    coeffs = P[P_A1 : P_A1 + 6]
+    if P[P_CLEAR] > 0.0:
+        alpha, alpha_c, load_shaft, load_theta, contact, phi_dot = clearance_dynamics(
+            theta, m_g - m_f, w, y[Y_PHI], y[Y_WC], rr, rc, rrc, k, P[P_IR], P[P_IC], type2, constant_speed,
+            coeffs, P[P_W0], P[P_CLEAR], P[P_KC], P[P_ZETAC],
+        )  # fmt: skip
     else:
-        w_shaft = k * w if type2 else w
-        load_shaft = -motor_torque(w_shaft, P[P_W0], P[P_A1 : P_A1 + 6])
-        load_theta = k * load_shaft if type2 else load_shaft
-        alpha = rigid_acceleration(m_g - m_f, load_theta, w, k, kp, P[P_IR], P[P_IC])
-    alpha_c = k * alpha + kp * w * w  # rigid vane: θ̈_c = k θ̈ + k' ω²
-    contact = 0.0
+        alpha, alpha_c, load_shaft, load_theta = rigid_dynamics(
+            m_g - m_f, w, k, kp, P[P_IR], P[P_IC], type2, constant_speed, coeffs, P[P_W0])  # fmt: skip
+        contact = 0.0
+        phi_dot = 0.0
 
     inv_w = 1.0 / w
     dy[Y_MS] = dm_s * inv_w
@@ -164,7 +175,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dy[Y_MD] = dm_d * inv_w
     dy[Y_TD] = dt_d * inv_w
     dy[Y_W] = alpha * inv_w
-    dy[Y_PHI] = 0.0
+    dy[Y_PHI] = phi_dot * inv_w
     dy[Y_WC] = alpha_c * inv_w
     dy[Y_T] = inv_w
     dy[A_MIN] = m_in * inv_w

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from . import kernel as K
-from .dynamics import torque_components
+from .dynamics import slot_displacement, torque_components
 from .geometry import TWO_PI
 
 #: Per-angle columns guaranteed in ``Result.frame`` (DESIGN.md), in this order.
@@ -46,8 +46,9 @@ class Result:
     summary: dict = field(default_factory=dict)
 
     @classmethod
-    def from_run(cls, s, out_y, out_aux, revolutions, residual, steps, runtime_s):
+    def from_run(cls, s, rev, revolutions, residual, steps, runtime_s, extra):
         p = s.params
+        out_y, out_aux = rev.y, rev.aux
         theta = np.linspace(0.0, TWO_PI, out_y.shape[0])
         w = out_y[:, K.Y_W]
         k = out_aux[:, K.X_K]
@@ -60,7 +61,8 @@ class Result:
                 "crank_angle_deg": np.degrees(theta),
                 "time_s": out_y[:, K.Y_T],
                 "rotor_speed_rpm": w * RPM,
-                "cylinder_speed_rpm": out_y[:, K.Y_WC] * RPM,
+                # rigid vane: ω_c = k ω exactly; with a clearance the cylinder's own state
+                "cylinder_speed_rpm": (out_y[:, K.Y_WC] if s.clearance else k * w) * RPM,
                 "output_torque_Nm": out,
                 "gas_torque_Nm": gas,
                 "rotor_inertia_torque_Nm": rot,
@@ -73,6 +75,8 @@ class Result:
                 "suction_temperature_K": out_y[:, K.Y_TS],
                 "discharge_temperature_K": out_y[:, K.Y_TD],
                 "contact_force_N": out_aux[:, K.X_FC],
+                "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w,
+                                                         s.r_r, s.r_c)[0] * 1e6,
                 "kinematic_ratio": k,
                 "inlet_mass_flow_g_s": out_aux[:, K.X_MIN] * 1e3,
                 "discharge_mass_flow_g_s": out_aux[:, K.X_MOUT] * 1e3,
@@ -82,8 +86,10 @@ class Result:
             }
         )
         summary = _books(s, out_y, out_aux, out)
-        summary.update(revolutions=int(revolutions), residual=float(residual), steps_last_revolution=int(steps),
-                       knocks_per_rev=0.0, runtime_s=float(runtime_s))  # fmt: skip
+        summary.update(_knocks(rev))
+        summary.update(extra)
+        summary.update(revolutions=int(revolutions), residual=float(residual), steps=int(steps),
+                       runtime_s=float(runtime_s))  # fmt: skip
         res = cls(p, frame, summary)
         res.check()
         return res
@@ -184,6 +190,17 @@ def _books(s, out_y, out_aux, output_torque):
         isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 else 0.0,
         indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 else 0.0,
         motor_zero_torque_speed_rpm=float(s.P[K.P_W0] * RPM),
+    )
+
+
+def _knocks(rev):
+    """Vane-knocking statistics of the revolution (zero for the rigid vane)."""
+    ev = rev.events
+    return dict(
+        knocks_per_rev=float(rev.n_events),
+        max_contact_force_N=float(max(rev.f_max, np.abs(rev.aux[:, K.X_FC]).max())),
+        max_impact_speed_m_s=float(ev[:, 1].max()) if len(ev) else 0.0,
+        knock_angles_deg=[round(float(a), 2) for a in np.degrees(ev[:, 0])],
     )
 
 

@@ -18,6 +18,7 @@ from . import fluid, kernel as K
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .integrator import integrate
+from .contact import damping_ratio
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 
@@ -87,12 +88,18 @@ class Setup:
         P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
         P[K.P_RHOIN] = self.rho_in
         P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
+        P[K.P_CLEAR] = 0.5 * p.slot_clearance_mm * mm  # c: the gap on each side
+        P[K.P_KC] = p.contact_stiffness_N_m
+        P[K.P_ZETAC] = damping_ratio(p.contact_restitution)
         self.P = P
+        self.clearance = p.slot_clearance_mm > 0.0
         # error-scale floors: newborn pocket mass, inlet temperature, set speed
         self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
         m0 = self.rho_in * self.v0
         self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set])
-        self.n_dyn = K.N_DYN_RIGID
+        self.n_dyn = K.N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else K.N_DYN_RIGID
+        # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
+        self.omega_start = self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
 
     def volumes_at_zero(self):
         v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
@@ -104,8 +111,8 @@ def _initial_state(s: Setup):
     y = np.zeros(K.N_STATE)
     y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
     y[K.Y_MD], y[K.Y_TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
-    y[K.Y_W] = s.omega_set
-    y[K.Y_WC] = s.omega_set * s.k0
+    y[K.Y_W] = s.omega_start
+    y[K.Y_WC] = s.omega_start * s.k0
     return y
 
 
@@ -120,21 +127,41 @@ def _next_state(s: Setup, y_end):
     return y
 
 
-def run_revolution(s: Setup, y0, h_init=1e-3):
-    """Integrate one revolution from ``y0``; returns (out_y, out_aux, stats)."""
+#: Most knocks stored per revolution (more are counted, not stored).
+MAX_EVENTS = 256
+
+
+class Revolution:
+    """Output of one integrated revolution (internal)."""
+
+    def __init__(self, out_y, out_aux, n_steps, h, events, n_events, f_max):
+        self.y, self.aux, self.n_steps, self.h = out_y, out_aux, n_steps, h
+        self.events, self.n_events, self.f_max = events, n_events, f_max
+
+    def marks(self):
+        """Quantities whose repetition defines the periodic state."""
+        end = self.y[-1]
+        torque = self.aux[:, K.X_LOAD]
+        return np.array([end[K.Y_MS], end[K.Y_TS], end[K.Y_W], end[K.Y_T], torque.max(), torque.min(),
+                         end[K.Y_PHI], end[K.Y_WC]])  # fmt: skip
+
+
+def run_revolution(s: Setup, y0, h_init=1e-3) -> Revolution:
+    """Integrate one revolution from ``y0``."""
     out_y = np.empty((N_OUT + 1, K.N_STATE))
     out_aux = np.empty((N_OUT + 1, K.N_AUX))
-    status, n_steps, n_rej, h = integrate(
+    events = np.zeros((MAX_EVENTS, 2))
+    status, n_steps, n_rej, h, n_ev, f_max = integrate(
         y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
-        s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux,
+        s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux, events,
     )  # fmt: skip
     if status != 0:
-        theta = np.degrees(TWO_PI * np.argmax(~np.isfinite(out_y[:, 0])) / N_OUT) if status else 0.0
         what = "a chamber state or the speed left its physical range" if status == 1 else "the step size underflowed"
-        stall = " (the expander stalls: the gas torque cannot drive this load and inertia)" if (
-            status == 1 and np.nanmin(out_y[: max(1, int(theta)), K.Y_W]) < 0.05 * s.omega_set) else ""  # fmt: skip
-        raise ConvergenceError(f"integration failed: {what}{stall}")
-    return out_y, out_aux, (n_steps, n_rej, h)
+        raise ConvergenceError(
+            f"integration failed: {what} (if the speed fell to zero the expander stalls: the gas torque "
+            "cannot drive this load and inertia)"
+        )
+    return Revolution(out_y, out_aux, n_steps, h, events[: min(n_ev, MAX_EVENTS)].copy(), n_ev, f_max)
 
 
 def simulate(params: Parameters | None = None) -> Result:
@@ -147,19 +174,22 @@ def simulate(params: Parameters | None = None) -> Result:
     Returns
     -------
     Result with ``.frame`` (one row per crank angle degree), ``.summary`` and ``.to_csv``.
+    With a slot clearance whose knocking does not settle into a repeating pattern within
+    ``max_revolutions`` (chaotic knocking), the result says so: ``summary["periodic"]`` is
+    False and ``summary["peak_output_torque_spread_Nm"]`` gives the range of the peak over
+    the last revolutions; the frame is then the last revolution, one of many different ones.
 
     Raises
     ------
     ValueError  for invalid parameters (raised by :class:`Parameters`).
-    ConvergenceError  if the revolutions do not repeat within ``max_revolutions`` or the
-        integration fails (e.g. the expander stalls); the message carries the residual.
+    ConvergenceError  if the rigid-vane revolutions do not repeat within
+        ``max_revolutions`` or the integration fails (e.g. the expander stalls); the
+        message and ``.residual`` carry the residual.
     """
     t0 = time.perf_counter()
     p = params if params is not None else Parameters()
     if not isinstance(p, Parameters):
         raise TypeError("simulate() takes an rvmodel.Parameters")
-    if p.slot_clearance_mm > 0.0:
-        raise NotImplementedError("slot_clearance_mm > 0 (vane knocking) is not implemented yet")
     s = Setup(p)
     y0 = _initial_state(s)
     motor = p.load == "motor"
@@ -167,16 +197,18 @@ def simulate(params: Parameters | None = None) -> Result:
     residual = np.inf
     h = 1e-3
     steps = 0
+    peaks = []
+    periodic = True
     for rev in range(1, p.max_revolutions + 1):
-        out_y, out_aux, (n_steps, _, h) = run_revolution(s, y0, h)
-        steps += n_steps
-        end = out_y[-1]
-        t_rev = end[K.Y_T]
-        omega_mean = TWO_PI / t_rev
-        torque = out_aux[:, K.X_LOAD]
-        marks = np.array([end[K.Y_MS], end[K.Y_TS], end[K.Y_W], t_rev, torque.max(), torque.min()])
+        r = run_revolution(s, y0, h)
+        h = r.h
+        steps += r.n_steps
+        marks = r.marks()
+        peaks.append(marks[4])
+        omega_mean = TWO_PI / marks[3]
         if prev is not None:
-            scale = np.maximum(np.abs(prev), [s.rho_in * s.v0, s.t_in, s.omega_set, 1e-3, 1e-2, 1e-2])
+            scale = np.maximum(np.abs(prev), [s.rho_in * s.v0, s.t_in, s.omega_set, 1e-3, 1e-2, 1e-2, 1e-4,
+                                              s.omega_set])  # fmt: skip
             residual = float(np.max(np.abs(marks - prev) / scale))
         speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
         if motor:
@@ -185,14 +217,20 @@ def simulate(params: Parameters | None = None) -> Result:
         if prev is not None and max(residual, speed_error) < p.steady_tol:
             break
         prev = marks
-        y0 = _next_state(s, end)
+        y0 = _next_state(s, r.y[-1])
     else:
-        raise ConvergenceError(
-            f"no periodic steady state after {p.max_revolutions} revolutions "
-            f"(residual {max(residual, speed_error):.3g} > steady_tol {p.steady_tol:g})",
-            residual=max(residual, speed_error), revolutions=p.max_revolutions,
-        )  # fmt: skip
+        if not s.clearance:
+            raise ConvergenceError(
+                f"no periodic steady state after {p.max_revolutions} revolutions "
+                f"(residual {max(residual, speed_error):.3g} > steady_tol {p.steady_tol:g})",
+                residual=max(residual, speed_error), revolutions=p.max_revolutions,
+            )  # fmt: skip
+        periodic = False
     if motor:
         s.P[K.P_W0] -= s.omega_set - omega_mean  # report the zero-torque speed actually used
-    return Result.from_run(s, out_y, out_aux, rev, max(residual, speed_error), steps,
-                           time.perf_counter() - t0)  # fmt: skip
+    tail = peaks[-5:]
+    extra = dict(
+        periodic=periodic,
+        peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
+    )
+    return Result.from_run(s, r, rev, max(residual, speed_error), steps, time.perf_counter() - t0, extra)

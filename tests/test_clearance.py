@@ -1,0 +1,166 @@
+"""Vane knocking: the vane–slot clearance as a second degree of freedom (PHYSICS.md §7)."""
+
+import numpy as np
+import pytest
+
+import rvmodel
+from rvmodel import contact, fluid, kernel as K, solver
+from rvmodel.geometry import kinematic_ratio
+
+BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
+
+
+@pytest.fixture(scope="module")
+def runs():
+    """Rigid and clearance runs shared by the tests (Type-I and Type-II, 120 and 360 rpm)."""
+    out = {}
+    for variant in ("I", "II"):
+        for speed in (120.0, 360.0):
+            for c in (0.0, 0.001, 0.02):
+                p = BASE.replace(variant=variant, speed_rpm=speed, slot_clearance_mm=c)
+                out[variant, speed, c] = rvmodel.simulate(p)
+    return out
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_small_clearance_tends_to_rigid(runs, variant):
+    rigid = runs[variant, 120.0, 0.0]
+    tiny = runs[variant, 120.0, 0.001]
+    peak_r = rigid.summary["peak_output_torque_Nm"]
+    peak_c = tiny.summary["peak_output_torque_Nm"]
+    assert abs(peak_c - peak_r) / abs(peak_r) < 0.02
+    # the whole trace, not only the peak, and the cylinder now follows k(θ) through the contact
+    assert np.allclose(tiny.frame.output_torque_Nm, rigid.frame.output_torque_Nm, atol=0.02 * abs(peak_r))
+    assert np.allclose(tiny.frame.cylinder_speed_rpm, rigid.frame.cylinder_speed_rpm, rtol=0.01)
+
+
+def test_zero_clearance_is_the_rigid_model(runs):
+    r = runs["I", 120.0, 0.0]
+    assert r.summary["knocks_per_rev"] == 0
+    assert (r.frame.contact_force_N == 0).all()
+    k = kinematic_ratio(np.radians(r.frame.crank_angle_deg.to_numpy()), 0.029, 0.035)
+    assert np.allclose(r.frame.cylinder_speed_rpm / r.frame.rotor_speed_rpm, k, rtol=1e-12)
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_knocks_at_20um_and_120rpm(runs, variant):
+    r = runs[variant, 120.0, 0.02]
+    s = r.summary
+    assert s["knocks_per_rev"] > 0
+    assert s["max_contact_force_N"] > 0 and s["max_impact_speed_m_s"] > contact.KNOCK_SPEED_MIN
+    assert len(s["knock_angles_deg"]) == s["knocks_per_rev"]
+    assert all(0.0 <= a <= 360.0 for a in s["knock_angles_deg"])
+    assert s["periodic"] is True
+    # speeds really are two degrees of freedom now: the ratio departs from k(θ) somewhere
+    k = r.frame.kinematic_ratio
+    assert np.max(np.abs(r.frame.cylinder_speed_rpm / r.frame.rotor_speed_rpm - k)) > 1e-4
+
+
+def test_contact_force_sign_and_gap(runs):
+    for key in [("I", 120.0, 0.02), ("II", 360.0, 0.02)]:
+        f = runs[key].frame
+        c_um = 0.5 * key[2] * 1e3
+        s = f.vane_slot_offset_um.to_numpy()
+        force = f.contact_force_N.to_numpy()
+        inside = np.abs(s) <= c_um
+        assert (force[inside] == 0).all()
+        # signed by the wall: the force has the sign of the offset (never pulls)
+        assert (force * np.sign(s) >= 0).all()
+
+
+def test_contact_force_law():
+    rng = np.random.default_rng(1)
+    c = 1e-5
+    for _ in range(2000):
+        s, sd = rng.normal(0, 2e-5), rng.normal(0, 0.05)
+        f = contact.contact_force(s, sd, c, 1e8, 100.0)
+        assert f >= 0.0
+        if abs(s) <= c:
+            assert f == 0.0
+    # elastic limit and restitution mapping
+    assert contact.damping_ratio(1.0) == 0.0
+    z = contact.damping_ratio(0.7)
+    assert np.isclose(np.exp(-z * np.pi / np.sqrt(1 - z * z)), 0.7)
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_torque_components_close_with_clearance(runs, variant):
+    f = runs[variant, 120.0, 0.02].frame
+    closed = f.gas_torque_Nm - f.friction_torque_Nm - f.rotor_inertia_torque_Nm - f.cylinder_inertia_torque_Nm
+    assert np.allclose(closed, f.output_torque_Nm, atol=1e-9)
+
+
+def _mechanical_energy(s, y, aux):
+    """Kinetic + contact + gas internal energy (J) along a revolution's output rows."""
+    tab = s.tab
+    theta = np.linspace(0, 2 * np.pi, y.shape[0])
+    ke = 0.5 * s.i_rotor * y[:, K.Y_W] ** 2 + 0.5 * s.i_cyl * y[:, K.Y_WC] ** 2
+    lever = np.sqrt(s.r_c**2 - ((s.r_c - s.r_r) * np.sin(theta)) ** 2)
+    delta = np.maximum(np.abs(lever * y[:, K.Y_PHI]) - s.P[K.P_CLEAR], 0.0)
+    pe = 0.5 * s.P[K.P_KC] * delta**2
+    u = np.array(
+        [
+            m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
+            for m_s, t_s, m_d, t_d, v_s, v_d in zip(
+                y[:, K.Y_MS], y[:, K.Y_TS], y[:, K.Y_MD], y[:, K.Y_TD], aux[:, K.X_VS], aux[:, K.X_VD]
+            )
+        ]
+    )
+    return ke, pe, u
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_energy_conserved_without_losses(variant):
+    """No gas flow, no friction, no load, elastic contact: rotor + cylinder + contact (+ the sealed,
+    adiabatic gas, whose pressure work is exchanged with the rotor) keep their energy."""
+    p = rvmodel.Parameters(
+        variant=variant, speed_rpm=240.0, slot_clearance_mm=0.02, contact_restitution=1.0,
+        gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
+        chamber_length_mm=1.0, dead_volume_cm3=10.0, outlet_pressure_bar=0.1, inlet_pressure_bar_g=0.01,
+        rtol=1e-7,
+    )  # fmt: skip
+    s = solver.Setup(p)
+    s.P[K.P_AIN] = 0.0  # sealed chambers
+    s.P[K.P_AD] = 0.0
+    s.P[K.P_A1 : K.P_A1 + 6] = 0.0  # no load
+    y0 = solver._initial_state(s)
+    y0[K.Y_WC] = y0[K.Y_W] * kinematic_ratio(0.0, s.r_r, s.r_c)
+    rev = solver.run_revolution(s, y0)
+    ke, pe, u = _mechanical_energy(s, rev.y, rev.aux)
+    total = ke + pe + u
+    drift = np.max(np.abs(total - total[0]))
+    assert drift < 0.005 * ke[0]  # the issue's criterion: 0.5 % of the mechanical energy
+    assert rev.n_events > 0  # the test exercised impacts (the cylinder must follow k(θ))
+    # stronger: 0.5 % of the energy the contact moved in and out of the cylinder (a 2 % error
+    # in the lever ratio Q_r/Q_c fails this, not the criterion above)
+    exchanged = np.ptp(0.5 * s.i_cyl * rev.y[:, K.Y_WC] ** 2)
+    assert drift < 0.005 * exchanged
+
+
+def test_knocking_effect_versus_speed(runs):
+    """The paper (§4.4) observes that knocking distorts the torque peak most at low speed.
+
+    What this model finds instead: the output torque is the braking motor's torque, a
+    function of the rotor speed alone (paper Eq. 23), and the rotor inertia smooths the
+    impulses, so a 20 µm clearance moves the output peak by well under 1 % at both 120
+    and 360 rpm, and slightly MORE at 360 rpm. The impacts themselves are of similar
+    strength at both speeds. This test pins that finding so that a change to it is seen.
+    """
+    effect = {}
+    for speed in (120.0, 360.0):
+        rigid = runs["I", speed, 0.0].summary["peak_output_torque_Nm"]
+        clear = runs["I", speed, 0.02].summary["peak_output_torque_Nm"]
+        effect[speed] = abs(clear - rigid) / rigid
+    assert effect[120.0] < 0.01 and effect[360.0] < 0.01
+    assert effect[360.0] >= effect[120.0]  # the model disagrees with the paper's observation here
+    f120 = runs["I", 120.0, 0.02].summary["max_contact_force_N"]
+    f360 = runs["I", 360.0, 0.02].summary["max_contact_force_N"]
+    assert 0.2 < f120 / f360 < 5.0
+
+
+def test_constant_speed_drive_with_clearance():
+    r = rvmodel.simulate(BASE.replace(load="constant_speed", slot_clearance_mm=0.02))
+    assert np.allclose(r.frame.rotor_speed_rpm, 120.0, rtol=1e-9)
+    r2 = rvmodel.simulate(BASE.replace(load="constant_speed", slot_clearance_mm=0.02, variant="II"))
+    assert np.allclose(r2.frame.cylinder_speed_rpm, 120.0, rtol=1e-9)
+    assert r2.summary["knocks_per_rev"] >= 0
