@@ -67,10 +67,10 @@ class Parameters:
                                 "Dead (port) volume V0 added to each chamber.", 0.0, 10.0, lo_open=True)
 
     # --- ports (not given in the paper) ----------------------------------------------
-    inlet_area_mm2: float = _f(20.0, "mm^2", "assumption (PHYSICS.md §2: 10-30 mm^2)",
+    inlet_area_mm2: float = _f(17.33, "mm^2", "calibrated (rvmodel.calibrate, README)",
                                "Largest effective inlet port area A_in,max.", 0.0, 500.0, lo_open=True)
     inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
-    inlet_cutoff_deg: float = _f(163.0, "deg", "assumption: 12 cm^3 working volume read as intake at cut-off",
+    inlet_cutoff_deg: float = _f(147.7, "deg", "calibrated (rvmodel.calibrate, README)",
                                  "Inlet cut-off angle θ_ic.", 20.0, 350.0)
     discharge_area_mm2: float = _f(50.0, "mm^2", "assumption (PHYSICS.md §2)",
                                    "Largest effective discharge port area A_d,max.", 0.0, 1000.0, lo_open=True)
@@ -108,7 +108,7 @@ class Parameters:
     load: str = _f("motor", "-", "paper §3 (induction motor brake)",
                    "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
                    choices=("motor", "constant_speed"))
-    motor_a1: float = _f(-0.5, "N m/(rad/s)", "assumption (0.5-1 kW 4-pole motor: 0.2-0.9 N m per rad/s)",
+    motor_a1: float = _f(-0.2, "N m/(rad/s)", "calibrated (rvmodel.calibrate, README)",
                          "Eq. 23 coefficient a1 (negative: braking above the zero-torque speed).", -100.0, 0.0,
                          hi_open=True)
     motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
@@ -120,7 +120,7 @@ class Parameters:
     # --- inertias (not given in the paper) -------------------------------------------
     rotor_inertia_kgm2: float = _f(2.6e-4, "kg m^2", "assumption (steel rotor 2.2e-4 plus shaft)",
                                    "Rotor (with vane and shaft) moment of inertia I_r.", 0.0, 1.0, lo_open=True)
-    cylinder_inertia_kgm2: float = _f(2.0e-3, "kg m^2", "assumption (steel cylinder with end plates, 1.5-3e-3)",
+    cylinder_inertia_kgm2: float = _f(3.0e-3, "kg m^2", "calibrated (rvmodel.calibrate, README)",
                                       "Cylinder moment of inertia I_c.", 0.0, 1.0, lo_open=True)
 
     # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------

@@ -1,0 +1,134 @@
+"""Benchmark: ``python -m rvmodel.bench`` (not a timed test; figures quoted in the README).
+
+Prints
+
+- warm: the median wall time of one operating point (default parameters, real gas) over
+  ``--repeats`` calls in this process, after one warm-up call;
+- cold: the wall time of the first ``simulate`` in a fresh process (a subprocess), from
+  ``import rvmodel`` to the returned Result, and the whole process including interpreter
+  start-up — with numba's on-disk cache warm (the normal case after the first run on a
+  machine) and, unless ``--no-empty-cache``, with empty caches (``NUMBA_CACHE_DIR`` and
+  ``RVMODEL_CACHE`` pointed at a new temporary folder: compilation plus the property tables);
+- validate: the wall time of :func:`rvmodel.validation.validate` (six Table-3 cases), warm;
+- with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
+  (the same code as plain Python) against the compiled one — the reason numba is a
+  dependency.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+_COLD = """
+import json, time
+t0 = time.perf_counter()
+import rvmodel
+t1 = time.perf_counter()
+rvmodel.simulate(rvmodel.Parameters())
+t2 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_simulate_s": t2 - t1}))
+"""
+
+_ONE_REV = """
+import json, time
+from rvmodel.parameters import Parameters
+from rvmodel.solver import Setup, _initial_state, run_revolution
+s = Setup(Parameters())
+y0 = _initial_state(s)
+run_revolution(s, y0)  # compile or warm up
+t = time.perf_counter()
+run_revolution(s, y0)
+print(json.dumps({"revolution_s": time.perf_counter() - t}))
+"""
+
+
+def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
+    env = dict(os.environ)
+    env.update(env_extra or {})
+    t = time.perf_counter()
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    wall = time.perf_counter() - t
+    return json.loads(out.stdout.strip().splitlines()[-1]), wall
+
+
+def warm_time(repeats: int = 20) -> list[float]:
+    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters())``."""
+    import rvmodel
+
+    p = rvmodel.Parameters()
+    rvmodel.simulate(p)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        rvmodel.simulate(p)
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def validate_time(repeats: int = 3) -> list[float]:
+    from .validation import validate
+
+    validate()
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        validate()
+        times.append(time.perf_counter() - t)
+    return times
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m rvmodel.bench", description="rvmodel benchmark")
+    ap.add_argument("--repeats", type=int, default=20, help="warm repeats (at least 10; default 20)")
+    ap.add_argument("--no-empty-cache", action="store_true", help="skip the cold run with empty caches")
+    ap.add_argument("--nojit", action="store_true", help="also time one revolution with NUMBA_DISABLE_JIT=1")
+    args = ap.parse_args(argv)
+    repeats = max(10, args.repeats)
+
+    load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure)")
+    cold, wall = _subprocess(_COLD)
+    print(
+        f"cold, numba cache warm : first simulate {cold['first_simulate_s'] * 1e3:8.0f} ms "
+        f"(import rvmodel {cold['import_s'] * 1e3:.0f} ms; whole process {wall * 1e3:.0f} ms)"
+    )
+    if not args.no_empty_cache:
+        with tempfile.TemporaryDirectory(prefix="rvmodel-bench-") as tmp:
+            env = {
+                "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
+                "RVMODEL_CACHE": os.path.join(tmp, "rvmodel"),
+            }
+            cold0, wall0 = _subprocess(_COLD, env)
+        print(
+            f"cold, empty caches     : first simulate {cold0['first_simulate_s'] * 1e3:8.0f} ms "
+            f"(import rvmodel {cold0['import_s'] * 1e3:.0f} ms; whole process {wall0 * 1e3:.0f} ms)"
+        )
+    times = warm_time(repeats)
+    print(
+        f"warm, one operating point (default, real gas): median {statistics.median(times) * 1e3:.1f} ms "
+        f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 50 ms"
+    )
+    vt = validate_time()
+    print(
+        f"validate (six Table-3 cases): median {statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  "
+        f"target <= 1000 ms"
+    )
+    if args.nojit:
+        jit, _ = _subprocess(_ONE_REV)
+        nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})
+        print(
+            f"one revolution: compiled {jit['revolution_s'] * 1e3:.1f} ms, NUMBA_DISABLE_JIT=1 "
+            f"{nojit['revolution_s']:.2f} s: speed-up {nojit['revolution_s'] / jit['revolution_s']:.0f}x"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

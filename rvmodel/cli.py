@@ -1,0 +1,317 @@
+"""Command line: ``rvmodel simulate | validate | params`` (also ``python -m rvmodel``).
+
+::
+
+    rvmodel simulate --inlet-bar-g 3 --speed-rpm 240 --variant I --flywheel-kgm2 0 \\
+                     --clearance-mm 0 [--set FIELD=VALUE ...] [--csv FILE] [--json FILE]
+    rvmodel validate [--json FILE]     # the paper's Table 3: measured, paper, this model, errors
+    rvmodel params [--json FILE]       # every parameter: name, default, unit, provenance, range
+
+Units are those of the :class:`~rvmodel.Parameters` field names (bar gauge, rev/min, kg m^2,
+mm). ``--set`` takes any field by its Python name; the value is parsed by the field's type
+(numbers, ``true``/``false`` for switches, the listed words for choices).
+
+Bad arguments, invalid parameters, a run that does not converge and unwritable output files
+end with one line ``rvmodel: error: ...`` on stderr and exit status 2. Everything is
+computed before any file is written, and files are written to a temporary name and moved
+into place, so no output file is ever half-written or clobbered by a failed run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+from .parameters import Parameters
+
+__all__ = ["main", "build_parser", "parse_set"]
+
+EXIT_USAGE = 2
+
+#: Dedicated ``simulate`` options and the Parameters field each one sets.
+_OPTIONS = {
+    "inlet_bar_g": "inlet_pressure_bar_g",
+    "speed_rpm": "speed_rpm",
+    "variant": "variant",
+    "flywheel_kgm2": "flywheel_inertia_kgm2",
+    "clearance_mm": "slot_clearance_mm",
+}
+
+
+class CliError(Exception):
+    """A user error: printed as one line on stderr, exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, no usage block
+        raise CliError(message)
+
+
+# --- parsing ---------------------------------------------------------------------------
+def parse_set(item: str) -> tuple[str, object]:
+    """Parse one ``--set FIELD=VALUE`` by the field's type; raise CliError if malformed."""
+    if "=" not in item:
+        raise CliError(f"--set {item!r}: expected FIELD=VALUE, e.g. --set inlet_area_mm2=20")
+    name, _, text = item.partition("=")
+    name, text = name.strip(), text.strip()
+    if not name:
+        raise CliError(f"--set {item!r}: expected FIELD=VALUE with a field name before '='")
+    try:
+        ftype = Parameters.field_type(name)
+    except ValueError as exc:
+        raise CliError(f"--set {item!r}: {exc}") from None
+    if text == "":
+        raise CliError(f"--set {item!r}: {name} has no value after '='")
+    if ftype is bool:
+        low = text.lower()
+        if low not in ("true", "false"):
+            raise CliError(f"--set {item!r}: {name} must be true or false")
+        return name, low == "true"
+    if ftype is int:
+        try:
+            return name, int(text)
+        except ValueError:
+            raise CliError(f"--set {item!r}: {name} must be an integer") from None
+    if ftype is float:
+        try:
+            return name, float(text)
+        except ValueError:
+            raise CliError(f"--set {item!r}: {name} must be a number") from None
+    return name, text
+
+
+def _default(name):
+    return Parameters.__dataclass_fields__[name].default
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = _Parser(
+        prog="rvmodel",
+        description="Revolving vane air expander model (rigid vane, Type-I and Type-II).",
+    )
+    sub = ap.add_subparsers(dest="command", metavar="{simulate,validate,params}", parser_class=_Parser)
+
+    sim = sub.add_parser("simulate", help="one operating point at periodic steady state")
+    sim.add_argument(
+        "--inlet-bar-g",
+        type=float,
+        metavar="BAR",
+        help=f"inlet pressure, bar gauge (default {_default('inlet_pressure_bar_g'):g})",
+    )
+    sim.add_argument(
+        "--speed-rpm",
+        type=float,
+        metavar="RPM",
+        help=f"mean shaft speed, rev/min (default {_default('speed_rpm'):g})",
+    )
+    sim.add_argument(
+        "--variant",
+        choices=("I", "II"),
+        help=f"I: shaft on the rotor, II: shaft on the cylinder (default {_default('variant')})",
+    )
+    sim.add_argument(
+        "--flywheel-kgm2",
+        type=float,
+        metavar="KGM2",
+        help=f"flywheel inertia on the shaft, kg m^2 (default {_default('flywheel_inertia_kgm2'):g})",
+    )
+    sim.add_argument(
+        "--clearance-mm",
+        type=float,
+        metavar="MM",
+        help=f"vane-slot clearance, mm; 0 = rigid vane (default {_default('slot_clearance_mm'):g})",
+    )
+    sim.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="any Parameters field by its Python name (see `rvmodel params`); repeatable",
+    )
+    sim.add_argument("--csv", metavar="FILE", help="write the per-angle frame as CSV")
+    sim.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+
+    val = sub.add_parser("validate", help="compare with the paper's Table 3 (six cases, one parameter set)")
+    val.add_argument("--json", metavar="FILE", help="write the six cases as a JSON list")
+
+    par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
+    par.add_argument("--json", metavar="FILE", help="write the list as JSON")
+    return ap
+
+
+def _parameters(args) -> Parameters:
+    changes = {}
+    for opt, field_name in _OPTIONS.items():
+        value = getattr(args, opt)
+        if value is not None:
+            changes[field_name] = value
+    for item in args.set:
+        name, value = parse_set(item)
+        if name in changes:
+            raise CliError(f"--set {item!r}: {name} is given twice")
+        changes[name] = value
+    return Parameters(**changes)  # ValueError names the field, value and range
+
+
+# --- output ----------------------------------------------------------------------------
+def _json_text(obj) -> str:
+    try:
+        return json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    except ValueError:
+        raise RuntimeError("a result is NaN or infinite; nothing written") from None
+
+
+def _check_writable(path: str):
+    """Fail before computing if ``path`` cannot be written (missing folder, a directory, ...)."""
+    folder = os.path.dirname(os.path.abspath(path)) or "."
+    if os.path.isdir(path):
+        raise CliError(f"cannot write {path!r}: it is a directory")
+    if not os.path.isdir(folder):
+        raise CliError(f"cannot write {path!r}: folder {folder!r} does not exist")
+    if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
+        raise CliError(f"cannot write {path!r}: permission denied")
+
+
+def _write_all(outputs: list[tuple[str, str]]):
+    """Write every (path, text) to a temporary file first, then move all into place."""
+    if len({os.path.abspath(p) for p, _ in outputs}) != len(outputs):
+        raise CliError("the same output file is given twice")
+    tmps = []
+    try:
+        for path, text in outputs:
+            tmp = f"{path}.tmp{os.getpid()}"
+            tmps.append(tmp)
+            with open(tmp, "w", encoding="utf-8", newline="") as f:
+                f.write(text)
+        for (path, _), tmp in zip(outputs, tmps, strict=True):
+            os.replace(tmp, path)
+    except OSError as exc:
+        raise CliError(f"cannot write {exc.filename or path!r}: {exc.strerror or exc}") from None
+    finally:
+        for tmp in tmps:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    return str(v)
+
+
+def _summary_text(p: Parameters, summary: dict) -> str:
+    lines = [
+        f"rvmodel simulate: Type-{p.variant}, inlet {p.inlet_pressure_bar_g:g} bar(g), "
+        f"{p.speed_rpm:g} rev/min, "
+        f"flywheel {p.flywheel_inertia_kgm2:g} kg m^2, slot clearance {p.slot_clearance_mm:g} mm, "
+        f"{p.gas} gas, load {p.load}",
+    ]
+    width = max(len(k) for k in summary)
+    lines += [f"  {k:<{width}}  {_fmt(v)}" for k, v in summary.items()]
+    return "\n".join(lines)
+
+
+def _table_text(rows: list[dict], columns: list[str]) -> str:
+    cells = [[_fmt(r[c]) for c in columns] for r in rows]
+    widths = [max(len(c), *(len(row[i]) for row in cells)) for i, c in enumerate(columns)]
+    out = ["  ".join(c.ljust(w) for c, w in zip(columns, widths, strict=True)).rstrip()]
+    out += ["  ".join(v.ljust(w) for v, w in zip(row, widths, strict=True)).rstrip() for row in cells]
+    return "\n".join(out)
+
+
+# --- commands --------------------------------------------------------------------------
+def _cmd_simulate(args) -> int:
+    from .solver import simulate
+
+    p = _parameters(args)
+    for path in (args.csv, args.json):
+        if path:
+            _check_writable(path)
+    res = simulate(p)
+    outputs = []
+    if args.csv:
+        outputs.append((args.csv, res.to_csv(None)))
+    if args.json:
+        outputs.append((args.json, _json_text(res.summary)))
+    _write_all(outputs)
+    print(_summary_text(p, res.summary))
+    return 0
+
+
+def _cmd_validate(args) -> int:
+    from .validation import validate
+
+    if args.json:
+        _check_writable(args.json)
+    df = validate()
+    rows = df.to_dict(orient="records")
+    rows = [{k: (float(v) if isinstance(v, (int, float)) else v) for k, v in r.items()} for r in rows]
+    if args.json:
+        _write_all([(args.json, _json_text(rows))])
+    shown = df.copy()
+    shown["paper_error_pct"] = (
+        100.0 * (shown["measured_peak_Nm"] - shown["paper_peak_Nm"]) / shown["measured_peak_Nm"]
+    )
+    cols = list(df.columns) + ["paper_error_pct"]
+    table = [
+        {
+            c: (round(float(r[c]), 1 if c.endswith("error_pct") else 3) if isinstance(r[c], float) else r[c])
+            for c in cols
+        }
+        for r in shown.to_dict(orient="records")
+    ]
+    print("Peak output torque, paper Table 3 vs this model (error = 100 (measured - model) / measured):")
+    print(_table_text(table, cols))
+    errors = [c for c in df.columns if c.endswith("error_pct")]
+    for c in errors:
+        n = int((df[c].abs() <= 10.0).sum())
+        print(f"{c}: {n} of {len(df)} within ±10 %")
+    n_paper = int((shown["paper_error_pct"].abs() <= 10.0).sum())
+    print(f"paper_error_pct: {n_paper} of {len(df)} within ±10 %")
+    return 0
+
+
+def _cmd_params(args) -> int:
+    rows = Parameters.describe()
+    if args.json:
+        _check_writable(args.json)
+        _write_all([(args.json, _json_text(rows))])
+    print(_table_text(rows, ["name", "default", "unit", "allowed", "provenance"]))
+    return 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cmd_params}
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line with ``argv`` (default ``sys.argv[1:]``); return the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        if args.command is None:
+            parser.print_help(sys.stderr)
+            return EXIT_USAGE
+        return _COMMANDS[args.command](args)
+    except CliError as exc:
+        msg = _one_line(exc)
+    except NotImplementedError as exc:
+        msg = f"not implemented: {_one_line(exc)}"
+    except ValueError as exc:  # invalid parameters (names the field, value and range)
+        msg = _one_line(exc)
+    except RuntimeError as exc:  # ConvergenceError (with its residual), PhysicsError
+        msg = f"{type(exc).__name__}: {_one_line(exc)}"
+    except OSError as exc:
+        msg = f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")
+    print(f"rvmodel: error: {msg}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,110 @@
+"""Validation against the paper's Table 3: measured and calculated peak output torque.
+
+All six operating points (speed, inlet pressure) of Table 3 are run with ONE parameter set
+(by default the package defaults, i.e. the calibrated prototype); only ``speed_rpm`` and
+``inlet_pressure_bar_g`` change from case to case.
+
+Error sign, as in the paper (see ``measured/README.md``)::
+
+    error_pct = 100 (measured - model) / measured
+
+so a negative error means the model over-predicts the measured peak.
+
+A further model column (e.g. the vane-knocking model with a slot clearance) is added by
+appending a :class:`ModelColumn` to :data:`MODEL_COLUMNS` (or passing ``columns=``): each
+column is a transformation of the case's parameters, run through the same loop.
+
+References
+----------
+.. [1] "Torque Characteristics of the Revolving Vane Air Expander", Machines 2020, 8(3), 58,
+   doi:10.3390/machines8030058, Table 3 and Fig. 6.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import pandas as pd
+
+from .measured import load_table3
+from .parameters import Parameters
+from .solver import simulate
+
+__all__ = ["ModelColumn", "MODEL_COLUMNS", "TABLE_COLUMNS", "case_parameters", "error_pct", "validate"]
+
+#: Columns that :func:`validate` always returns, in this order (the CLI's JSON keys).
+TABLE_COLUMNS = ("speed_rpm", "inlet_bar_g", "measured_peak_Nm", "paper_peak_Nm")
+
+
+@dataclass(frozen=True)
+class ModelColumn:
+    """One model compared with Table 3.
+
+    Attributes
+    ----------
+    peak_column : str
+        Name of the column with the model's peak output torque (N m).
+    error_column : str
+        Name of the column with ``100 (measured - model) / measured`` (%).
+    transform : callable(Parameters) -> Parameters, optional
+        Applied to each case's parameters before simulating (e.g. set a slot clearance);
+        ``None`` runs the parameters unchanged.
+    """
+
+    peak_column: str
+    error_column: str
+    transform: Callable[[Parameters], Parameters] | None = None
+
+
+#: The model columns of ``rvmodel validate``. The rigid-vane model of PHYSICS.md §1-6.
+MODEL_COLUMNS: list[ModelColumn] = [ModelColumn("model_peak_Nm", "error_pct")]
+
+
+def error_pct(measured, model):
+    """Relative error in %, the paper's sign: 100 (measured - model) / measured."""
+    return 100.0 * (measured - model) / measured
+
+
+def case_parameters(params: Parameters, speed_rpm: float, inlet_bar_g: float) -> Parameters:
+    """The parameters of one Table-3 case: ``params`` with its speed and inlet pressure."""
+    return params.replace(speed_rpm=float(speed_rpm), inlet_pressure_bar_g=float(inlet_bar_g))
+
+
+def validate(params: Parameters | None = None, columns: Sequence[ModelColumn] | None = None) -> pd.DataFrame:
+    """Run the six Table-3 cases with one parameter set and compare the peak torques.
+
+    Parameters
+    ----------
+    params : Parameters, optional
+        The one parameter set for all six cases (default ``Parameters()``); its
+        ``speed_rpm`` and ``inlet_pressure_bar_g`` are replaced by each case's values.
+    columns : sequence of ModelColumn, optional
+        The models to compare (default :data:`MODEL_COLUMNS`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Six rows in the paper's order with columns ``speed_rpm`` (rev/min), ``inlet_bar_g``
+        (bar gauge), ``measured_peak_Nm``, ``paper_peak_Nm`` (N m), and for each model its
+        peak (N m) and error (%) columns: by default ``model_peak_Nm``, ``error_pct``.
+
+    Raises
+    ------
+    ConvergenceError, ValueError
+        From :func:`rvmodel.simulate` if a case does not run.
+    """
+    params = Parameters() if params is None else params
+    columns = MODEL_COLUMNS if columns is None else list(columns)
+    table = load_table3()
+    out = table[list(TABLE_COLUMNS)].copy()
+    for col in columns:
+        peaks = []
+        for speed, inlet in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True):
+            p = case_parameters(params, speed, inlet)
+            if col.transform is not None:
+                p = col.transform(p)
+            peaks.append(simulate(p).summary["peak_output_torque_Nm"])
+        out[col.peak_column] = peaks
+        out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
+    return out.reset_index(drop=True)
