@@ -1,0 +1,167 @@
+"""The model against references: the closed-form ideal cycle (PHYSICS.md §8) and a slow,
+tight-tolerance scipy integration of the same right-hand side (PHYSICS.md §9).
+
+Closed form. An ideal-gas, adiabatic, lossless, constant-speed run with wide-open ports
+(400 mm² inlet, 900 mm² discharge, 1° ramps) is compared with the ideal cycle of one pocket
+(tests/_reference.py: ideal_cycle_work). What separates the two: the 1° cut-off ramp (the
+effective cut-off is slightly before θ_ic, where the closing port starts to throttle), the
+finite port areas (a small pressure drop while filling, a blow-down spread over the first
+degrees of discharge) and the integration tolerance. Measured at 120 rpm (rtol 1e-6):
+−0.060 % (2 bar g) and −0.048 % (3 bar g); at 240 rpm about −0.1 %; the error grows with the
+ramp width (−0.15 % at 2°, 240 rpm) and with speed, as throttling does, and always has the sign
+of a loss. The test tolerance is 0.3 %.
+
+Slow reference. The compiled Rosenbrock path (rtol 1e-5) against scipy LSODA (rtol 1e-8)
+on rvmodel.kernel.rhs from the same start state: measured pressure-trace RMS ≈ 2e-5 p_in,
+indicated work ≈ 3e-5, mass per revolution ≈ 1e-4 (default prototype).
+"""
+
+import numpy as np
+import pytest
+
+import rvmodel
+from rvmodel import Parameters, geometry
+from rvmodel import kernel as K
+from rvmodel.parameters import P_ATM_BAR
+
+from _reference import fast_last_revolution, ideal_cycle_work, reference_revolution
+
+IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
+             load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,
+             speed_rpm=120.0, rtol=1e-6)  # fmt: skip
+CLOSED_FORM_TOL = 3e-3
+
+
+@pytest.fixture(scope="module")
+def ideal_runs():
+    cache = {}
+
+    def get(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in cache:
+            cache[key] = rvmodel.simulate(Parameters(**{**IDEAL, **kw}))
+        return cache[key]
+
+    return get
+
+
+@pytest.mark.parametrize("p_gauge", [2.0, 3.0])
+def test_ideal_cycle_indicated_work_closed_form(ideal_runs, p_gauge):
+    r = ideal_runs(inlet_pressure_bar_g=p_gauge)
+    w_ref, v1, v2, p2 = ideal_cycle_work(r.params)
+    assert v2 / v1 == pytest.approx(2.63, abs=0.02)  # built-in volume ratio with the vane correction
+    w = r.summary["indicated_work_J"]
+    assert w == pytest.approx(w_ref, rel=CLOSED_FORM_TOL)
+    # the error has the sign of throttling: the real port can only lose work
+    assert w < w_ref * (1 + 1e-4)
+    # lossless and at constant speed: the shaft gets all of it, and the mean cylinder inertia torque is 0
+    s = r.summary
+    assert s["friction_work_J"] == 0.0 and s["heat_J"] == 0.0 and s["leakage_per_rev_g"] == 0.0
+    assert s["mean_output_torque_Nm"] == pytest.approx(w / (2 * np.pi), rel=1e-6)
+
+
+@pytest.mark.parametrize("p_gauge", [2.0, 3.0])
+def test_ideal_cycle_mass_closed_form(ideal_runs, p_gauge):
+    """Mass per revolution: inlet density times V₁ (the pocket at cut-off), as the ideal cycle."""
+    r = ideal_runs(inlet_pressure_bar_g=p_gauge)
+    _, v1, _, _ = ideal_cycle_work(r.params)
+    p_in = (P_ATM_BAR + p_gauge) * 1e5
+    rho_in = p_in / (287.1154896 * r.params.inlet_temperature_K)
+    assert r.summary["mass_per_rev_g"] == pytest.approx(rho_in * v1 * 1e3, rel=CLOSED_FORM_TOL)
+    assert abs(r.summary["mass_balance_error"]) < 1e-4
+    assert abs(r.summary["energy_balance_error"]) < 1e-3
+
+
+def test_ideal_cycle_pressure_trace(ideal_runs):
+    """The pressure traces follow the ideal cycle away from the port ramps (within 0.5 % of p_in)."""
+    r = ideal_runs(inlet_pressure_bar_g=2.0)
+    f, p = r.frame, r.params
+    _, v1, _, _ = ideal_cycle_work(p)
+    p_in = P_ATM_BAR + p.inlet_pressure_bar_g
+    th = f.crank_angle_deg.to_numpy()
+    ps = f.suction_pressure_bar.to_numpy()
+    vs = f.suction_volume_cm3.to_numpy() * 1e-6
+    filling = (th > 3) & (th < p.inlet_cutoff_deg - 2)
+    expanding = th > p.inlet_cutoff_deg + 1
+    np.testing.assert_allclose(ps[filling], p_in, atol=5e-3 * p_in)
+    np.testing.assert_allclose(ps[expanding], p_in * (v1 / vs[expanding]) ** 1.4, atol=5e-3 * p_in)
+    discharging = (th > 5) & (th < 355)
+    np.testing.assert_allclose(f.discharge_pressure_bar.to_numpy()[discharging], p.outlet_pressure_bar,
+                               atol=5e-3 * p_in)  # fmt: skip
+
+
+@pytest.mark.parametrize("p_gauge,torque", [(2.0, 0.53), (3.0, 0.87)])
+def test_physics_md_magnitudes_for_12_cm3_intake(ideal_runs, p_gauge, torque):
+    """PHYSICS.md §8: a 12 cm³ intake gives a mean gas torque of 0.53 N·m (2 bar g) and 0.87 N·m (3 bar g)."""
+    p = Parameters(**IDEAL)
+    cut = np.degrees(geometry.angle_at_swept_volume(12e-6, p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3,
+                                                    p.chamber_length_mm * 1e-3, p.vane_thickness_mm * 1e-3,
+                                                    p.dead_volume_cm3 * 1e-6))  # fmt: skip
+    r = ideal_runs(inlet_pressure_bar_g=p_gauge, inlet_cutoff_deg=float(cut))
+    mean_gas = np.trapezoid(r.frame.gas_torque_Nm, np.radians(r.frame.crank_angle_deg)) / (2 * np.pi)
+    assert mean_gas == pytest.approx(torque, abs=0.01)
+    assert r.summary["indicated_work_J"] == pytest.approx(ideal_cycle_work(r.params)[0], rel=CLOSED_FORM_TOL)
+    assert 2.0 <= r.frame.gas_torque_Nm.max() <= 3.2  # "peak gas torque of 2-3 N·m"
+
+
+@pytest.mark.xfail(strict=True, reason="with wide-open ports the default rtol 1e-5 leaves a revolution-to-"
+                   "revolution noise of ~1e-3 in the periodic residual, above the default steady_tol 1e-4: "
+                   "simulate raises ConvergenceError (and ~50 % of the Rosenbrock steps are rejected)")
+def test_wide_open_ports_converge_with_default_numerics():
+    kw = {**IDEAL, "rtol": 1e-5, "max_revolutions": 6, "speed_rpm": 240.0, "inlet_pressure_bar_g": 2.0}
+    rvmodel.simulate(Parameters(**kw))
+
+
+# --- the slow reference: scipy on the same right-hand side ------------------------------------------
+
+REF_CASES = {
+    "prototype": dict(),  # real gas, heat transfer, Fanno leakage, motor load, 3 bar(g), 240 rpm
+    "type2_2bar": dict(variant="II", inlet_pressure_bar_g=2.0, speed_rpm=120.0),
+    "ideal_clean": dict(gas="ideal", heat_transfer=False, leakage_model="none", load="constant_speed"),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(REF_CASES), ids=list(REF_CASES))
+def test_fast_path_against_lsoda(case, monkeypatch):
+    res, s, y0, P, out_y, out_aux = fast_last_revolution(Parameters(**REF_CASES[case]), monkeypatch)
+    _, Y, AUX, nfev = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=np.abs(out_y).max(axis=0))
+    p_in = P[K.P_PIN]
+    for x in (K.X_PS, K.X_PD):
+        rms = np.sqrt(np.mean((AUX[:, x] - out_aux[:, x]) ** 2)) / p_in
+        assert rms < 5e-3, (x, rms)
+    assert out_y[-1, K.A_WGAS] == pytest.approx(Y[-1, K.A_WGAS], rel=2e-3)
+    m_fast = out_y[-1, K.A_MIN] + y0[K.Y_MS]
+    m_ref = Y[-1, K.A_MIN] + y0[K.Y_MS]
+    assert m_fast == pytest.approx(m_ref, rel=2e-3)
+    # the frame the user sees is the fast path's last revolution
+    assert res.summary["indicated_work_J"] == pytest.approx(out_y[-1, K.A_WGAS], rel=1e-12)
+    assert res.summary["mass_per_rev_g"] == pytest.approx(m_fast * 1e3, rel=1e-12)
+    # the end states agree too (speed, pocket mass and temperature)
+    for i in (K.Y_MS, K.Y_TS, K.Y_W, K.Y_T):
+        assert out_y[-1, i] == pytest.approx(Y[-1, i], rel=2e-3), i
+
+
+@pytest.mark.slow
+def test_lsoda_and_radau_agree(monkeypatch):
+    """The reference itself: two different stiff scipy integrators give the same revolution."""
+    _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"]), monkeypatch)
+    scale = np.abs(out_y).max(axis=0)
+    _, y_l, a_l, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=scale)
+    with np.errstate(all="ignore"):
+        _, y_r, a_r, _ = reference_revolution(s, y0, P, method="Radau", rtol=1e-8, scale=scale)
+    assert y_l[-1, K.A_WGAS] == pytest.approx(y_r[-1, K.A_WGAS], rel=1e-6)
+    assert y_l[-1, K.A_MIN] == pytest.approx(y_r[-1, K.A_MIN], rel=1e-6)
+    np.testing.assert_allclose(a_l[:, K.X_PS], a_r[:, K.X_PS], rtol=1e-5)
+
+
+@pytest.mark.slow
+def test_fast_path_converges_with_rtol(monkeypatch):
+    """Tightening the fast path's rtol moves it towards the reference (the error is the integrator's)."""
+    errs = []
+    for rtol in (1e-4, 1e-6):
+        _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"], rtol=rtol), monkeypatch)
+        _, Y, _, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-9, scale=np.abs(out_y).max(axis=0))
+        errs.append(abs(out_y[-1, K.A_MIN] / Y[-1, K.A_MIN] - 1))
+    assert errs[1] < errs[0]
+    assert errs[1] < 2e-5
