@@ -34,15 +34,19 @@ cached_simulate = pn.cache(_simulate, max_items=CACHE_ITEMS, policy="LRU")
 
 
 class SessionRunner:
-    """Run a state's model update on a worker thread and apply it on the session's loop.
+    """Run a state's model updates on a worker thread and apply them on the session's loop.
 
     Installed as ``state.runner`` by the app when it is served. ``doc`` is the session's
     Bokeh document; ``add_next_tick_callback`` is the thread-safe way back onto its loop.
+    One run per session is in flight at a time: requests made meanwhile (a slider being
+    dragged) collapse into the newest one, which runs next, so results arrive in order and
+    the plots follow the drag without a queue of stale runs.
     """
 
     def __init__(self, doc):
         self.doc = doc
-        self.generation = 0
+        self.busy = False
+        self.pending: rvmodel.Parameters | None = None
 
     def __call__(self, state) -> None:
         try:
@@ -50,23 +54,30 @@ class SessionRunner:
         except ValueError as exc:
             state.fail(exc)
             return
-        self.generation += 1
-        generation = self.generation
         state.computing = True
-        future = _EXECUTOR.submit(state.run, p)
-        future.add_done_callback(partial(self._done, state, generation))
+        if self.busy:
+            self.pending = p
+        else:
+            self._submit(state, p)
 
-    def _done(self, state, generation: int, future: Future) -> None:
+    def _submit(self, state, p) -> None:
+        self.busy = True
+        future = _EXECUTOR.submit(state.run, p)
+        future.add_done_callback(partial(self._done, state))
+
+    def _done(self, state, future: Future) -> None:
         try:
-            self.doc.add_next_tick_callback(partial(self._apply, state, generation, future))
+            self.doc.add_next_tick_callback(partial(self._apply, state, future))
         except Exception:  # the session has gone; nothing to show the result in
             log.debug("session closed before the model finished", exc_info=True)
 
-    def _apply(self, state, generation: int, future: Future) -> None:
-        if generation != self.generation:
-            return  # a newer request is running; show that one
+    def _apply(self, state, future: Future) -> None:
         from panel.io.state import set_curdoc
 
+        self.busy = False
+        if self.pending is not None:
+            p, self.pending = self.pending, None
+            self._submit(state, p)
         with set_curdoc(self.doc):
             try:
                 res, note = future.result()
@@ -78,7 +89,7 @@ class SessionRunner:
             else:
                 state.apply(res, note)
             finally:
-                state.computing = False
+                state.computing = self.busy
 
 
 def warm_up() -> None:

@@ -178,6 +178,7 @@ class TorquePlot(CrankPlot):
     def __init__(self, state, x_range, **params):
         super().__init__(state, x_range, "output torque, N·m", **params)
         f = self.figure
+        f.name = "torque_figure"
         self.source = ColumnDataSource(_empty(self.COLS), name="torque")
         self.pinned_source = ColumnDataSource(_empty(self.COLS), name="torque_pinned")
         self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "torque_Nm")), name="torque_trace")
@@ -222,6 +223,7 @@ class TorquePlot(CrankPlot):
             measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
             paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
         )
+        self.figure.title.text = f"{self.title}: {run_label(res.params)}"
         where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
         self._measured_item.label = value(f"measured peak, Table 3 ({where})")
         self._paper_item.label = value(f"paper's calculated peak ({where})")

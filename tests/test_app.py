@@ -303,20 +303,27 @@ class FakeDoc:
             cb()
 
 
-def test_runner_applies_only_the_newest_request(dash):
-    doc = FakeDoc()
-    dash.state.runner = SessionRunner(doc)
-    for bar in (3.3, 3.6, 3.9):
-        dash.state.inlet_pressure_bar_g = bar
-        assert dash.state.computing
+def test_runner_collapses_requests_made_while_running(dash):
     import time
 
-    deadline = time.time() + 30
-    while len(doc.callbacks) < 3 and time.time() < deadline:
+    doc = FakeDoc()
+    calls = []
+    run = dash.state.run
+    dash.state.run = lambda p: calls.append(p.inlet_pressure_bar_g) or run(p)
+    dash.state.runner = SessionRunner(doc)
+    for bar in (3.3, 3.6, 3.9):  # a drag: the first runs, the other two collapse into 3.9
+        dash.state.inlet_pressure_bar_g = bar
+        assert dash.state.computing
+    shown = []
+    deadline = time.time() + 60
+    while dash.state.computing and time.time() < deadline:
+        doc.run()
+        if dash.state.result.params.inlet_pressure_bar_g not in shown:
+            shown.append(dash.state.result.params.inlet_pressure_bar_g)
         time.sleep(0.01)
-    doc.run()
     assert not dash.state.computing
-    assert dash.state.result.params.inlet_pressure_bar_g == 3.9
+    assert calls == [3.3, 3.9]
+    assert shown[-2:] == [3.3, 3.9]  # in order, the intermediate one shown while dragging
     # a refused value is reported at once, without a run
     dash.state.cylinder_radius_mm = 20.0
     assert "cylinder_radius_mm" in dash.state.error and not dash.state.computing

@@ -1,0 +1,134 @@
+"""Fixtures for the server and real-browser tests of the dashboard (``app/``).
+
+- ``app_server``: ``panel serve app`` from the repository root on a free loopback port, in
+  its own process group (``--num-procs`` workers or a stuck handler die with it).
+- ``browser_type_launch_args``: pytest-playwright launches Debian's chromium, since
+  ``playwright install`` cannot download a browser here. Without chromium the browser tests
+  skip, except under CI=true, where they fail.
+- ``new_page``: a page in a fresh browser context that reaches only the loopback host and
+  records console errors and page errors.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+CHROMIUM = os.environ.get("RVMODEL_CHROMIUM", "/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+    "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+]
+LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws://localhost")
+
+
+class Server:
+    def __init__(self, proc: subprocess.Popen, log_path: Path, url: str):
+        self.proc, self.log_path, self.url = proc, log_path, url
+
+    @property
+    def log(self) -> str:
+        return self.log_path.read_text(errors="replace")
+
+
+def _panel_command() -> list[str]:
+    script = Path(sys.executable).with_name("panel")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "panel"]
+
+
+@pytest.fixture(scope="session")
+def app_server(tmp_path_factory):
+    """`panel serve app --port 0` from the repository root; yields a Server (url, log)."""
+    log_path = tmp_path_factory.mktemp("server") / "panel.log"
+    log = open(log_path, "w")
+    proc = subprocess.Popen(
+        [*_panel_command(), "serve", "app", "--port", "0", "--address", "127.0.0.1"],
+        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )
+    try:
+        deadline = time.time() + 60
+        url = None
+        while time.time() < deadline and url is None:
+            if proc.poll() is not None:
+                raise RuntimeError(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
+            m = re.search(r"Bokeh app running at: (http://127\.0\.0\.1:\d+/app)", log_path.read_text())
+            url = m.group(1) if m else None
+            time.sleep(0.1)
+        if url is None:
+            raise RuntimeError(f"panel serve did not start:\n{log_path.read_text()}")
+        yield Server(proc, log_path, url)
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        log.close()
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    """pytest-playwright hook: launch Debian's chromium."""
+    if not (Path(CHROMIUM).exists() or shutil.which(CHROMIUM)):
+        msg = f"{CHROMIUM} not found (apt-get install chromium)"
+        if os.environ.get("CI", "").lower() == "true":
+            pytest.fail(msg + " — browser tests must run in CI")
+        pytest.skip(msg)
+    return {**browser_type_launch_args, "executable_path": CHROMIUM, "args": CHROMIUM_ARGS}
+
+
+class PageErrors(list):
+    """Console errors and page errors of one page, without those of blocked outside hosts."""
+
+
+@pytest.fixture
+def new_page(browser):
+    """Factory: new_page() -> (page, errors) in a fresh context (own cookies, own session)."""
+    contexts = []
+
+    def make(viewport=None):
+        ctx = browser.new_context(viewport=viewport or {"width": 1600, "height": 1300}, accept_downloads=True)
+        contexts.append(ctx)
+        blocked: list[str] = []
+
+        def route(r):
+            if r.request.url.startswith(LOCAL_PREFIXES):
+                r.continue_()
+            else:
+                blocked.append(r.request.url)
+                r.abort()
+
+        ctx.route("**/*", route)
+        page = ctx.new_page()
+        errors = PageErrors()
+        errors.blocked = blocked
+        page.on("pageerror", lambda e: errors.append(f"pageerror: {e}"))
+
+        def console(m):
+            # a request we aborted on purpose (fonts from the internet) logs "Failed to load resource"
+            if m.type == "error" and not (blocked and m.text.startswith("Failed to load resource")):
+                errors.append(f"console: {m.text}")
+
+        page.on("console", console)
+        # ... so failures of local requests are caught here instead
+        page.on("response", lambda r: errors.append(f"HTTP {r.status}: {r.url}")
+                if r.status >= 400 and r.url.startswith(LOCAL_PREFIXES) else None)
+        page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}")
+                if r.url.startswith(LOCAL_PREFIXES) else None)
+        return page, errors
+
+    yield make
+    for ctx in contexts:
+        ctx.close()

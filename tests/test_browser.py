@@ -1,0 +1,234 @@
+"""The dashboard in a real browser (Playwright driving Debian's chromium, headless).
+
+Run in CI (never skipped there, see conftest.py). The plots' data are read in the page from
+the named Bokeh data sources, ``Bokeh.documents[0].get_model_by_name(name).data``.
+The timings printed here (and written to the test log) are the figures quoted in
+docs/dashboard.md.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+pytestmark = pytest.mark.browser
+
+ROOT = Path(__file__).resolve().parents[1]
+SCREENSHOT = ROOT / "docs" / "dashboard.png"
+TIMINGS = ROOT / "docs" / "dashboard_timings.json"
+FIRST_LOAD_TIMEOUT_MS = 120_000  # the first page of a fresh server waits for numba to compile the model
+
+JS_DATA = "name => { const m = Bokeh.documents[0].get_model_by_name(name); return m ? m.data : null }"
+JS_HAS_PLOT = """() => {
+  const d = window.Bokeh && Bokeh.documents && Bokeh.documents[0];
+  if (!d) return false;
+  const s = d.get_model_by_name('torque');
+  return !!(s && s.data.output_torque_Nm && s.data.output_torque_Nm.length === 361);
+}"""
+JS_SLIDER = """title => {
+  for (const m of Bokeh.documents[0].all_models)
+    if (m.type === 'Slider' && m.title === title) return m.value;
+  return null;
+}"""
+
+
+def open_dashboard(page, url):
+    page.goto(url)
+    page.wait_for_function(JS_HAS_PLOT, timeout=FIRST_LOAD_TIMEOUT_MS, polling="raf")
+    # one more frame so the canvas has been painted with the data
+    return page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
+
+
+def data(page, name):
+    return page.evaluate(JS_DATA, name)
+
+
+def peak(page):
+    return max(data(page, "torque")["output_torque_Nm"])
+
+
+def press_on_slider(page, index, key="ArrowRight"):
+    """Keyboard on a slider handle: one step, committed like a mouse release."""
+    handle = page.locator(".noUi-handle").nth(index)
+    handle.focus()
+    page.keyboard.press(key)
+
+
+def release_to_plot_ms(page, index, key="ArrowRight"):
+    """ms from the key release on a slider to the repainted torque plot with new data."""
+    page.evaluate("""() => {
+      window.__rv = {};
+      document.addEventListener('keyup', () => { window.__rv.t0 = performance.now() }, {capture: true, once: true});
+      window.__rv.before = JSON.stringify(Bokeh.documents[0].get_model_by_name('torque').data.output_torque_Nm);
+    }""")
+    press_on_slider(page, index, key)
+    page.wait_for_function(
+        "() => window.__rv.t0 !== undefined && JSON.stringify(Bokeh.documents[0].get_model_by_name('torque')"
+        ".data.output_torque_Nm) !== window.__rv.before",
+        timeout=30_000, polling="raf",
+    )
+    t1 = page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
+    return t1 - page.evaluate("() => window.__rv.t0")
+
+
+@pytest.fixture(scope="module")
+def timings():
+    out = {}
+    yield out
+    if out:
+        TIMINGS.write_text(json.dumps(out, indent=2) + "\n")
+
+
+def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings):
+    page, errors = new_page(viewport={"width": 1600, "height": 1950})
+    open_dashboard(page, app_server.url)  # the first visit of a fresh server compiles the model
+    loads = []
+    for _ in range(3):
+        page2, errors2 = new_page()
+        loads.append(open_dashboard(page2, app_server.url))
+        assert errors2 == []
+        page2.close()
+    timings["page_load_to_first_plot_ms"] = [round(t) for t in loads]
+    print(f"page load to first plot: {loads} ms")
+    for name in ["torque", "torque_table3", "components", "speed", "pressure", "pv", "section_chambers"]:
+        assert data(page, name) is not None, name
+    assert len(data(page, "section_chambers")["xs"]) == 2
+    assert page.locator("text=Pin this run").count() == 1
+    page.wait_for_timeout(500)
+    SCREENSHOT.parent.mkdir(exist_ok=True)
+    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    assert errors == [], errors
+
+
+def test_pressure_slider_changes_plotted_torque(app_server, new_page, timings):
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    before = peak(page)
+    assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == 3.0
+    times = []
+    for _ in range(3):  # 3.0 -> 3.3 bar(g), new parameter sets (not cached), one step each
+        times.append(release_to_plot_ms(page, 0))
+    assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == pytest.approx(3.3)
+    after = peak(page)
+    assert after > before
+    timings["slider_release_to_plot_ms"] = [round(t) for t in times]
+    print(f"slider release to updated plot: {times} ms")
+    assert errors == [], errors
+
+
+def test_mouse_drag_then_release(app_server, new_page, timings):
+    """Drag the speed slider with the mouse; time from the release to the plot of the released value."""
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    handle = page.locator(".noUi-handle").nth(1)
+    box = handle.bounding_box()
+    x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.evaluate("""() => { window.__rv = {};
+      document.addEventListener('pointerup', () => { window.__rv.t0 = performance.now() }, {capture: true, once: true}); }""")
+    page.mouse.move(x, y)
+    page.mouse.down()
+    for i in range(1, 11):  # about 2 s of dragging, 40 px to the right
+        page.mouse.move(x + 4 * i, y)
+        page.wait_for_timeout(200)
+    page.mouse.up()
+    speed = page.evaluate(JS_SLIDER, "Speed, rev/min")
+    assert speed > 240
+    page.wait_for_function(
+        "s => window.__rv.t0 !== undefined && Bokeh.documents[0].get_model_by_name('torque_figure')"
+        ".title.text.includes(`, ${s} rpm,`)", arg=speed, timeout=30_000, polling="raf",
+    )
+    t1 = page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
+    ms = t1 - page.evaluate("() => window.__rv.t0")
+    timings["mouse_release_to_plot_ms"] = round(ms)
+    print(f"mouse drag release to updated plot: {ms:.0f} ms (speed {speed} rpm)")
+    assert errors == [], errors
+
+
+def test_download_gives_plotted_csv(app_server, new_page, tmp_path):
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    plotted = data(page, "components")
+    with page.expect_download() as dl:
+        page.get_by_role("button", name="CSV: Torque components").click()
+    path = tmp_path / "components.csv"
+    dl.value.save_as(path)
+    assert dl.value.suggested_filename == "torque_components_240rpm_3barg_typeI.csv"
+    text = path.read_text()
+    assert "# inlet_pressure_bar_g = 3.0" in text
+    df = pd.read_csv(io.StringIO(text), comment="#")
+    assert list(df.columns) == list(plotted.keys())
+    for col, values in plotted.items():
+        assert df[col].tolist() == pytest.approx(list(values), rel=1e-12, abs=1e-15), col
+    assert errors == [], errors
+
+
+def test_upload_overlays_trace_and_bad_file_is_reported(app_server, new_page, tmp_path):
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    good = ROOT / "measured" / "example_trace.csv"
+    page.locator("input[type=file]").set_input_files(str(good))
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0")
+    trace = data(page, "torque_trace")
+    expected = pd.read_csv(good, comment="#")
+    assert len(trace["torque_Nm"]) == len(expected)
+    assert sorted(trace["torque_Nm"]) == pytest.approx(sorted(expected["torque_Nm"]))
+    plots = {n: data(page, n) for n in ["torque", "speed", "torque_trace", "speed_trace"]}
+
+    bad = tmp_path / "broken.csv"
+    bad.write_text("crank_angle_deg,torque_Nm\n0,0.1\n5,abc\n")
+    page.locator("input[type=file]").set_input_files(str(bad))
+    message = page.get_by_text("broken.csv was not loaded")
+    message.wait_for()
+    assert "line 3" in message.inner_text()
+    assert {n: data(page, n) for n in plots} == plots
+    assert errors == [], errors
+
+
+def test_two_browser_contexts_keep_independent_state(app_server, new_page):
+    a, errors_a = new_page()
+    b, errors_b = new_page()
+    open_dashboard(a, app_server.url)
+    open_dashboard(b, app_server.url)
+    torque_b = data(b, "torque")
+    before_a = peak(a)
+    for _ in range(5):  # 240 -> 235 rpm on a, one step at a time
+        release_to_plot_ms(a, 1, "ArrowLeft")
+    assert a.evaluate(JS_SLIDER, "Speed, rev/min") == 235
+    assert peak(a) != before_a
+    b.wait_for_timeout(300)
+    assert b.evaluate(JS_SLIDER, "Speed, rev/min") == 240
+    assert data(b, "torque") == torque_b
+    assert errors_a == [] and errors_b == []
+
+
+def test_refused_parameters_notify_and_keep_plots(app_server, new_page):
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    before = data(page, "torque")
+    page.get_by_text("Advanced: parameters the paper does not give").click()
+    field = page.get_by_label("rotor_radius_mm (mm)")
+    field.fill("36")
+    field.press("Enter")
+    note = page.locator(".notyf__message")
+    note.wait_for(timeout=10_000)
+    assert "rotor_radius_mm" in note.inner_text()
+    assert data(page, "torque") == before
+    assert errors == [], errors
+
+
+def test_player_turns_the_cross_section(app_server, new_page):
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    xs = "JSON.stringify(Array.from(Bokeh.documents[0].get_model_by_name('section_chambers').data.xs[0]))"
+    page.evaluate(f"() => {{ window.__x0 = {xs} }}")
+    page.locator("button.play").click()
+    page.wait_for_function(f"() => {xs} !== window.__x0", timeout=10_000)
+    page.locator("button.pause").click()
+    cursor = page.evaluate("""() => { for (const m of Bokeh.documents[0].all_models)
+        if (m.type === 'Span' && m.dimension === 'height') return m.location; }""")
+    assert cursor != 90  # the cursor on the crank-angle plots moved with the player
+    assert errors == [], errors
