@@ -299,6 +299,9 @@ def main(argv: list[str] | None = None) -> int:
             parser.print_help(sys.stderr)
             return EXIT_USAGE
         return _COMMANDS[args.command](args)
+    except BrokenPipeError:  # stdout closed early (e.g. `| head`): not an error of the run
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
     except CliError as exc:
         msg = _one_line(exc)
     except NotImplementedError as exc:
