@@ -84,7 +84,7 @@ def timings():
 
 
 def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings):
-    page, errors = new_page(viewport={"width": 1600, "height": 1950})
+    page, errors = new_page(viewport={"width": 1600, "height": 1400})
     open_dashboard(page, app_server.url)  # the first visit of a fresh server compiles the model
     loads = []
     for _ in range(3):
