@@ -64,3 +64,15 @@ def test_serves_the_document_with_named_plots(app_server):
     log = app_server.log
     assert "Error running application handler" not in log
     assert "Traceback" not in log, log
+
+
+def test_dockerfile_runs_the_tested_command():
+    """No Docker engine here: check that the image uses the README's set-up and this server command."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[1] / "Dockerfile").read_text()
+    base = next(line for line in text.splitlines() if line.startswith("FROM "))
+    major, minor = base.split(":")[1].split("-")[0].split(".")[:2]
+    assert (int(major), int(minor)) >= (3, 12)
+    assert ". scripts/venv.sh && pip install -q -e ." in text
+    assert "panel serve app --address 0.0.0.0 --port 5006 --allow-websocket-origin" in text
