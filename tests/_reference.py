@@ -53,9 +53,11 @@ def fast_last_revolution(p: rvmodel.Parameters, monkeypatch):
 
     def spy(s, y0, *a, **kw):
         y0c, pc = np.array(y0, dtype=float), s.P.copy()
-        out_y, out_aux, stats = orig(s, y0, *a, **kw)
+        rev = orig(s, y0, *a, **kw)
+        # run_revolution returns a Revolution (.y, .aux); earlier versions a tuple (out_y, out_aux, stats)
+        out_y, out_aux = (rev[0], rev[1]) if isinstance(rev, tuple) else (rev.y, rev.aux)
         calls.append((s, y0c, pc, out_y.copy(), out_aux.copy()))
-        return out_y, out_aux, stats
+        return rev
 
     monkeypatch.setattr(solver, "run_revolution", spy)
     res = rvmodel.simulate(p)

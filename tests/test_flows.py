@@ -54,23 +54,33 @@ def test_nozzle_antisymmetric(p1, t1, p2, t2):
 
 
 def test_nozzle_regularised_near_zero_dp():
-    """Continuous, zero at Δp = 0, finite linear slope there, and continuous where the linear law takes over."""
+    """Zero at Δp = 0, continuous, a finite slope there (no √Δp), and continuous where the regularisation
+    takes over at p_d/p_u = R_LINEAR (PHYSICS.md §4, §9)."""
     p = 2e5
     assert flows.nozzle_flow(A, p, T_U, p, T_U) == 0.0
-    dps = np.array([1e-3, 1e-1, 1.0, 10.0])
+    dps = np.array([1e-4, 1e-3, 1e-2])  # far inside the regularised band (1 − R_LINEAR) p = 20 Pa
+    assert dps.max() < 1e-3 * (1 - flows.R_LINEAR) * p
     m = np.array([flows.nozzle_flow(A, p + d, T_U, p, T_U) for d in dps])
     slope = m / dps
-    np.testing.assert_allclose(slope, slope[0], rtol=1e-3)  # linear in Δp (p_u varies a little)
+    np.testing.assert_allclose(slope, slope[0], rtol=2e-3)  # ṁ ∝ Δp near 0: finite slope
     assert np.isfinite(slope[0]) and slope[0] > 0
-    # slope from both sides
+    # the unregularised law would have ṁ ∝ √Δp, i.e. a slope growing like 1/√Δp
+    raw = np.array([_unchoked(A, p + d, T_U, p) for d in dps]) / dps
+    assert raw[0] / raw[-1] > 5
+    # both directions
     m_neg = flows.nozzle_flow(A, p - 1e-3, T_U, p, T_U)
-    assert m_neg == pytest.approx(-m[0], rel=1e-6)
-    # the linear law meets the nozzle law at p_d/p_u = R_LINEAR
+    assert m_neg == pytest.approx(-flows.nozzle_flow(A, p, T_U, p - 1e-3, T_U), rel=1e-12)
+    assert m_neg == pytest.approx(-m[1], rel=1e-6)
+    # the regularisation meets the nozzle law at p_d/p_u = R_LINEAR
     r = flows.R_LINEAR
-    just_lin = flows.nozzle_flow(A, p, T_U, p * r * (1 + 1e-12), T_U)
+    just_reg = flows.nozzle_flow(A, p, T_U, p * r * (1 + 1e-12), T_U)
     just_noz = flows.nozzle_flow(A, p, T_U, p * r * (1 - 1e-12), T_U)
-    assert just_lin == pytest.approx(just_noz, rel=1e-6)
+    assert just_reg == pytest.approx(just_noz, rel=1e-6)
     assert just_noz == pytest.approx(_unchoked(A, p, T_U, p * r), rel=1e-6)
+    # and is monotonic across the band
+    pd = p * (1 - np.linspace(0.0, 3 * (1 - r), 301))
+    mm = np.array([flows.nozzle_flow(A, p, T_U, x, T_U) for x in pd])
+    assert (np.diff(mm) > 0).all()
 
 
 def test_nozzle_monotonic_in_downstream_pressure():

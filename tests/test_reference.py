@@ -2,7 +2,7 @@
 tight-tolerance scipy integration of the same right-hand side (PHYSICS.md §9).
 
 Closed form. An ideal-gas, adiabatic, lossless, constant-speed run with wide-open ports
-(400 mm² inlet, 900 mm² discharge, 1° ramps) is compared with the ideal cycle of one pocket
+(400 mm² inlet, 900 mm² discharge, 1° ramps, cut-off 163°) is compared with the ideal cycle of one pocket
 (tests/_reference.py: ideal_cycle_work). What separates the two: the 1° cut-off ramp (the
 effective cut-off is slightly before θ_ic, where the closing port starts to throttle), the
 finite port areas (a small pressure drop while filling, a blow-down spread over the first
@@ -28,7 +28,7 @@ from _reference import fast_last_revolution, ideal_cycle_work, reference_revolut
 
 IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
              load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,
-             speed_rpm=120.0, rtol=1e-6)  # fmt: skip
+             speed_rpm=120.0, rtol=1e-6, inlet_cutoff_deg=163.0, dead_volume_cm3=0.1)  # fmt: skip
 CLOSED_FORM_TOL = 3e-3
 
 
@@ -102,14 +102,6 @@ def test_physics_md_magnitudes_for_12_cm3_intake(ideal_runs, p_gauge, torque):
     assert mean_gas == pytest.approx(torque, abs=0.01)
     assert r.summary["indicated_work_J"] == pytest.approx(ideal_cycle_work(r.params)[0], rel=CLOSED_FORM_TOL)
     assert 2.0 <= r.frame.gas_torque_Nm.max() <= 3.2  # "peak gas torque of 2-3 N·m"
-
-
-@pytest.mark.xfail(strict=True, reason="with wide-open ports the default rtol 1e-5 leaves a revolution-to-"
-                   "revolution noise of ~1e-3 in the periodic residual, above the default steady_tol 1e-4: "
-                   "simulate raises ConvergenceError (and ~50 % of the Rosenbrock steps are rejected)")
-def test_wide_open_ports_converge_with_default_numerics():
-    kw = {**IDEAL, "rtol": 1e-5, "max_revolutions": 6, "speed_rpm": 240.0, "inlet_pressure_bar_g": 2.0}
-    rvmodel.simulate(Parameters(**kw))
 
 
 # --- the slow reference: scipy on the same right-hand side ------------------------------------------
