@@ -50,20 +50,32 @@ class Controls(pn.viewable.Viewer):
         for name in SLIDER_FORMATS:
             prm = state.param[name]
             w = pn.widgets.FloatSlider(
-                label=prm.label, start=prm.bounds[0], end=prm.bounds[1], step=prm.step,
-                value=getattr(state, name), format=SLIDER_FORMATS[name],
+                label=prm.label,
+                start=prm.bounds[0],
+                end=prm.bounds[1],
+                step=prm.step,
+                value=getattr(state, name),
+                format=SLIDER_FORMATS[name],
                 sizing_mode="stretch_width",
             )
             self._link(w, name)
         self.widgets["variant"] = pn.widgets.RadioButtonGroup(
-            label="Variant", options={"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"},
-            value=state.variant, color="primary", variant="outline", sizing_mode="stretch_width",
+            label="Variant",
+            options={"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"},
+            value=state.variant,
+            color="primary",
+            variant="outline",
+            sizing_mode="stretch_width",
             description=state.param["variant"].doc,
         )
         self._link(self.widgets["variant"], "variant", throttled=False)
-        self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
+        self.clearance_note = pn.pane.Markdown(
+            "", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10)
+        )
         self.preset = pn.widgets.Select(
-            label="Preset (paper's cases)", options=[PRESET_PROMPT, *PRESETS], value=PRESET_PROMPT,
+            label="Preset (paper's cases)",
+            options=[PRESET_PROMPT, *PRESETS],
+            value=PRESET_PROMPT,
             sizing_mode="stretch_width",
         )
         self.preset.param.watch(self._on_preset, "value")
@@ -86,32 +98,56 @@ class Controls(pn.viewable.Viewer):
             sizing_mode="stretch_width",
         )
 
-        self.pin_button = pn.widgets.Button(label="Pin this run", color="primary",
-                                            sizing_mode="stretch_width")
-        self.unpin_button = pn.widgets.Button(label="Unpin", color="light", sizing_mode="stretch_width",
-                                              disabled=True)
+        self.pin_button = pn.widgets.Button(
+            label="Pin this run", color="primary", sizing_mode="stretch_width"
+        )
+        self.unpin_button = pn.widgets.Button(
+            label="Unpin", color="light", sizing_mode="stretch_width", disabled=True
+        )
         self.pin_button.on_click(lambda e: state.pin())
         self.unpin_button.on_click(lambda e: state.unpin())
         self.pinned_text = pn.pane.Markdown("", styles={"font-size": "85%", "color": "#666"}, margin=(0, 10))
 
-        self.upload = pn.widgets.FileInput(accept=".csv,text/csv", multiple=False, sizing_mode="stretch_width",
-                                           label="Measured trace (CSV)")
+        self.upload = pn.widgets.FileInput(
+            accept=".csv,text/csv", multiple=False, sizing_mode="stretch_width", label="Measured trace (CSV)"
+        )
         self.upload.param.watch(self._on_upload, "value")
-        self.upload_alert = pn.pane.Alert("", alert_type="success", visible=False, sizing_mode="stretch_width",
-                                          margin=(0, 10), name="upload_message")
-        self.clear_trace = pn.widgets.Button(label="Remove trace", color="light", disabled=True,
-                                             sizing_mode="stretch_width")
+        self.upload_alert = pn.pane.Alert(
+            "",
+            alert_type="success",
+            visible=False,
+            sizing_mode="stretch_width",
+            margin=(0, 10),
+            name="upload_message",
+        )
+        self.clear_trace = pn.widgets.Button(
+            label="Remove trace", color="light", disabled=True, sizing_mode="stretch_width"
+        )
         self.clear_trace.on_click(lambda e: state.clear_trace())
 
         self.run_download = pn.widgets.FileDownload(
-            callback=self._run_csv, filename="run.csv", label="CSV: whole run (all columns)",
-            embed=False, color="primary", sizing_mode="stretch_width"
+            callback=self._run_csv,
+            filename="run.csv",
+            label="CSV: whole run (all columns)",
+            embed=False,
+            color="primary",
+            sizing_mode="stretch_width",
         )
-        self.spinner = pn.indicators.LoadingSpinner(value=False, size=18, color="primary", margin=(8, 4, 0, 10),
-)
+        self.spinner = pn.indicators.LoadingSpinner(
+            value=False,
+            size=18,
+            color="primary",
+            margin=(8, 4, 0, 10),
+        )
         self.status = pn.pane.Markdown("", margin=(2, 4), styles={"font-size": "85%"})
-        self.error_alert = pn.pane.Alert("", alert_type="danger", visible=False, sizing_mode="stretch_width",
-                                         margin=(0, 10), name="model_error")
+        self.error_alert = pn.pane.Alert(
+            "",
+            alert_type="danger",
+            visible=False,
+            sizing_mode="stretch_width",
+            margin=(0, 10),
+            name="model_error",
+        )
 
         state.param.watch(self._show_computing, "computing")
         state.param.watch(self._show_error, ["error"])
@@ -151,13 +187,23 @@ class Controls(pn.viewable.Viewer):
         if isinstance(getattr(self.state, name), bool):
             w = pn.widgets.Checkbox(label=prm.label, value=getattr(self.state, name))
         elif prm.__class__.__name__ == "Selector":
-            w = pn.widgets.Select(label=prm.label, options=list(prm.objects), value=getattr(self.state, name),
-                                  description=desc, sizing_mode="stretch_width")
+            w = pn.widgets.Select(
+                label=prm.label,
+                options=list(prm.objects),
+                value=getattr(self.state, name),
+                description=desc,
+                sizing_mode="stretch_width",
+            )
         else:
             lo, hi = prm.softbounds or (None, None)
-            w = pn.widgets.FloatInput(label=prm.label, value=getattr(self.state, name), step=prm.step,
-                                      description=desc, sizing_mode="stretch_width",
-                                      placeholder=f"{lo:g} … {hi:g}" if lo is not None else "")
+            w = pn.widgets.FloatInput(
+                label=prm.label,
+                value=getattr(self.state, name),
+                step=prm.step,
+                description=desc,
+                sizing_mode="stretch_width",
+                placeholder=f"{lo:g} … {hi:g}" if lo is not None else "",
+            )
         self._link(w, name, throttled=False)
         # _link registered it among the main widgets; keep the two sets apart
         self.widgets.pop(name)
@@ -252,8 +298,17 @@ class Dashboard(pn.viewable.Viewer):
         self.summary = SummaryView(s)
         self.controls = Controls(s)
         self.player = pn.widgets.Player(
-            label="Crank angle, deg", start=0, end=359, step=3, value=s.crank_angle_deg, interval=120,
-            loop_policy="loop", show_loop_controls=False, show_value=True, width=330, value_align="start",
+            label="Crank angle, deg",
+            start=0,
+            end=359,
+            step=3,
+            value=s.crank_angle_deg,
+            interval=120,
+            loop_policy="loop",
+            show_loop_controls=False,
+            show_value=True,
+            width=330,
+            value_align="start",
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
         s.param.watch(self._notify, "error_count")
@@ -270,7 +325,7 @@ class Dashboard(pn.viewable.Viewer):
             "section_chambers": self.section,
         }
 
-    def serve(self) -> "Dashboard":
+    def serve(self) -> Dashboard:
         """Set up for a served session: run the model off the event loop from now on."""
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
@@ -291,8 +346,11 @@ class Dashboard(pn.viewable.Viewer):
             sizing_mode="fixed",
         )
         return [
-            pn.Row(section, pn.Column(self.summary, self.torque, sizing_mode="stretch_width"),
-                   sizing_mode="stretch_width"),
+            pn.Row(
+                section,
+                pn.Column(self.summary, self.torque, sizing_mode="stretch_width"),
+                sizing_mode="stretch_width",
+            ),
             pn.Row(self.components, self.speeds, sizing_mode="stretch_width"),
             pn.Row(self.pressures, self.pv, sizing_mode="stretch_width"),
         ]
@@ -309,4 +367,6 @@ class Dashboard(pn.viewable.Viewer):
         )
 
     def __panel__(self):
-        return pn.Row(pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width"))
+        return pn.Row(
+            pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width")
+        )

@@ -88,8 +88,17 @@ def _advanced_param(f: AdvancedField) -> param.Parameter:
 
 #: Presets: the paper's six Table-3 operating points (Fig. 6a-f) and its design cases.
 TABLE3_PRESETS = {
-    f"Table 3 / Fig. 6{letter}: {rpm} rpm, {bar} bar(g)": dict(speed_rpm=float(rpm), inlet_pressure_bar_g=float(bar))
-    for letter, rpm, bar in (("a", 120, 2), ("b", 120, 3), ("c", 236, 2), ("d", 240, 3), ("e", 360, 2), ("f", 360, 3))
+    f"Table 3 / Fig. 6{letter}: {rpm} rpm, {bar} bar(g)": dict(
+        speed_rpm=float(rpm), inlet_pressure_bar_g=float(bar)
+    )
+    for letter, rpm, bar in (
+        ("a", 120, 2),
+        ("b", 120, 3),
+        ("c", 236, 2),
+        ("d", 240, 3),
+        ("e", 360, 2),
+        ("f", 360, 3),
+    )
 }
 #: The paper does not give the flywheel of Fig. 11; 2e-3 kg m² (about the cylinder's inertia) is a choice.
 DESIGN_PRESETS = {
@@ -136,23 +145,37 @@ class DashboardState(param.Parameterized):
 
     # --- main controls ----------------------------------------------------------------
     inlet_pressure_bar_g = param.Number(
-        DEFAULTS.inlet_pressure_bar_g, bounds=(0.5, 8.0), step=0.1, label="Inlet pressure, bar (gauge)",
+        DEFAULTS.inlet_pressure_bar_g,
+        bounds=(0.5, 8.0),
+        step=0.1,
+        label="Inlet pressure, bar (gauge)",
         doc="Inlet reservoir pressure above atmospheric. Paper: 2-3 bar(g) measured, 5 bar(g) design study.",
     )
     speed_rpm = param.Number(
-        DEFAULTS.speed_rpm, bounds=(60.0, 1200.0), step=1.0, label="Speed, rev/min",
+        DEFAULTS.speed_rpm,
+        bounds=(60.0, 1200.0),
+        step=1.0,
+        label="Speed, rev/min",
         doc="Mean shaft speed. Paper: 120-360 rpm measured, 240-600 rpm studied.",
     )
     flywheel_inertia_kgm2 = param.Number(
-        DEFAULTS.flywheel_inertia_kgm2, bounds=(0.0, 0.01), step=1e-4, label="Flywheel inertia, kg m²",
+        DEFAULTS.flywheel_inertia_kgm2,
+        bounds=(0.0, 0.01),
+        step=1e-4,
+        label="Flywheel inertia, kg m²",
         doc="Flywheel added to the shaft member (paper Fig. 11).",
     )
     variant = param.Selector(
-        default=DEFAULTS.variant, objects=["I", "II"], label="Variant",
+        default=DEFAULTS.variant,
+        objects=["I", "II"],
+        label="Variant",
         doc="Type-I: shaft on the rotor (the prototype). Type-II: shaft on the cylinder (paper Fig. 12).",
     )
     slot_clearance_mm = param.Number(
-        DEFAULTS.slot_clearance_mm, bounds=(0.0, 0.2), step=0.005, label="Slot clearance, mm",
+        DEFAULTS.slot_clearance_mm,
+        bounds=(0.0, 0.2),
+        step=0.005,
+        label="Slot clearance, mm",
         doc="Total vane-slot clearance; 0 = rigid vane. Causes vane knocking (paper §4.4).",
     )
 

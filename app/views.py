@@ -14,6 +14,7 @@ import math
 import numpy as np
 import pandas as pd
 import panel as pn
+from bokeh.core.property.vectorization import value
 from bokeh.models import (
     ColorBar,
     ColumnDataSource,
@@ -23,7 +24,6 @@ from bokeh.models import (
     Range1d,
     Span,
 )
-from bokeh.core.property.vectorization import value
 from bokeh.palettes import Category10_10, Viridis256
 from bokeh.plotting import figure
 
@@ -101,7 +101,6 @@ class PlotView(pn.viewable.Viewer):
             callback=self._csv_file,
             filename=f"{self.slug}.csv",
             label=f"CSV: {self.title}",
-           
             embed=False,
             color="light",
             sizing_mode="stretch_width",
@@ -151,8 +150,13 @@ class CrankPlot(PlotView):
             toolbar_location="right",
         )
         self.figure.xaxis.ticker = list(range(0, 361, 45))
-        self.cursor = Span(location=state.crank_angle_deg, dimension="height", line_color="#444",
-                           line_dash="dotted", line_width=1.5)
+        self.cursor = Span(
+            location=state.crank_angle_deg,
+            dimension="height",
+            line_color="#444",
+            line_dash="dotted",
+            line_width=1.5,
+        )
         self.figure.add_layout(self.cursor)
         state.param.watch(self._move_cursor, "crank_angle_deg")
 
@@ -187,18 +191,56 @@ class TorquePlot(CrankPlot):
         )
         self.zero = Span(location=0, dimension="width", line_color="#999", line_width=1)
         f.add_layout(self.zero)
-        main = f.line("crank_angle_deg", "output_torque_Nm", source=self.source, line_width=2.5,
-                      color=C[0], legend_label="model")
-        pinned = f.line("crank_angle_deg", "output_torque_Nm", source=self.pinned_source, line_width=2,
-                        color="#888", line_dash="dashed", legend_label="pinned run")
-        trace = f.scatter("crank_angle_deg", "torque_Nm", source=self.trace_source, size=4, color=C[3],
-                          legend_label="uploaded trace")
-        measured_line = f.line("crank_angle_deg", "measured_peak_Nm", source=self.ref_source, color=C[2],
-                               line_width=1.5, line_dash="dashed", legend_label="measured peak (Table 3)")
-        paper_line = f.line("crank_angle_deg", "paper_peak_Nm", source=self.ref_source, color=C[1], line_width=1.5,
-                            line_dash="dotdash", legend_label="paper's calculated peak")
-        f.add_tools(HoverTool(renderers=[main], mode="vline",
-                              tooltips=[("θ", "@crank_angle_deg{0}°"), ("output", "@output_torque_Nm{0.000} N·m")]))
+        main = f.line(
+            "crank_angle_deg",
+            "output_torque_Nm",
+            source=self.source,
+            line_width=2.5,
+            color=C[0],
+            legend_label="model",
+        )
+        pinned = f.line(
+            "crank_angle_deg",
+            "output_torque_Nm",
+            source=self.pinned_source,
+            line_width=2,
+            color="#888",
+            line_dash="dashed",
+            legend_label="pinned run",
+        )
+        trace = f.scatter(
+            "crank_angle_deg",
+            "torque_Nm",
+            source=self.trace_source,
+            size=4,
+            color=C[3],
+            legend_label="uploaded trace",
+        )
+        measured_line = f.line(
+            "crank_angle_deg",
+            "measured_peak_Nm",
+            source=self.ref_source,
+            color=C[2],
+            line_width=1.5,
+            line_dash="dashed",
+            legend_label="measured peak (Table 3)",
+        )
+        paper_line = f.line(
+            "crank_angle_deg",
+            "paper_peak_Nm",
+            source=self.ref_source,
+            color=C[1],
+            line_width=1.5,
+            line_dash="dotdash",
+            legend_label="paper's calculated peak",
+        )
+        f.add_tools(
+            HoverTool(
+                renderers=[main],
+                mode="vline",
+                tooltips=[("θ", "@crank_angle_deg{0}°"), ("output", "@output_torque_Nm{0.000} N·m")],
+            )
+        )
         self._finish_legend()
         self._measured_item = _legend_item(f, measured_line)
         self._paper_item = _legend_item(f, paper_line)
@@ -234,12 +276,15 @@ class TorquePlot(CrankPlot):
             _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
         )
         _show_if_data(self._pinned_item, self.pinned_source)
-        self._pinned_item.label = value("pinned: " + run_label(pin.params) if pin is not None else "pinned run")
+        self._pinned_item.label = value(
+            "pinned: " + run_label(pin.params) if pin is not None else "pinned run"
+        )
 
     def _update_trace(self, *events):
         tr = self.state.trace
         self.trace_source.data = (
-            _empty(("crank_angle_deg", "torque_Nm")) if tr is None
+            _empty(("crank_angle_deg", "torque_Nm"))
+            if tr is None
             else {c: tr[c].to_numpy() for c in ("crank_angle_deg", "torque_Nm")}
         )
         _show_if_data(self._trace_item, self.trace_source)
@@ -281,12 +326,25 @@ class ComponentsPlot(CrankPlot):
         f = self.figure
         f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))
         renderers = [
-            f.line("crank_angle_deg", col, source=self.source, color=color, line_width=2, line_dash=dash,
-                   legend_label=label)
+            f.line(
+                "crank_angle_deg",
+                col,
+                source=self.source,
+                color=color,
+                line_width=2,
+                line_dash=dash,
+                legend_label=label,
+            )
             for col, label, color, dash in self.SERIES
         ]
-        f.add_tools(HoverTool(renderers=[renderers[-1]], mode="vline", tooltips=[("θ", "@crank_angle_deg{0}°")] + [
-            (label, f"@{col}{{0.000}} N·m") for col, label, *_ in self.SERIES]))
+        f.add_tools(
+            HoverTool(
+                renderers=[renderers[-1]],
+                mode="vline",
+                tooltips=[("θ", "@crank_angle_deg{0}°")]
+                + [(label, f"@{col}{{0.000}} N·m") for col, label, *_ in self.SERIES],
+            )
+        )
         self._finish_legend()
         state.param.watch(self._update, ["result"])
         self._update()
@@ -313,19 +371,61 @@ class SpeedPlot(CrankPlot):
         self.source = ColumnDataSource(_empty(self.COLS), name="speed")
         self.pinned_source = ColumnDataSource(_empty(self.COLS), name="speed_pinned")
         self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "speed_rpm")), name="speed_trace")
-        rotor = f.line("crank_angle_deg", "rotor_speed_rpm", source=self.source, color=C[0], line_width=2.5,
-                       legend_label="rotor")
-        f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.source, color=C[1], line_width=2.5,
-               legend_label="cylinder")
-        p1 = f.line("crank_angle_deg", "rotor_speed_rpm", source=self.pinned_source, color=C[0], line_width=1.5,
-                    line_dash="dashed", alpha=0.6, legend_label="rotor (pinned)")
-        p2 = f.line("crank_angle_deg", "cylinder_speed_rpm", source=self.pinned_source, color=C[1],
-                    line_width=1.5, line_dash="dashed", alpha=0.6, legend_label="cylinder (pinned)")
-        trace = f.scatter("crank_angle_deg", "speed_rpm", source=self.trace_source, size=4, color=C[3],
-                          legend_label="uploaded trace")
-        f.add_tools(HoverTool(renderers=[rotor], mode="vline", tooltips=[
-            ("θ", "@crank_angle_deg{0}°"), ("rotor", "@rotor_speed_rpm{0.0} rpm"),
-            ("cylinder", "@cylinder_speed_rpm{0.0} rpm")]))
+        rotor = f.line(
+            "crank_angle_deg",
+            "rotor_speed_rpm",
+            source=self.source,
+            color=C[0],
+            line_width=2.5,
+            legend_label="rotor",
+        )
+        f.line(
+            "crank_angle_deg",
+            "cylinder_speed_rpm",
+            source=self.source,
+            color=C[1],
+            line_width=2.5,
+            legend_label="cylinder",
+        )
+        p1 = f.line(
+            "crank_angle_deg",
+            "rotor_speed_rpm",
+            source=self.pinned_source,
+            color=C[0],
+            line_width=1.5,
+            line_dash="dashed",
+            alpha=0.6,
+            legend_label="rotor (pinned)",
+        )
+        p2 = f.line(
+            "crank_angle_deg",
+            "cylinder_speed_rpm",
+            source=self.pinned_source,
+            color=C[1],
+            line_width=1.5,
+            line_dash="dashed",
+            alpha=0.6,
+            legend_label="cylinder (pinned)",
+        )
+        trace = f.scatter(
+            "crank_angle_deg",
+            "speed_rpm",
+            source=self.trace_source,
+            size=4,
+            color=C[3],
+            legend_label="uploaded trace",
+        )
+        f.add_tools(
+            HoverTool(
+                renderers=[rotor],
+                mode="vline",
+                tooltips=[
+                    ("θ", "@crank_angle_deg{0}°"),
+                    ("rotor", "@rotor_speed_rpm{0.0} rpm"),
+                    ("cylinder", "@cylinder_speed_rpm{0.0} rpm"),
+                ],
+            )
+        )
         self._finish_legend()
         self._pinned_items = [_legend_item(f, p1), _legend_item(f, p2)]
         self._trace_item = _legend_item(f, trace)
@@ -371,17 +471,37 @@ class PressurePlot(CrankPlot):
         super().__init__(state, x_range, "pressure, bar (absolute)", **params)
         f = self.figure
         self.source = ColumnDataSource(_empty(self.COLS), name="pressure")
-        s = f.line("crank_angle_deg", "suction_pressure_bar", source=self.source, color=C[3], line_width=2.5,
-                   legend_label="suction / expansion chamber")
-        f.line("crank_angle_deg", "discharge_pressure_bar", source=self.source, color=C[9], line_width=2.5,
-               legend_label="discharge chamber")
+        s = f.line(
+            "crank_angle_deg",
+            "suction_pressure_bar",
+            source=self.source,
+            color=C[3],
+            line_width=2.5,
+            legend_label="suction / expansion chamber",
+        )
+        f.line(
+            "crank_angle_deg",
+            "discharge_pressure_bar",
+            source=self.source,
+            color=C[9],
+            line_width=2.5,
+            legend_label="discharge chamber",
+        )
         self.inlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[3], line_dash="dotted")
         self.outlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[9], line_dash="dotted")
         f.add_layout(self.inlet_span)
         f.add_layout(self.outlet_span)
-        f.add_tools(HoverTool(renderers=[s], mode="vline", tooltips=[
-            ("θ", "@crank_angle_deg{0}°"), ("suction", "@suction_pressure_bar{0.000} bar"),
-            ("discharge", "@discharge_pressure_bar{0.000} bar")]))
+        f.add_tools(
+            HoverTool(
+                renderers=[s],
+                mode="vline",
+                tooltips=[
+                    ("θ", "@crank_angle_deg{0}°"),
+                    ("suction", "@suction_pressure_bar{0.000} bar"),
+                    ("discharge", "@discharge_pressure_bar{0.000} bar"),
+                ],
+            )
+        )
         self._finish_legend()
         state.param.watch(self._update, ["result"])
         self._update()
@@ -413,18 +533,45 @@ class PVPlot(PlotView):
 
     def __init__(self, state, **params):
         super().__init__(state, **params)
-        self.figure = figure(title=self.title, height=PLOT_HEIGHT, sizing_mode="stretch_width",
-                             x_axis_label="chamber volume, cm³", y_axis_label="pressure, bar (absolute)",
-                             tools=TOOLS)
+        self.figure = figure(
+            title=self.title,
+            height=PLOT_HEIGHT,
+            sizing_mode="stretch_width",
+            x_axis_label="chamber volume, cm³",
+            y_axis_label="pressure, bar (absolute)",
+            tools=TOOLS,
+        )
         self.source = ColumnDataSource(_empty(self.COLS), name="pv")
-        self.cursor_source = ColumnDataSource(_empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor")
-        line = self.figure.line("volume_cm3", "pressure_bar", source=self.source, color=C[0], line_width=2.5,
-                                legend_label="one pocket: suction then discharge")
-        self.figure.scatter("volume_cm3", "pressure_bar", source=self.cursor_source, size=9, color=C[3],
-                            legend_label="chambers at the cursor")
-        self.figure.add_tools(HoverTool(renderers=[line], tooltips=[
-            ("pocket age", "@pocket_angle_deg{0}°"), ("chamber", "@chamber"), ("V", "@volume_cm3{0.00} cm³"),
-            ("p", "@pressure_bar{0.000} bar")]))
+        self.cursor_source = ColumnDataSource(
+            _empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor"
+        )
+        line = self.figure.line(
+            "volume_cm3",
+            "pressure_bar",
+            source=self.source,
+            color=C[0],
+            line_width=2.5,
+            legend_label="one pocket: suction then discharge",
+        )
+        self.figure.scatter(
+            "volume_cm3",
+            "pressure_bar",
+            source=self.cursor_source,
+            size=9,
+            color=C[3],
+            legend_label="chambers at the cursor",
+        )
+        self.figure.add_tools(
+            HoverTool(
+                renderers=[line],
+                tooltips=[
+                    ("pocket age", "@pocket_angle_deg{0}°"),
+                    ("chamber", "@chamber"),
+                    ("V", "@volume_cm3{0.00} cm³"),
+                    ("p", "@pressure_bar{0.000} bar"),
+                ],
+            )
+        )
         self.figure.legend.label_text_font_size = "8pt"
         self.figure.legend.background_fill_alpha = 0.7
         state.param.watch(self._update, ["result"])
@@ -470,36 +617,86 @@ class SectionView(PlotView):
         super().__init__(state, **params)
         self._geometry = None
         # Equal frame width and height with equal ranges: drawn to scale.
-        self.figure = figure(title=self.title, frame_width=300, frame_height=300, x_range=Range1d(-50, 50),
-                             y_range=Range1d(-50, 50), tools="pan,wheel_zoom,reset,save",
-                             x_axis_label="x, mm", y_axis_label="y, mm", toolbar_location="below")
+        self.figure = figure(
+            title=self.title,
+            frame_width=300,
+            frame_height=300,
+            x_range=Range1d(-50, 50),
+            y_range=Range1d(-50, 50),
+            tools="pan,wheel_zoom,reset,save",
+            x_axis_label="x, mm",
+            y_axis_label="y, mm",
+            toolbar_location="below",
+        )
         self.figure.grid.visible = False
         self.mapper = LinearColorMapper(palette=Viridis256, low=P_ATM_BAR, high=P_ATM_BAR + 3.0)
-        self.body_source = ColumnDataSource(dict(x=[0.0], y=[0.0], inner=[1.0], outer=[1.0]), name="section_body")
+        self.body_source = ColumnDataSource(
+            dict(x=[0.0], y=[0.0], inner=[1.0], outer=[1.0]), name="section_body"
+        )
         self.chamber_source = ColumnDataSource(
-            dict(xs=[[], []], ys=[[], []], chamber=["suction", "discharge"], pressure_bar=[np.nan, np.nan],
-                 volume_cm3=[np.nan, np.nan]),
+            dict(
+                xs=[[], []],
+                ys=[[], []],
+                chamber=["suction", "discharge"],
+                pressure_bar=[np.nan, np.nan],
+                volume_cm3=[np.nan, np.nan],
+            ),
             name="section_chambers",
         )
         self.parts_source = ColumnDataSource(
-            dict(xs=[[], [], []], ys=[[], [], []], part=["slot", "rotor", "vane"],
-                 color=["white", "#c9ccd1", "#30343a"]),
+            dict(
+                xs=[[], [], []],
+                ys=[[], [], []],
+                part=["slot", "rotor", "vane"],
+                color=["white", "#c9ccd1", "#30343a"],
+            ),
             name="section_parts",
         )
         self.points_source = ColumnDataSource(dict(x=[], y=[], label=[]), name="section_points")
         f = self.figure
-        f.annulus("x", "y", inner_radius="inner", outer_radius="outer", source=self.body_source,
-                  fill_color="#8d939b", line_color="#555")
-        chambers = f.patches("xs", "ys", source=self.chamber_source,
-                             fill_color={"field": "pressure_bar", "transform": self.mapper},
-                             line_color="#333", fill_alpha=0.9)
+        f.annulus(
+            "x",
+            "y",
+            inner_radius="inner",
+            outer_radius="outer",
+            source=self.body_source,
+            fill_color="#8d939b",
+            line_color="#555",
+        )
+        chambers = f.patches(
+            "xs",
+            "ys",
+            source=self.chamber_source,
+            fill_color={"field": "pressure_bar", "transform": self.mapper},
+            line_color="#333",
+            fill_alpha=0.9,
+        )
         f.patches("xs", "ys", source=self.parts_source, fill_color="color", line_color="#333")
         f.scatter("x", "y", source=self.points_source, size=6, color="#d62728")
-        f.text("x", "y", text="label", source=self.points_source, text_font_size="8pt", x_offset=4, y_offset=-2)
-        f.add_tools(HoverTool(renderers=[chambers], tooltips=[
-            ("chamber", "@chamber"), ("p", "@pressure_bar{0.000} bar"), ("V", "@volume_cm3{0.00} cm³")]))
-        f.add_layout(ColorBar(color_mapper=self.mapper, title="bar (abs)", width=8, label_standoff=4,
-                              title_text_font_size="8pt", major_label_text_font_size="8pt"), "right")
+        f.text(
+            "x", "y", text="label", source=self.points_source, text_font_size="8pt", x_offset=4, y_offset=-2
+        )
+        f.add_tools(
+            HoverTool(
+                renderers=[chambers],
+                tooltips=[
+                    ("chamber", "@chamber"),
+                    ("p", "@pressure_bar{0.000} bar"),
+                    ("V", "@volume_cm3{0.00} cm³"),
+                ],
+            )
+        )
+        f.add_layout(
+            ColorBar(
+                color_mapper=self.mapper,
+                title="bar (abs)",
+                width=8,
+                label_standoff=4,
+                title_text_font_size="8pt",
+                major_label_text_font_size="8pt",
+            ),
+            "right",
+        )
         self.angle_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="9pt")
         f.add_layout(self.angle_label)
         state.param.watch(self._update, ["result"])
@@ -570,7 +767,9 @@ class SectionView(PlotView):
         rows = []
         for src, key in ((self.chamber_source, "chamber"), (self.parts_source, "part")):
             for name, xs, ys in zip(src.data[key], src.data["xs"], src.data["ys"], strict=True):
-                rows.append(pd.DataFrame(dict(part=name, x_mm=np.asarray(xs, float), y_mm=np.asarray(ys, float))))
+                rows.append(
+                    pd.DataFrame(dict(part=name, x_mm=np.asarray(xs, float), y_mm=np.asarray(ys, float)))
+                )
         return pd.concat(rows, ignore_index=True)
 
     def csv_parts(self):
@@ -613,17 +812,26 @@ class SummaryView(pn.viewable.Viewer):
         super().__init__(**params)
         self.state = state
         self.pane = pn.pane.HTML("", sizing_mode="stretch_width", name="summary")
-        self.download = pn.widgets.FileDownload(callback=self._csv_file, filename="summary.csv", embed=False,
-                                                label="CSV: summary", color="light",
-                                                sizing_mode="stretch_width")
+        self.download = pn.widgets.FileDownload(
+            callback=self._csv_file,
+            filename="summary.csv",
+            embed=False,
+            label="CSV: summary",
+            color="light",
+            sizing_mode="stretch_width",
+        )
         state.param.watch(self._update, ["result", "pinned", "note"])
         self._update()
 
     def frame(self) -> pd.DataFrame:
         rows = []
         for key, label, unit, _ in SUMMARY_ROWS:
-            row = dict(quantity=key, label=label, unit=unit,
-                       value=(self.state.result.summary.get(key) if self.state.result else None))
+            row = dict(
+                quantity=key,
+                label=label,
+                unit=unit,
+                value=(self.state.result.summary.get(key) if self.state.result else None),
+            )
             if self.state.pinned is not None:
                 row["pinned_value"] = self.state.pinned.summary.get(key)
             rows.append(row)

@@ -25,8 +25,14 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 CHROMIUM = os.environ.get("RVMODEL_CHROMIUM", "/usr/bin/chromium")
 CHROMIUM_ARGS = [
-    "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--no-first-run", "--disable-quic",
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+    "--disable-quic",
 ]
 LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws://localhost")
 
@@ -52,7 +58,10 @@ def app_server(tmp_path_factory):
     log = open(log_path, "w")
     proc = subprocess.Popen(
         [*_panel_command(), "serve", "app", "--port", "0", "--address", "127.0.0.1"],
-        cwd=ROOT, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+        cwd=ROOT,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
     )
     try:
         deadline = time.time() + 60
@@ -123,10 +132,18 @@ def new_page(browser):
 
         page.on("console", console)
         # ... so failures of local requests are caught here instead
-        page.on("response", lambda r: errors.append(f"HTTP {r.status}: {r.url}")
-                if r.status >= 400 and r.url.startswith(LOCAL_PREFIXES) else None)
-        page.on("requestfailed", lambda r: errors.append(f"request failed: {r.url}")
-                if r.url.startswith(LOCAL_PREFIXES) else None)
+        page.on(
+            "response",
+            lambda r: (
+                errors.append(f"HTTP {r.status}: {r.url}")
+                if r.status >= 400 and r.url.startswith(LOCAL_PREFIXES)
+                else None
+            ),
+        )
+        page.on(
+            "requestfailed",
+            lambda r: errors.append(f"request failed: {r.url}") if r.url.startswith(LOCAL_PREFIXES) else None,
+        )
         return page, errors
 
     yield make

@@ -44,7 +44,8 @@ def same(a: dict, b: dict) -> bool:
             x, y = a[k][c], b[k][c]
             if x.shape != y.shape or not all(
                 np.array_equal(np.asarray(p, dtype=float), np.asarray(q, dtype=float), equal_nan=True)
-                if not isinstance(p, str) else p == q
+                if not isinstance(p, str)
+                else p == q
                 for p, q in zip(x, y, strict=True)
             ):
                 return False
@@ -340,8 +341,12 @@ def test_state_has_no_panel_dependency():
 
     for name in ["state.py"]:
         tree = ast.parse((ROOT / "app" / name).read_text())
-        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
-        imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
+        imported = {
+            a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
+        }
+        imported |= {
+            n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
+        }
         assert "panel" not in imported and "bokeh" not in imported
 
 

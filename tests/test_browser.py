@@ -62,14 +62,17 @@ def release_to_plot_ms(page, index, key="ArrowRight"):
     """ms from the key release on a slider to the repainted torque plot with new data."""
     page.evaluate("""() => {
       window.__rv = {};
-      document.addEventListener('keyup', () => { window.__rv.t0 = performance.now() }, {capture: true, once: true});
-      window.__rv.before = JSON.stringify(Bokeh.documents[0].get_model_by_name('torque').data.output_torque_Nm);
+      document.addEventListener('keyup', () => { window.__rv.t0 = performance.now() },
+                                {capture: true, once: true});
+      const src = Bokeh.documents[0].get_model_by_name('torque');
+      window.__rv.before = JSON.stringify(src.data.output_torque_Nm);
     }""")
     press_on_slider(page, index, key)
     page.wait_for_function(
         "() => window.__rv.t0 !== undefined && JSON.stringify(Bokeh.documents[0].get_model_by_name('torque')"
         ".data.output_torque_Nm) !== window.__rv.before",
-        timeout=30_000, polling="raf",
+        timeout=30_000,
+        polling="raf",
     )
     t1 = page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
     return t1 - page.evaluate("() => window.__rv.t0")
@@ -128,7 +131,8 @@ def test_mouse_drag_then_release(app_server, new_page, timings):
     box = handle.bounding_box()
     x, y = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     page.evaluate("""() => { window.__rv = {};
-      document.addEventListener('pointerup', () => { window.__rv.t0 = performance.now() }, {capture: true, once: true}); }""")
+      document.addEventListener('pointerup', () => { window.__rv.t0 = performance.now() },
+                                {capture: true, once: true}); }""")
     page.mouse.move(x, y)
     page.mouse.down()
     for i in range(1, 11):  # about 2 s of dragging, 40 px to the right
@@ -139,7 +143,10 @@ def test_mouse_drag_then_release(app_server, new_page, timings):
     assert speed > 240
     page.wait_for_function(
         "s => window.__rv.t0 !== undefined && Bokeh.documents[0].get_model_by_name('torque_figure')"
-        ".title.text.includes(`, ${s} rpm,`)", arg=speed, timeout=30_000, polling="raf",
+        ".title.text.includes(`, ${s} rpm,`)",
+        arg=speed,
+        timeout=30_000,
+        polling="raf",
     )
     t1 = page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
     ms = t1 - page.evaluate("() => window.__rv.t0")
@@ -171,7 +178,9 @@ def test_upload_overlays_trace_and_bad_file_is_reported(app_server, new_page, tm
     open_dashboard(page, app_server.url)
     good = ROOT / "measured" / "example_trace.csv"
     page.locator("input[type=file]").set_input_files(str(good))
-    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0")
+    page.wait_for_function(
+        "() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0"
+    )
     trace = data(page, "torque_trace")
     expected = pd.read_csv(good, comment="#")
     assert len(trace["torque_Nm"]) == len(expected)

@@ -9,8 +9,18 @@ import pytest
 
 pytestmark = pytest.mark.server
 
-NAMED = ["torque", "torque_pinned", "torque_trace", "torque_table3", "components", "speed", "pressure", "pv",
-         "section_chambers", "torque_figure"]
+NAMED = [
+    "torque",
+    "torque_pinned",
+    "torque_trace",
+    "torque_table3",
+    "components",
+    "speed",
+    "pressure",
+    "pv",
+    "section_chambers",
+    "torque_figure",
+]
 
 
 def _in_thread(fn):
