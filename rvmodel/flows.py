@@ -27,9 +27,13 @@ def _nozzle_forward(area, p_u, t_u, p_d):
     if r <= R_CRIT:
         return area * p_u * C_CHOKED / np.sqrt(t_u)
     if r > R_LINEAR:
-        # Regularised: linear in (1 - r) below a tiny Δp, matching the nozzle law at R_LINEAR.
+        # Regularised below a tiny Δp: ṁ = ṁ(R_LINEAR) g(x), x = (1 − r)/(1 − R_LINEAR),
+        # g = x(3 − x)/2 matches the nozzle law's value and slope at R_LINEAR (where
+        # d ln ṁ / d ln(1 − r) = ½) and has a finite slope at Δp = 0. A kink here would
+        # make the step control reject steps wherever a port flow passes through it.
         m_lin = area * p_u * np.sqrt(_C_NOZZLE / t_u * _PSI_LIN)
-        return m_lin * (1.0 - r) / (1.0 - R_LINEAR)
+        x = (1.0 - r) / (1.0 - R_LINEAR)
+        return m_lin * 0.5 * x * (3.0 - x)
     x = r ** (1.0 / _K)  # psi = r^(2/κ) − r^((κ+1)/κ) = x² − r x
     return area * p_u * np.sqrt(_C_NOZZLE / t_u * (x * x - r * x))
 
@@ -39,8 +43,8 @@ def nozzle_flow(area, p1, t1, p2, t2):
     """Signed isentropic nozzle flow from side 1 to side 2 (kg/s); backflow is negative.
 
     ṁ = A p_u √(2κ/((κ−1) R T_u) (r^{2/κ} − r^{(κ+1)/κ})), r = max(p_d/p_u, r_crit),
-    with the upstream state upstream and a linear law for p_d/p_u > 0.9999 so that dṁ/dp
-    stays finite at Δp = 0 (PHYSICS.md §4, §9).
+    with the upstream state upstream and a smooth regularisation for p_d/p_u > 0.9999 so
+    that dṁ/dp stays finite at Δp = 0 (PHYSICS.md §4, §9).
 
     Parameters
     ----------
@@ -116,3 +120,4 @@ def tangency_seal_length(gap, r_rotor, r_cyl):
     """
     r_eq = 1.0 / (1.0 / r_rotor - 1.0 / r_cyl)
     return 3.0 * np.pi / 8.0 * np.sqrt(2.0 * r_eq * max(gap, 1e-9))
+

@@ -28,6 +28,9 @@ N_POSITIVE = 5  # m_s, T_s, m_d, T_d and ω must stay positive
 #: place of the Jacobian, Verwer et al. 1999), so reuse costs no order; a rejected step
 #: refreshes it.
 JAC_REUSE = 3
+#: Steps with a fresh Jacobian each after a step that failed with a reused one (where the
+#: Jacobian changes fast, e.g. a port flow through Δp ≈ 0).
+NO_REUSE_AFTER_FAIL = 20
 
 
 @jit
@@ -139,6 +142,7 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     f_max = 0.0
     knocks = nd > N_DYN_RIGID
     jac_age = JAC_REUSE
+    no_reuse = 0
     delta_old, v_old = contact_state(theta, y, P) if knocks else (0.0, 0.0)
 
     rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
@@ -153,10 +157,12 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
             if theta + h >= target - 1e-9 * d_theta:
                 h = target - theta
                 last = True
-            if jac_age >= JAC_REUSE:
+            if jac_age >= JAC_REUSE or no_reuse > 0:
                 _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux, st_s, st_d)
                 jac_age = 0
+                no_reuse = max(no_reuse - 1, 0)
             accepted = False
+            rejected = False
             while not accepted:
                 gh = GAMMA * h
                 for i in range(nd):
@@ -182,7 +188,7 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                         if i < N_POSITIVE and not (ynew[i] > 0.0):
                             ok = False
                         sc = rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i])
-                        e = 0.5 * h * (k1[i] + k2[i]) / sc
+                        e = 0.5 * h * (k1[i] + k2[i]) / sc  # y_2 − y_1, the embedded estimate
                         err += e * e
                     err = np.sqrt(err / nd)
                     if not np.isfinite(err):
@@ -194,12 +200,15 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                     y[:] = ynew
                     n_steps += 1
                     fac = 0.9 / np.sqrt(max(err, 1e-10))
-                    h_next = h * min(4.0, max(0.25, fac))
+                    # no growth right after a rejection (Hairer & Wanner II, §IV.8), else ≤ 4×
+                    h_next = h * min(1.0 if rejected else 4.0, max(0.25, fac))
                 else:
                     n_rej += 1
+                    rejected = True
                     h = h * (0.25 if not ok else max(0.2, 0.9 / np.sqrt(err)))
                     last = False
-                    if jac_age > 0:  # a stale Jacobian may be the cause: refresh it
+                    if jac_age > 0:  # a stale Jacobian may be the cause: refresh it, and keep it fresh a while
+                        no_reuse = NO_REUSE_AFTER_FAIL
                         _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux,
                                   st_s, st_d)  # fmt: skip
                         jac_age = 0

@@ -139,11 +139,21 @@ class Revolution:
         self.events, self.n_events, self.f_max = events, n_events, f_max
 
     def marks(self):
-        """Quantities whose repetition defines the periodic state."""
+        """Quantities whose repetition defines the periodic state, and their scales.
+
+        Integrals over the revolution (inlet mass, indicated work, time) rather than the end
+        state of the pocket: the end state carries the step-size noise of the stiff, nearly
+        empty discharge chamber (~5e-4 relative at rtol 1e-5), the integrals do not (~1e-6).
+        Torque extremes are compared on the scale of the torque swing.
+        """
         end = self.y[-1]
         torque = self.aux[:, K.X_LOAD]
-        return np.array([end[K.Y_MS], end[K.Y_TS], end[K.Y_W], end[K.Y_T], torque.max(), torque.min(),
-                         end[K.Y_PHI], end[K.Y_WC]])  # fmt: skip
+        swing = max(torque.max() - torque.min(), 1e-6)
+        marks = np.array([end[K.A_MIN], end[K.A_WGAS], end[K.Y_W], end[K.Y_T], torque.max(), torque.min(),
+                          end[K.Y_PHI], end[K.Y_WC]])  # fmt: skip
+        scale = np.array([abs(end[K.A_MIN]), abs(end[K.A_WGAS]) + 1e-3, abs(end[K.Y_W]), end[K.Y_T], swing, swing,
+                          1e-4, abs(end[K.Y_W])])  # fmt: skip
+        return marks, scale
 
 
 def run_revolution(s: Setup, y0, h_init=1e-3) -> Revolution:
@@ -203,12 +213,10 @@ def simulate(params: Parameters | None = None) -> Result:
         r = run_revolution(s, y0, h)
         h = r.h
         steps += r.n_steps
-        marks = r.marks()
+        marks, scale = r.marks()
         peaks.append(marks[4])
         omega_mean = TWO_PI / marks[3]
         if prev is not None:
-            scale = np.maximum(np.abs(prev), [s.rho_in * s.v0, s.t_in, s.omega_set, 1e-3, 1e-2, 1e-2, 1e-4,
-                                              s.omega_set])  # fmt: skip
             residual = float(np.max(np.abs(marks - prev) / scale))
         speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
         if motor:
@@ -218,6 +226,11 @@ def simulate(params: Parameters | None = None) -> Result:
             break
         prev = marks
         y0 = _next_state(s, r.y[-1])
+        if motor:
+            # start the next revolution on the corrected speed level too, so that the speed
+            # profile does not have to drift there through the shaft inertia (a flywheel)
+            y0[K.Y_W] *= s.omega_set / omega_mean
+            y0[K.Y_WC] *= s.omega_set / omega_mean
     else:
         if not s.clearance:
             raise ConvergenceError(
