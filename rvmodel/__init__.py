@@ -5,9 +5,9 @@
 >>> res.summary["peak_output_torque_Nm"]   # doctest: +SKIP
 """
 
-from .parameters import Parameters
+from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 from .solver import ConvergenceError, simulate
 
-__all__ = ["Parameters", "Result", "simulate", "ConvergenceError"]
+__all__ = ["Parameters", "Result", "simulate", "ConvergenceError", "P_ATM_BAR"]
 __version__ = "0.1.0"

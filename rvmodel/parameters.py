@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field, fields
+
+import numpy as np
 
 P_ATM_BAR = 1.01325
 
@@ -138,7 +141,8 @@ class Parameters:
 
     def __post_init__(self):
         for f in fields(self):
-            _check_field(f, getattr(self, f.name))
+            value = _check_field(f, getattr(self, f.name))
+            object.__setattr__(self, f.name, value)  # numpy scalars become plain int/float
         p_in = P_ATM_BAR + self.inlet_pressure_bar_g
         if not p_in > self.outlet_pressure_bar:
             raise ValueError(
@@ -162,6 +166,13 @@ class Parameters:
                 f"vane_thickness_mm = {self.vane_thickness_mm!r} must be below the rotor diameter "
                 f"{2 * self.rotor_radius_mm:g} mm"
             )
+        dip = _volume_dip_cm3(self)
+        if self.dead_volume_cm3 < 2.0 * dip:
+            raise ValueError(
+                f"dead_volume_cm3 = {self.dead_volume_cm3!r} is too small for this geometry: the vane's half-volume "
+                f"makes the chamber volume dip {dip:.3g} cm^3 below V0 near the tangency line "
+                f"(allowed: dead_volume_cm3 >= {2.0 * dip:.3g})"
+            )
         if not self.inlet_open_deg < self.inlet_cutoff_deg:
             raise ValueError(
                 f"inlet_cutoff_deg = {self.inlet_cutoff_deg!r} must be after inlet_open_deg = "
@@ -182,7 +193,8 @@ class Parameters:
 
     @classmethod
     def describe(cls) -> list[dict]:
-        """One dict per field: name, default, unit, provenance, range, doc."""
+        """One dict per field: name, default, unit, provenance, allowed (text), low, high
+        (numbers or None; see ``allowed`` for open/closed ends), choices, doc."""
         out = []
         for f in fields(cls):
             m = f.metadata
@@ -193,6 +205,9 @@ class Parameters:
                     unit=m["unit"],
                     provenance=m["provenance"],
                     allowed=_range_text(m, f.type),
+                    low=m["lo"],
+                    high=m["hi"],
+                    choices=m["choices"],
                     doc=m["doc"],
                 )
             )
@@ -224,19 +239,38 @@ def _range_text(m, ftype) -> str:
     return f"{lo}{m['lo']:g}, {m['hi']:g}{hi}"
 
 
+def _volume_dip_cm3(p) -> float:
+    """How far (cm³) the half-vane correction takes S(θ) − (t l/2)(R_rc − R_r) below zero.
+
+    Near θ = 0 the vane's protrusion grows like θ² and the swept volume like θ³, so the
+    chamber volume V_s = V₀ + S − (t l/2)(R_rc − R_r) dips below V₀ (and V_d near 2π);
+    V₀ must be large enough to keep the chamber volume positive. Uses the geometry's pure
+    Python functions (no compilation here).
+    """
+    from . import geometry
+
+    theta = np.linspace(0.0, np.pi / 2.0, 2001)
+    rr, rc = p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3
+    length, t = p.chamber_length_mm * 1e-3, p.vane_thickness_mm * 1e-3
+    s = geometry.swept_area_integral.py_func(theta, rr, rc, length)
+    vane = 0.5 * t * length * (geometry.vane_length.py_func(theta, rr, rc) - rr)
+    return float(max(0.0, -(s - vane).min()) * 1e6)
+
+
 def _check_field(f, value):
+    """Validate one field; returns the value as the field's plain Python type."""
     m = f.metadata
     ftype = _TYPES[f.type] if isinstance(f.type, str) else f.type
     name = f.name
     if ftype is str:
         if value not in m["choices"]:
             raise ValueError(f"{name} = {value!r} is not allowed (allowed: {_range_text(m, ftype)})")
-        return
+        return value
     if ftype is bool:
-        if not isinstance(value, bool):
+        if not isinstance(value, (bool, np.bool_)):
             raise ValueError(f"{name} = {value!r} must be true or false")
-        return
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return bool(value)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} = {value!r} must be a number (allowed: {_range_text(m, ftype)})")
     if ftype is int and int(value) != value:
         raise ValueError(f"{name} = {value!r} must be an integer (allowed: {_range_text(m, ftype)})")
@@ -247,3 +281,4 @@ def _check_field(f, value):
     bad_hi = hi is not None and (value >= hi if m["hi_open"] else value > hi)
     if bad_lo or bad_hi:
         raise ValueError(f"{name} = {value!r} is out of range (allowed: {_range_text(m, ftype)} {m['unit']})")
+    return int(value) if ftype is int else float(value)

@@ -78,9 +78,12 @@ class Result:
                 "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w,
                                                          s.r_r, s.r_c)[0] * 1e6,
                 "kinematic_ratio": k,
-                "inlet_mass_flow_g_s": out_aux[:, K.X_MIN] * 1e3,
-                "discharge_mass_flow_g_s": out_aux[:, K.X_MOUT] * 1e3,
-                "leakage_mass_flow_g_s": out_aux[:, K.X_MLEAK] * 1e3,
+                # flows as the rate of the integrated mass between output angles: the
+                # instantaneous port flow of a chamber held at a few Pa from a reservoir carries
+                # the step noise of that stiff balance, its integral does not
+                "inlet_mass_flow_g_s": np.gradient(out_y[:, K.A_MIN], out_y[:, K.Y_T]) * 1e3,
+                "discharge_mass_flow_g_s": np.gradient(out_y[:, K.A_MOUT], out_y[:, K.Y_T]) * 1e3,
+                "leakage_mass_flow_g_s": np.gradient(out_y[:, K.A_LEAK], out_y[:, K.Y_T]) * 1e3,
                 "suction_heat_W": out_aux[:, K.X_QS],
                 "discharge_heat_W": out_aux[:, K.X_QD],
             }

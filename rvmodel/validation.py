@@ -57,8 +57,26 @@ class ModelColumn:
     transform: Callable[[Parameters], Parameters] | None = None
 
 
-#: The model columns of ``rvmodel validate``. The rigid-vane model of PHYSICS.md §1-6.
-MODEL_COLUMNS: list[ModelColumn] = [ModelColumn("model_peak_Nm", "error_pct")]
+#: Slot clearance (mm, total) of the clearance-model column: a running fit of a 4 mm vane in
+#: its slot (ISO H7/g6 on 4 mm gives 4-24 µm); one value for all six cases, not fitted.
+#: A ``params`` with its own ``slot_clearance_mm`` > 0 uses that instead.
+VALIDATION_CLEARANCE_MM = 0.02
+
+
+def _rigid(p: Parameters) -> Parameters:
+    return p.replace(slot_clearance_mm=0.0)
+
+
+def _with_clearance(p: Parameters) -> Parameters:
+    return p if p.slot_clearance_mm > 0.0 else p.replace(slot_clearance_mm=VALIDATION_CLEARANCE_MM)
+
+
+#: The model columns of ``rvmodel validate``: the rigid-vane model of PHYSICS.md §1-6 and,
+#: side by side, the vane-knocking model of §7.
+MODEL_COLUMNS: list[ModelColumn] = [
+    ModelColumn("model_peak_Nm", "error_pct", _rigid),
+    ModelColumn("clearance_model_peak_Nm", "clearance_error_pct", _with_clearance),
+]
 
 
 def error_pct(measured, model):
@@ -87,7 +105,9 @@ def validate(params: Parameters | None = None, columns: Sequence[ModelColumn] | 
     pandas.DataFrame
         Six rows in the paper's order with columns ``speed_rpm`` (rev/min), ``inlet_bar_g``
         (bar gauge), ``measured_peak_Nm``, ``paper_peak_Nm`` (N m), and for each model its
-        peak (N m) and error (%) columns: by default ``model_peak_Nm``, ``error_pct``.
+        peak (N m) and error (%) columns: by default ``model_peak_Nm``, ``error_pct`` (rigid
+        vane) and ``clearance_model_peak_Nm``, ``clearance_error_pct`` (slot clearance
+        :data:`VALIDATION_CLEARANCE_MM`, or that of ``params``).
 
     Raises
     ------

@@ -118,10 +118,10 @@ def test_wrong_types_rejected():
             Parameters(**kw)
 
 
-@pytest.mark.xfail(strict=True, reason="numpy scalars (np.int64 from np.arange sweeps) are rejected as 'not a number'")
 def test_numpy_scalars_accepted():
     p = Parameters(max_revolutions=np.int64(20), speed_rpm=np.float32(120.0))
     assert p.max_revolutions == 20
+    assert type(p.max_revolutions) is int and type(p.speed_rpm) is float
 
 
 def test_unknown_field_in_replace():
@@ -189,12 +189,6 @@ def test_defaults_within_their_own_ranges():
         assert (v < hi if m.group(4) == ")" else v <= hi), r
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="dead_volume_cm3 accepts (0, 10], but the half-vane correction makes V_s dip 0.00079 cm³ below V0 "
-    "near θ = 8°: V0 < 0.00079 cm³ gives a negative chamber volume (simulate fails with a step-size "
-    "underflow instead of a ValueError naming the field)",
-)
 def test_dead_volume_too_small_for_vane_correction_rejected():
     with pytest.raises(ValueError, match="dead_volume_cm3"):
         Parameters(dead_volume_cm3=0.0005)

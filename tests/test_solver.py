@@ -80,11 +80,12 @@ def test_mass_balance_from_frame(base):
     # suction chamber books: born + in − leak = pocket at 360°, against the summary
     m_per_rev = s["mass_per_rev_g"]
     assert ms[-1] == pytest.approx(m_per_rev - s["leakage_per_rev_g"], rel=2e-3)
-    # the flow columns, trapezoid in time on the 1° grid: a loose consistency check. The
-    # instantaneous port flow during quasi-steady filling (Δp of 10-100 Pa on 4 bar) is
-    # ill-conditioned and jitters from one degree to the next, and the 1° grid resolves the
-    # port openings only roughly: measured 2-6 % of the mass per revolution; tolerance 10 %.
-    tol = 0.10 * m_per_rev
+    # the flow columns, trapezoid in time on the 1° grid. They are the rates of the
+    # integrated flows between output angles (the instantaneous port flow of a chamber held
+    # a few Pa from a reservoir jitters with the step noise; measured 2-6 % off when the
+    # columns held it), so the trapezoid sums agree to the 1° grid's resolution of the
+    # port openings: tolerance 1 % of the mass per revolution.
+    tol = 0.01 * m_per_rev
     assert m_in_flow == pytest.approx(m_per_rev - ms[0], abs=tol)
     assert m_leak == pytest.approx(s["leakage_per_rev_g"], abs=tol)
     assert ms[0] + m_in_flow - m_leak == pytest.approx(ms[-1], abs=tol)

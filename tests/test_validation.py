@@ -43,8 +43,10 @@ def test_one_parameter_set_for_all_cases(monkeypatch):
     base = rvmodel.Parameters(inlet_area_mm2=12.0, motor_a1=-0.3, heat_transfer=False)
     df = validate(base)
     t = load_table3()
-    assert len(fake.calls) == 6
-    for p, (_, row) in zip(fake.calls, t.iterrows(), strict=True):
+    assert len(fake.calls) == 12  # rigid and clearance model, six cases each
+    assert all(p.slot_clearance_mm == 0.0 for p in fake.calls[:6])
+    assert all(p.slot_clearance_mm == validation.VALIDATION_CLEARANCE_MM for p in fake.calls[6:])
+    for p, (_, row) in zip(fake.calls[:6], t.iterrows(), strict=True):
         assert (p.speed_rpm, p.inlet_pressure_bar_g) == (row["speed_rpm"], row["inlet_bar_g"])
         # every other field is the one set passed in
         assert p.replace(speed_rpm=base.speed_rpm, inlet_pressure_bar_g=base.inlet_pressure_bar_g) == base
@@ -65,6 +67,8 @@ def test_columns_and_order(monkeypatch):
         "paper_peak_Nm",
         "model_peak_Nm",
         "error_pct",
+        "clearance_model_peak_Nm",
+        "clearance_error_pct",
     ]
     pd.testing.assert_frame_equal(
         df[["speed_rpm", "inlet_bar_g", "measured_peak_Nm", "paper_peak_Nm"]],
@@ -72,23 +76,29 @@ def test_columns_and_order(monkeypatch):
     )
 
 
-def test_a_second_model_column_is_one_line(monkeypatch):
+def test_a_further_model_column_is_one_line(monkeypatch):
     fake = _Fake()
     monkeypatch.setattr(validation, "simulate", fake)
-    clearance = ModelColumn(
-        "clearance_model_peak_Nm", "clearance_error_pct", lambda p: p.replace(slot_clearance_mm=0.02)
-    )
-    df = validate(columns=[*MODEL_COLUMNS, clearance])
+    wide = ModelColumn("wide_clearance_peak_Nm", "wide_clearance_error_pct", lambda p: p.replace(slot_clearance_mm=0.05))
+    df = validate(columns=[MODEL_COLUMNS[0], wide])
     assert list(df.columns)[-4:] == [
         "model_peak_Nm",
         "error_pct",
-        "clearance_model_peak_Nm",
-        "clearance_error_pct",
+        "wide_clearance_peak_Nm",
+        "wide_clearance_error_pct",
     ]
     assert len(fake.calls) == 12
     assert all(p.slot_clearance_mm == 0.0 for p in fake.calls[:6])
-    assert all(p.slot_clearance_mm == 0.02 for p in fake.calls[6:])
-    np.testing.assert_allclose(df["clearance_model_peak_Nm"] - df["model_peak_Nm"], 0.2)
+    assert all(p.slot_clearance_mm == 0.05 for p in fake.calls[6:])
+    np.testing.assert_allclose(df["wide_clearance_peak_Nm"] - df["model_peak_Nm"], 0.5)
+
+
+def test_params_clearance_is_used_by_the_clearance_column(monkeypatch):
+    fake = _Fake()
+    monkeypatch.setattr(validation, "simulate", fake)
+    validate(rvmodel.Parameters(slot_clearance_mm=0.05))
+    assert all(p.slot_clearance_mm == 0.0 for p in fake.calls[:6])  # the rigid column stays rigid
+    assert all(p.slot_clearance_mm == 0.05 for p in fake.calls[6:])
 
 
 def test_validate_runs_the_model():
