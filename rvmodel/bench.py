@@ -9,7 +9,9 @@ Prints
   start-up — with numba's on-disk cache warm (the normal case after the first run on a
   machine) and, unless ``--no-empty-cache``, with empty caches (``NUMBA_CACHE_DIR`` and
   ``RVMODEL_CACHE`` pointed at a new temporary folder: compilation plus the property tables);
-- validate: the wall time of :func:`rvmodel.validation.validate` (six Table-3 cases), warm;
+- warm with a 20 µm slot clearance (vane knocking) at 120 rpm, 2 bar(g);
+- validate: the wall time of :func:`rvmodel.validation.validate`, warm: the rigid model's six
+  Table-3 cases, and the whole ``rvmodel validate`` (rigid and clearance model);
 - with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
   (the same code as plain Python) against the compiled one — the reason numba is a
   dependency.
@@ -58,11 +60,11 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def warm_time(repeats: int = 20) -> list[float]:
-    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters())``."""
+def warm_time(repeats: int = 20, **changes) -> list[float]:
+    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes))``."""
     import rvmodel
 
-    p = rvmodel.Parameters()
+    p = rvmodel.Parameters(**changes)
     rvmodel.simulate(p)
     times = []
     for _ in range(repeats):
@@ -72,14 +74,15 @@ def warm_time(repeats: int = 20) -> list[float]:
     return times
 
 
-def validate_time(repeats: int = 3) -> list[float]:
-    from .validation import validate
+def validate_time(repeats: int = 3, rigid_only: bool = False) -> list[float]:
+    from .validation import MODEL_COLUMNS, validate
 
-    validate()
+    columns = MODEL_COLUMNS[:1] if rigid_only else MODEL_COLUMNS
+    validate(columns=columns)
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        validate()
+        validate(columns=columns)
         times.append(time.perf_counter() - t)
     return times
 
@@ -115,11 +118,18 @@ def main(argv=None) -> int:
         f"warm, one operating point (default, real gas): median {statistics.median(times) * 1e3:.1f} ms "
         f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 50 ms"
     )
-    vt = validate_time()
+    times = warm_time(repeats, slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
     print(
-        f"validate (six Table-3 cases): median {statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  "
+        f"warm, 20 µm slot clearance (120 rpm, 2 bar g): median {statistics.median(times) * 1e3:.1f} ms "
+        f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 200 ms"
+    )
+    vt = validate_time(rigid_only=True)
+    print(
+        f"validate, rigid model (six Table-3 cases): median {statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  "
         f"target <= 1000 ms"
     )
+    vt = validate_time()
+    print(f"validate, rigid + clearance model (12 runs, `rvmodel validate`): median {statistics.median(vt) * 1e3:.0f} ms")
     if args.nojit:
         jit, _ = _subprocess(_ONE_REV)
         nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})

@@ -38,7 +38,7 @@ NQ = 5
 RHO_MIN, RHO_MAX = 0.02, 60.0  # kg/m^3
 T_MIN, T_MAX = 120.0, 700.0  # K
 N_RHO, N_T = 601, 291
-_TABLE_VERSION = 1
+_TABLE_VERSION = 2
 
 
 @dataclass(frozen=True)
@@ -55,12 +55,15 @@ class FluidTables:
         T (K), viscosity μ (Pa s), thermal conductivity k (W/(m K)).
     kind : str
         'real' or 'ideal'.
+    entropy : ndarray (n_rho, n_T)
+        Specific entropy s (J/(kg K)), for the isentropic reference (not used in the integrator).
     """
 
     grid: np.ndarray
     props: np.ndarray
     transport: np.ndarray
     kind: str
+    entropy: np.ndarray
 
 
 def _grids():
@@ -90,6 +93,7 @@ def _build_real():
     rho, T, grid = _grids()
     st = CP.AbstractState("HEOS", "Air")
     props = np.empty((NQ, rho.size, T.size))
+    entropy = np.empty((rho.size, T.size))
     for i, r in enumerate(rho):
         for j, t in enumerate(T):
             st.update(CP.DmassT_INPUTS, r, t)
@@ -98,10 +102,11 @@ def _build_real():
             props[IH, i, j] = st.hmass()
             props[ICV, i, j] = st.cvmass()
             props[ITDPDT, i, j] = t * st.first_partial_deriv(CP.iP, CP.iT, CP.iDmass)
-    return grid, props, _transport(T)
+            entropy[i, j] = st.smass()
+    return grid, props, _transport(T), entropy
 
 
-def _build_ideal():
+def _build_ideal(transport):
     rho, T, grid = _grids()
     rr, tt = np.meshgrid(rho, T, indexing="ij")
     props = np.empty((NQ, rho.size, T.size))
@@ -110,7 +115,8 @@ def _build_ideal():
     props[IH] = CP_IDEAL * tt
     props[ICV] = CV_IDEAL
     props[ITDPDT] = rr * R_AIR * tt
-    return grid, props, _transport(T)
+    entropy = CV_IDEAL * np.log(tt) - R_AIR * np.log(rr)
+    return grid, props, transport, entropy
 
 
 def _cache_dir() -> Path:
@@ -124,48 +130,94 @@ def _cache_dir() -> Path:
 def tables(kind: str = "real") -> FluidTables:
     """Property tables for ``kind`` = 'real' (CoolProp HEOS) or 'ideal'.
 
-    Real-gas tables take about 0.4 s to build and are cached on disk (``RVMODEL_CACHE``
-    or ``~/.cache/rvmodel``); a cache that cannot be written is skipped silently.
+    Real-gas tables take about 0.5 s to build (plus ~2.5 s to import CoolProp) and are
+    cached on disk (``RVMODEL_CACHE`` or ``~/.cache/rvmodel``), so later runs do not import
+    CoolProp at all; a cache that cannot be written is skipped silently. The ideal gas
+    shares the real tables' transport properties (μ, k of air).
     """
     if kind not in ("real", "ideal"):
         raise ValueError(f"gas = {kind!r} is not allowed (allowed: real | ideal)")
     if kind == "ideal":
-        grid, props, transport = _build_ideal()
-        return FluidTables(grid, props, transport, kind)
-    import CoolProp
+        grid, props, transport, entropy = _build_ideal(tables("real").transport)
+        return FluidTables(grid, props, transport, kind, entropy)
+    from importlib.metadata import version
 
     key = hashlib.sha1(
-        f"{_TABLE_VERSION}-{CoolProp.__version__}-{RHO_MIN}-{RHO_MAX}-{N_RHO}-{T_MIN}-{T_MAX}-{N_T}".encode()
+        f"{_TABLE_VERSION}-{version('CoolProp')}-{RHO_MIN}-{RHO_MAX}-{N_RHO}-{T_MIN}-{T_MAX}-{N_T}".encode()
     ).hexdigest()[:12]
     path = _cache_dir() / f"air-heos-{key}.npz"
     try:
         with np.load(path) as z:
-            return FluidTables(z["grid"], z["props"], z["transport"], kind)
+            return FluidTables(z["grid"], z["props"], z["transport"], kind, z["entropy"])
     except (OSError, KeyError, ValueError):
         pass
-    grid, props, transport = _build_real()
+    grid, props, transport, entropy = _build_real()
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, grid=grid, props=props, transport=transport)
+        np.savez(tmp, grid=grid, props=props, transport=transport, entropy=entropy)
         os.replace(tmp, path)
     except OSError:
         pass
-    return FluidTables(grid, props, transport, kind)
+    return FluidTables(grid, props, transport, kind, entropy)
 
 
 def density_from_pT(p, T, kind: str = "real") -> float:
     """Density (kg/m³) of air at pressure ``p`` (Pa) and temperature ``T`` (K).
 
-    Used once per run for the reservoir states (not in the integrator).
+    Inverts the same tables the integrator uses (Newton in ρ), so a reservoir state and a
+    chamber state at equal (p, T) agree exactly. Used once per run, not in the integrator.
     """
-    if kind == "ideal":
-        return p / (R_AIR * T)
-    import CoolProp.CoolProp as CP
+    tab = tables(kind)
+    rho = p / (R_AIR * T)
+    out = np.empty(NQ)
+    for _ in range(30):
+        props_at(tab.grid, tab.props, rho, T, out)
+        f = out[IP] - p
+        d = 1e-6 * rho
+        props_at(tab.grid, tab.props, rho + d, T, out)
+        rho -= f * d / (out[IP] - p - f)
+        if abs(f) < 1e-10 * p:
+            break
+    return float(rho)
 
-    st = CP.AbstractState("HEOS", "Air")
-    st.update(CP.PT_INPUTS, p, T)
-    return st.rhomass()
+
+def isentropic_enthalpy_drop(tab: FluidTables, p_in, t_in, p_out) -> float:
+    """h(p_in, T_in) − h(p_out, s_in) (J/kg): the ideal expansion work per kg, from the tables.
+
+    Parameters: p_in, p_out in Pa; t_in in K.
+    """
+    rho1 = density_from_pT(p_in, t_in, tab.kind)
+    s1 = interp2(tab.grid, tab.entropy, rho1, t_in)
+    h1 = state(tab, rho1, t_in)[IH]
+    # solve p(ρ, T) = p_out, s(ρ, T) = s1 by Newton from the ideal-gas isentrope
+    t2 = t_in * (p_out / p_in) ** ((KAPPA_AIR - 1.0) / KAPPA_AIR)
+    for _ in range(50):
+        rho2 = density_from_pT(p_out, t2, tab.kind)
+        ds = interp2(tab.grid, tab.entropy, rho2, t2) - s1
+        dt = 1e-4 * t2
+        ds_dt = (interp2(tab.grid, tab.entropy, density_from_pT(p_out, t2 + dt, tab.kind), t2 + dt) - s1 - ds) / dt
+        t2 -= ds / ds_dt
+        if abs(ds) < 1e-9 * CP_IDEAL:
+            break
+    rho2 = density_from_pT(p_out, t2, tab.kind)
+    return float(h1 - state(tab, rho2, t2)[IH])
+
+
+@jit
+def interp2(grid, table, rho, T):
+    """Bilinear interpolation of one (n_rho, n_T) table at (ρ kg/m³, T K)."""
+    n_rho = int(grid[2])
+    n_t = int(grid[5])
+    x = (rho - grid[0]) / grid[1]
+    y = (T - grid[3]) / grid[4]
+    i = min(max(int(np.floor(x)), 0), n_rho - 2)
+    j = min(max(int(np.floor(y)), 0), n_t - 2)
+    fx = x - i
+    fy = y - j
+    return (1.0 - fx) * ((1.0 - fy) * table[i, j] + fy * table[i, j + 1]) + fx * (
+        (1.0 - fy) * table[i + 1, j] + fy * table[i + 1, j + 1]
+    )
 
 
 @jit

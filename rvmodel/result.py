@@ -209,14 +209,6 @@ def _knocks(rev):
 
 def _isentropic_enthalpy_drop(s):
     """h(p_in, T_in) − h(p_out, s_in) (J/kg): the ideal work per kg of inlet air."""
-    if s.params.gas == "ideal":
-        from .fluid import CP_IDEAL, KAPPA_AIR
+    from .fluid import isentropic_enthalpy_drop
 
-        return CP_IDEAL * s.t_in * (1.0 - (s.p_out / s.p_in) ** ((KAPPA_AIR - 1.0) / KAPPA_AIR))
-    import CoolProp.CoolProp as CP
-
-    st = CP.AbstractState("HEOS", "Air")
-    st.update(CP.PT_INPUTS, s.p_in, s.t_in)
-    h1, s1 = st.hmass(), st.smass()
-    st.update(CP.PSmass_INPUTS, s.p_out, s1)
-    return h1 - st.hmass()
+    return isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)
