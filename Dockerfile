@@ -10,7 +10,7 @@ FROM python:3.12-slim
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
     PIP_NO_CACHE_DIR=1 \
-    NUMBA_CACHE_DIR=/tmp/numba-cache
+    RVMODEL_CACHE=/srv/rvmodel/.cache
 
 WORKDIR /srv/rvmodel
 RUN useradd --create-home --uid 1000 rv
@@ -24,6 +24,10 @@ COPY app ./app
 # (which pulls in panel, bokeh, numpy, scipy, pandas, CoolProp, numba).
 RUN bash -c ". scripts/venv.sh && pip install -q -e ." && chown -R rv /srv/rvmodel/app
 ENV PATH=/srv/rvmodel/.venv/bin:$PATH
+# Compile the model and build the real-gas tables once, into the image (else the first
+# visitor of every new container waits ~30 s for numba).
+RUN python -c "import rvmodel; rvmodel.simulate(rvmodel.Parameters()); rvmodel.simulate(rvmodel.Parameters(slot_clearance_mm=0.02))" \
+    && chown -R rv /srv/rvmodel/.cache
 
 USER rv
 EXPOSE 5006

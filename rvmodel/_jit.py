@@ -9,7 +9,8 @@ benchmark in the README). Set ``NUMBA_DISABLE_JIT=1`` to run the same code as pl
 numba's disk cache checks only the source file of each function, not the files of the
 jitted functions it calls, so an edit of (say) ``flows.py`` would leave ``kernel.rhs``
 running the old ``nozzle_flow`` from the cache. The cache therefore lives in a folder named
-by a hash of all of rvmodel's sources: any edit starts a fresh cache.
+by a hash of all of rvmodel's sources: any edit starts a fresh cache. The folder is under
+``RVMODEL_CACHE``, else ``NUMBA_CACHE_DIR``, else ``~/.cache/rvmodel``.
 """
 
 import hashlib
@@ -24,8 +25,10 @@ def _cache_dir() -> str:
     for f in sorted(Path(__file__).parent.glob("*.py")):
         h.update(f.name.encode())
         h.update(f.read_bytes())
-    base = os.environ.get("RVMODEL_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rvmodel"
+    base = (
+        os.environ.get("RVMODEL_CACHE")
+        or os.environ.get("NUMBA_CACHE_DIR")
+        or os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rvmodel")
     )
     return os.path.join(base, f"numba-{h.hexdigest()[:16]}")
 
