@@ -1,5 +1,5 @@
 # The rvmodel dashboard: `panel serve app` in a container.
-# Build and run (see docs/dashboard.md):
+# Build and run (see the README, "Dashboard" > "Docker"):
 #   docker build -t rvmodel .
 #   docker run --init -p 5006:5006 -e RVMODEL_ORIGIN=localhost:5006 rvmodel
 # The install steps are the README's (`. scripts/venv.sh && pip install -q -e .`: a .venv

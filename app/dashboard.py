@@ -69,9 +69,7 @@ class Controls(pn.viewable.Viewer):
             description=state.param["variant"].doc,
         )
         self._link(self.widgets["variant"], "variant", throttled=False)
-        self.clearance_note = pn.pane.Markdown(
-            "", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10)
-        )
+        self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
         self.preset = pn.widgets.Select(
             label="Preset (paper's cases)",
             options=[PRESET_PROMPT, *PRESETS],
@@ -98,12 +96,8 @@ class Controls(pn.viewable.Viewer):
             sizing_mode="stretch_width",
         )
 
-        self.pin_button = pn.widgets.Button(
-            label="Pin this run", color="primary", sizing_mode="stretch_width"
-        )
-        self.unpin_button = pn.widgets.Button(
-            label="Unpin", color="light", sizing_mode="stretch_width", disabled=True
-        )
+        self.pin_button = pn.widgets.Button(label="Pin this run", color="primary", sizing_mode="stretch_width")
+        self.unpin_button = pn.widgets.Button(label="Unpin", color="light", sizing_mode="stretch_width", disabled=True)
         self.pin_button.on_click(lambda e: state.pin())
         self.unpin_button.on_click(lambda e: state.unpin())
         self.pinned_text = pn.pane.Markdown("", styles={"font-size": "85%", "color": "#666"}, margin=(0, 10))
@@ -367,6 +361,4 @@ class Dashboard(pn.viewable.Viewer):
         )
 
     def __panel__(self):
-        return pn.Row(
-            pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width")
-        )
+        return pn.Row(pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width"))

@@ -88,9 +88,7 @@ def _advanced_param(f: AdvancedField) -> param.Parameter:
 
 #: Presets: the paper's six Table-3 operating points (Fig. 6a-f) and its design cases.
 TABLE3_PRESETS = {
-    f"Table 3 / Fig. 6{letter}: {rpm} rpm, {bar} bar(g)": dict(
-        speed_rpm=float(rpm), inlet_pressure_bar_g=float(bar)
-    )
+    f"Table 3 / Fig. 6{letter}: {rpm} rpm, {bar} bar(g)": dict(speed_rpm=float(rpm), inlet_pressure_bar_g=float(bar))
     for letter, rpm, bar in (
         ("a", 120, 2),
         ("b", 120, 3),

@@ -272,13 +272,9 @@ class TorquePlot(CrankPlot):
 
     def _update_pinned(self, *events):
         pin = self.state.pinned
-        self.pinned_source.data = (
-            _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
-        )
+        self.pinned_source.data = _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
         _show_if_data(self._pinned_item, self.pinned_source)
-        self._pinned_item.label = value(
-            "pinned: " + run_label(pin.params) if pin is not None else "pinned run"
-        )
+        self._pinned_item.label = value("pinned: " + run_label(pin.params) if pin is not None else "pinned run")
 
     def _update_trace(self, *events):
         tr = self.state.trace
@@ -443,9 +439,7 @@ class SpeedPlot(CrankPlot):
 
     def _update_pinned(self, *events):
         pin = self.state.pinned
-        self.pinned_source.data = (
-            _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
-        )
+        self.pinned_source.data = _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
         for item in self._pinned_items:
             _show_if_data(item, self.pinned_source)
 
@@ -542,9 +536,7 @@ class PVPlot(PlotView):
             tools=TOOLS,
         )
         self.source = ColumnDataSource(_empty(self.COLS), name="pv")
-        self.cursor_source = ColumnDataSource(
-            _empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor"
-        )
+        self.cursor_source = ColumnDataSource(_empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor")
         line = self.figure.line(
             "volume_cm3",
             "pressure_bar",
@@ -630,9 +622,7 @@ class SectionView(PlotView):
         )
         self.figure.grid.visible = False
         self.mapper = LinearColorMapper(palette=Viridis256, low=P_ATM_BAR, high=P_ATM_BAR + 3.0)
-        self.body_source = ColumnDataSource(
-            dict(x=[0.0], y=[0.0], inner=[1.0], outer=[1.0]), name="section_body"
-        )
+        self.body_source = ColumnDataSource(dict(x=[0.0], y=[0.0], inner=[1.0], outer=[1.0]), name="section_body")
         self.chamber_source = ColumnDataSource(
             dict(
                 xs=[[], []],
@@ -673,9 +663,7 @@ class SectionView(PlotView):
         )
         f.patches("xs", "ys", source=self.parts_source, fill_color="color", line_color="#333")
         f.scatter("x", "y", source=self.points_source, size=6, color="#d62728")
-        f.text(
-            "x", "y", text="label", source=self.points_source, text_font_size="8pt", x_offset=4, y_offset=-2
-        )
+        f.text("x", "y", text="label", source=self.points_source, text_font_size="8pt", x_offset=4, y_offset=-2)
         f.add_tools(
             HoverTool(
                 renderers=[chambers],
@@ -767,9 +755,7 @@ class SectionView(PlotView):
         rows = []
         for src, key in ((self.chamber_source, "chamber"), (self.parts_source, "part")):
             for name, xs, ys in zip(src.data[key], src.data["xs"], src.data["ys"], strict=True):
-                rows.append(
-                    pd.DataFrame(dict(part=name, x_mm=np.asarray(xs, float), y_mm=np.asarray(ys, float)))
-                )
+                rows.append(pd.DataFrame(dict(part=name, x_mm=np.asarray(xs, float), y_mm=np.asarray(ys, float))))
         return pd.concat(rows, ignore_index=True)
 
     def csv_parts(self):

@@ -129,7 +129,9 @@ def main(argv=None) -> int:
         f"target <= 1000 ms"
     )
     vt = validate_time()
-    print(f"validate, rigid + clearance model (12 runs, `rvmodel validate`): median {statistics.median(vt) * 1e3:.0f} ms")
+    print(
+        f"validate, rigid + clearance model (12 runs, `rvmodel validate`): median {statistics.median(vt) * 1e3:.0f} ms"
+    )
     if args.nojit:
         jit, _ = _subprocess(_ONE_REV)
         nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})

@@ -97,9 +97,7 @@ def sensitivities(base: Parameters | None = None, candidates: dict | None = None
     base = _base(base)
     candidates = CANDIDATES if candidates is None else candidates
     table = load_table3()
-    labels = [
-        f"{int(s)}rpm_{int(p)}bar" for s, p in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True)
-    ]
+    labels = [f"{int(s)}rpm_{int(p)}bar" for s, p in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True)]
     p0, _ = _peaks(base)
     rows = []
     for name, (lo, hi) in candidates.items():

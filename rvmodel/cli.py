@@ -251,9 +251,7 @@ def _cmd_validate(args) -> int:
     if args.json:
         _write_all([(args.json, _json_text(rows))])
     shown = df.copy()
-    shown["paper_error_pct"] = (
-        100.0 * (shown["measured_peak_Nm"] - shown["paper_peak_Nm"]) / shown["measured_peak_Nm"]
-    )
+    shown["paper_error_pct"] = 100.0 * (shown["measured_peak_Nm"] - shown["paper_peak_Nm"]) / shown["measured_peak_Nm"]
     cols = list(df.columns) + ["paper_error_pct"]
     table = [
         {

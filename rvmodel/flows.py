@@ -120,4 +120,3 @@ def tangency_seal_length(gap, r_rotor, r_cyl):
     """
     r_eq = 1.0 / (1.0 / r_rotor - 1.0 / r_cyl)
     return 3.0 * np.pi / 8.0 * np.sqrt(2.0 * r_eq * max(gap, 1e-9))
-

@@ -1,8 +1,9 @@
 """Geometry and kinematics of the revolving vane mechanism (paper §2.1, §2.3.1).
 
 All functions take SI lengths (m) and angles in radians, and work on scalars or numpy
-arrays (they are compiled with numba and are the same code the integrator calls). θ is the rotor angle measured from the rotor–cylinder tangency point (fixed in
-space); ε = R_c − R_r is the eccentricity.
+arrays (they are compiled with numba and are the same code the integrator calls). θ is
+the rotor angle measured from the rotor–cylinder tangency point (fixed in space);
+ε = R_c − R_r is the eccentricity.
 
 References
 ----------

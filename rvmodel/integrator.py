@@ -5,12 +5,13 @@ pocket near θ = 0, the discharge chamber near 2π) and the motor load couples t
 stiffly: explicit fixed steps blow up there (PHYSICS.md §9). ROS2 (Verwer, Spee, Blom,
 Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456) is second order and L-stable; its
 Jacobian is taken by finite differences over the few states the right-hand side depends
-on (and reused for a few steps), with the crank angle appended so that the explicit θ-dependence (ports, volumes) is
-treated exactly as in the autonomous form. Linear invariants (the mass books) are kept to
-round-off. The step is controlled by the embedded first-order solution and clipped to the
-output grid so that every output angle is a step end (no interpolation).
+on (and reused for a few steps), with the crank angle appended so that the explicit
+θ-dependence (ports, volumes) is treated exactly as in the autonomous form. Linear
+invariants (the mass books) are kept to round-off. The step is controlled by the embedded
+first-order solution and clipped to the output grid so that every output angle is a step
+end (no interpolation).
 
-scipy's LSODA on the same right-hand side is the slow reference (tests/test_solver.py).
+scipy's LSODA on the same right-hand side is the slow reference (tests/test_reference.py).
 """
 
 from __future__ import annotations
@@ -158,7 +159,24 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                 h = target - theta
                 last = True
             if jac_age >= JAC_REUSE or no_reuse > 0:
-                _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux, st_s, st_d)
+                _jacobian(
+                    theta,
+                    y,
+                    f0,
+                    nd,
+                    floor,
+                    d_theta,
+                    P,
+                    grid,
+                    props,
+                    transport,
+                    jac,
+                    ytmp,
+                    f1,
+                    aux,
+                    st_s,
+                    st_d,
+                )
                 jac_age = 0
                 no_reuse = max(no_reuse - 1, 0)
             accepted = False

@@ -8,8 +8,6 @@ builds it from :class:`rvmodel.Parameters` in SI units.
 
 from __future__ import annotations
 
-import numpy as np
-
 from . import fluid
 from ._jit import jit
 from .chambers import temperature_rate

@@ -208,8 +208,7 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
         raise MeasuredDataError(f"line {lineno}: no header row (only comments or blank lines)")
     if len(rows) < 2:
         raise MeasuredDataError(
-            f"line {lineno}: {len(rows)} data row(s) after the header on line {header_line}; "
-            "at least 2 are needed"
+            f"line {lineno}: {len(rows)} data row(s) after the header on line {header_line}; at least 2 are needed"
         )
     df = pd.DataFrame(rows, columns=list(cols), dtype=float)
     angle = df["crank_angle_deg"].to_numpy()

@@ -42,78 +42,177 @@ class Parameters:
     """
 
     # --- operating point -------------------------------------------------------------
-    inlet_pressure_bar_g: float = _f(3.0, "bar (gauge)", "paper Table 3 (2 and 3 bar g)",
-                                     "Inlet reservoir pressure above atmospheric (1.01325 bar); must exceed the outlet pressure.", 0.0, 20.0, lo_open=True)
-    speed_rpm: float = _f(240.0, "rev/min", "paper Table 3 (120-360 rpm)",
-                          "Mean shaft speed. With the motor load the motor's zero-torque speed is "
-                          "adjusted (as the paper's frequency controller does) so that the cycle-mean "
-                          "shaft speed equals this value.", 0.0, 3000.0, lo_open=True)
-    variant: str = _f("I", "-", "paper §2, §5.3",
-                      "'I': shaft, load and flywheel on the rotor (the prototype). "
-                      "'II': shaft on the cylinder, rotor driven through the vane slot.", choices=("I", "II"))
-    flywheel_inertia_kgm2: float = _f(0.0, "kg m^2", "paper §5.2 (Fig. 11)",
-                                      "Flywheel inertia added to the shaft member.", 0.0, 1.0)
-    slot_clearance_mm: float = _f(0.0, "mm", "paper §4.4 (not modelled there)",
-                                  "Total vane-slot clearance (c/2 each side). 0 = rigid vane.", 0.0, 0.5)
-    outlet_pressure_bar: float = _f(P_ATM_BAR, "bar (absolute)", "paper §3 (discharge to atmosphere)",
-                                    "Outlet reservoir pressure.", 0.1, 20.0)
+    inlet_pressure_bar_g: float = _f(
+        3.0,
+        "bar (gauge)",
+        "paper Table 3 (2 and 3 bar g)",
+        "Inlet reservoir pressure above atmospheric (1.01325 bar); must exceed the outlet pressure.",
+        0.0,
+        20.0,
+        lo_open=True,
+    )
+    speed_rpm: float = _f(
+        240.0,
+        "rev/min",
+        "paper Table 3 (120-360 rpm)",
+        "Mean shaft speed. With the motor load the motor's zero-torque speed is "
+        "adjusted (as the paper's frequency controller does) so that the cycle-mean "
+        "shaft speed equals this value.",
+        0.0,
+        3000.0,
+        lo_open=True,
+    )
+    variant: str = _f(
+        "I",
+        "-",
+        "paper §2, §5.3",
+        "'I': shaft, load and flywheel on the rotor (the prototype). "
+        "'II': shaft on the cylinder, rotor driven through the vane slot.",
+        choices=("I", "II"),
+    )
+    flywheel_inertia_kgm2: float = _f(
+        0.0, "kg m^2", "paper §5.2 (Fig. 11)", "Flywheel inertia added to the shaft member.", 0.0, 1.0
+    )
+    slot_clearance_mm: float = _f(
+        0.0,
+        "mm",
+        "paper §4.4 (not modelled there)",
+        "Total vane-slot clearance (c/2 each side). 0 = rigid vane.",
+        0.0,
+        0.5,
+    )
+    outlet_pressure_bar: float = _f(
+        P_ATM_BAR,
+        "bar (absolute)",
+        "paper §3 (discharge to atmosphere)",
+        "Outlet reservoir pressure.",
+        0.1,
+        20.0,
+    )
     inlet_temperature_K: float = _f(300.0, "K", "assumption", "Inlet reservoir temperature.", 150.0, 600.0)
 
     # --- geometry (paper Table 2) ----------------------------------------------------
     rotor_radius_mm: float = _f(29.0, "mm", "paper Table 2", "Rotor radius R_r.", 1.0, 500.0)
     cylinder_radius_mm: float = _f(35.0, "mm", "paper Table 2", "Cylinder inner radius R_c.", 1.0, 500.0)
     chamber_length_mm: float = _f(25.0, "mm", "paper Table 2", "Axial chamber length l.", 1.0, 500.0)
-    vane_length_mm: float = _f(16.0, "mm", "paper Table 2",
-                               "Vane length; must exceed the largest protrusion 2(R_c - R_r).", 0.1, 500.0)
+    vane_length_mm: float = _f(
+        16.0,
+        "mm",
+        "paper Table 2",
+        "Vane length; must exceed the largest protrusion 2(R_c - R_r).",
+        0.1,
+        500.0,
+    )
     vane_thickness_mm: float = _f(4.0, "mm", "paper Table 2 ('vane width')", "Vane thickness t.", 0.1, 50.0)
-    dead_volume_cm3: float = _f(0.1, "cm^3", "assumption (PHYSICS.md §1)",
-                                "Dead (port) volume V0 added to each chamber.", 0.0, 10.0, lo_open=True)
+    dead_volume_cm3: float = _f(
+        0.1,
+        "cm^3",
+        "assumption (PHYSICS.md §1)",
+        "Dead (port) volume V0 added to each chamber.",
+        0.0,
+        10.0,
+        lo_open=True,
+    )
 
     # --- ports (not given in the paper) ----------------------------------------------
-    inlet_area_mm2: float = _f(17.33, "mm^2", "calibrated (rvmodel.calibrate, README)",
-                               "Largest effective inlet port area A_in,max.", 0.0, 500.0, lo_open=True)
+    inlet_area_mm2: float = _f(
+        17.33,
+        "mm^2",
+        "calibrated (rvmodel.calibrate, README)",
+        "Largest effective inlet port area A_in,max.",
+        0.0,
+        500.0,
+        lo_open=True,
+    )
     inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
-    inlet_cutoff_deg: float = _f(147.7, "deg", "calibrated (rvmodel.calibrate, README)",
-                                 "Inlet cut-off angle θ_ic.", 20.0, 350.0)
-    discharge_area_mm2: float = _f(50.0, "mm^2", "assumption (PHYSICS.md §2)",
-                                   "Largest effective discharge port area A_d,max.", 0.0, 1000.0, lo_open=True)
+    inlet_cutoff_deg: float = _f(
+        147.7, "deg", "calibrated (rvmodel.calibrate, README)", "Inlet cut-off angle θ_ic.", 20.0, 350.0
+    )
+    discharge_area_mm2: float = _f(
+        50.0,
+        "mm^2",
+        "assumption (PHYSICS.md §2)",
+        "Largest effective discharge port area A_d,max.",
+        0.0,
+        1000.0,
+        lo_open=True,
+    )
     port_ramp_deg: float = _f(10.0, "deg", "assumption", "Opening/closing ramp Δ of both ports.", 0.1, 90.0)
 
     # --- leakage and heat transfer ---------------------------------------------------
-    leakage_model: str = _f("fanno", "-", "paper §2.2 (Fanno flow after Subiantoro et al.)",
-                            "'fanno' channel flow, 'nozzle' isentropic nozzle with a flow coefficient, "
-                            "or 'none'.", choices=("fanno", "nozzle", "none"))
-    radial_gap_um: float = _f(20.0, "µm", "assumption (10-30 µm)",
-                              "Radial rotor-cylinder gap at the tangency line.", 0.0, 500.0)
-    end_gap_um: float = _f(20.0, "µm", "assumption (10-30 µm)",
-                           "Axial gap at each vane end face (and rotor end faces).", 0.0, 500.0)
-    leak_flow_coefficient: float = _f(0.6, "-", "assumption",
-                                      "Flow coefficient of the 'nozzle' leakage model.", 0.0, 1.0)
-    heat_transfer: bool = _f(True, "-", "paper §2.2 (Liu & Zhou correlation)",
-                             "Liu & Zhou heat transfer on; False = adiabatic chambers.")
+    leakage_model: str = _f(
+        "fanno",
+        "-",
+        "paper §2.2 (Fanno flow after Subiantoro et al.)",
+        "'fanno' channel flow, 'nozzle' isentropic nozzle with a flow coefficient, or 'none'.",
+        choices=("fanno", "nozzle", "none"),
+    )
+    radial_gap_um: float = _f(
+        20.0, "µm", "assumption (10-30 µm)", "Radial rotor-cylinder gap at the tangency line.", 0.0, 500.0
+    )
+    end_gap_um: float = _f(
+        20.0,
+        "µm",
+        "assumption (10-30 µm)",
+        "Axial gap at each vane end face (and rotor end faces).",
+        0.0,
+        500.0,
+    )
+    leak_flow_coefficient: float = _f(
+        0.6, "-", "assumption", "Flow coefficient of the 'nozzle' leakage model.", 0.0, 1.0
+    )
+    heat_transfer: bool = _f(
+        True,
+        "-",
+        "paper §2.2 (Liu & Zhou correlation)",
+        "Liu & Zhou heat transfer on; False = adiabatic chambers.",
+    )
     wall_temperature_K: float = _f(300.0, "K", "assumption", "Chamber wall temperature.", 150.0, 600.0)
 
     # --- fluid -----------------------------------------------------------------------
-    gas: str = _f("real", "-", "paper §2.2 (REFPROP; CoolProp HEOS here)",
-                  "'real' (CoolProp Helmholtz EOS for air, tabulated) or 'ideal' (ideal gas).",
-                  choices=("real", "ideal"))
+    gas: str = _f(
+        "real",
+        "-",
+        "paper §2.2 (REFPROP; CoolProp HEOS here)",
+        "'real' (CoolProp Helmholtz EOS for air, tabulated) or 'ideal' (ideal gas).",
+        choices=("real", "ideal"),
+    )
 
     # --- friction (paper Eq. 22, Table 1) -------------------------------------------
     friction_xi: float = _f(0.3, "-", "paper Table 1", "ξ: friction torque per unit gas torque.", 0.0, 0.95)
-    friction_zeta_Nms: float = _f(5.0e-3, "N m s/rad", "paper Table 1",
-                                  "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω).",
-                                  0.0, 1.0)
-    friction_form: str = _f("abs", "-", "PHYSICS.md §5 (departure from Eq. 22)",
-                            "'abs': M_f = ξ|M_g| + ζω (friction opposes motion; default). "
-                            "'paper': the literal signed M_f = ξ M_g + ζω.", choices=("abs", "paper"))
+    friction_zeta_Nms: float = _f(
+        5.0e-3,
+        "N m s/rad",
+        "paper Table 1",
+        "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω).",
+        0.0,
+        1.0,
+    )
+    friction_form: str = _f(
+        "abs",
+        "-",
+        "PHYSICS.md §5 (departure from Eq. 22)",
+        "'abs': M_f = ξ|M_g| + ζω (friction opposes motion; default). 'paper': the literal signed M_f = ξ M_g + ζω.",
+        choices=("abs", "paper"),
+    )
 
     # --- load (paper Eq. 23) ---------------------------------------------------------
-    load: str = _f("motor", "-", "paper §3 (induction motor brake)",
-                   "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
-                   choices=("motor", "constant_speed"))
-    motor_a1: float = _f(-0.2, "N m/(rad/s)", "calibrated (rvmodel.calibrate, README)",
-                         "Eq. 23 coefficient a1 (negative: braking above the zero-torque speed).", -100.0, 0.0,
-                         hi_open=True)
+    load: str = _f(
+        "motor",
+        "-",
+        "paper §3 (induction motor brake)",
+        "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
+        choices=("motor", "constant_speed"),
+    )
+    motor_a1: float = _f(
+        -0.2,
+        "N m/(rad/s)",
+        "calibrated (rvmodel.calibrate, README)",
+        "Eq. 23 coefficient a1 (negative: braking above the zero-torque speed).",
+        -100.0,
+        0.0,
+        hi_open=True,
+    )
     motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
     motor_a3: float = _f(0.0, "N m/(rad/s)^3", "assumption", "Eq. 23 coefficient a3.", -1e3, 1e3)
     motor_a4: float = _f(0.0, "N m/(rad/s)^4", "assumption", "Eq. 23 coefficient a4.", -1e3, 1e3)
@@ -121,22 +220,53 @@ class Parameters:
     motor_a6: float = _f(0.0, "N m/(rad/s)^6", "assumption", "Eq. 23 coefficient a6.", -1e3, 1e3)
 
     # --- inertias (not given in the paper) -------------------------------------------
-    rotor_inertia_kgm2: float = _f(2.6e-4, "kg m^2", "assumption (steel rotor 2.2e-4 plus shaft)",
-                                   "Rotor (with vane and shaft) moment of inertia I_r.", 0.0, 1.0, lo_open=True)
-    cylinder_inertia_kgm2: float = _f(3.0e-3, "kg m^2", "calibrated (rvmodel.calibrate, README)",
-                                      "Cylinder moment of inertia I_c.", 0.0, 1.0, lo_open=True)
+    rotor_inertia_kgm2: float = _f(
+        2.6e-4,
+        "kg m^2",
+        "assumption (steel rotor 2.2e-4 plus shaft)",
+        "Rotor (with vane and shaft) moment of inertia I_r.",
+        0.0,
+        1.0,
+        lo_open=True,
+    )
+    cylinder_inertia_kgm2: float = _f(
+        3.0e-3,
+        "kg m^2",
+        "calibrated (rvmodel.calibrate, README)",
+        "Cylinder moment of inertia I_c.",
+        0.0,
+        1.0,
+        lo_open=True,
+    )
 
     # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
-    contact_stiffness_N_m: float = _f(1.0e8, "N/m", "assumption (vane bending stiffness 3EI/L^3, 5e7-4e8)",
-                                      "Contact stiffness K of the vane on a slot wall.", 1e3, 1e12)
-    contact_restitution: float = _f(0.7, "-", "assumption (lubricated steel, 0.5-0.8)",
-                                    "Coefficient of restitution e of a vane-slot impact.", 0.05, 1.0)
+    contact_stiffness_N_m: float = _f(
+        1.0e8,
+        "N/m",
+        "assumption (vane bending stiffness 3EI/L^3, 5e7-4e8)",
+        "Contact stiffness K of the vane on a slot wall.",
+        1e3,
+        1e12,
+    )
+    contact_restitution: float = _f(
+        0.7,
+        "-",
+        "assumption (lubricated steel, 0.5-0.8)",
+        "Coefficient of restitution e of a vane-slot impact.",
+        0.05,
+        1.0,
+    )
 
     # --- numerics --------------------------------------------------------------------
     rtol: float = _f(1e-5, "-", "numerics", "Relative tolerance of the step-size control.", 1e-10, 1e-2)
-    steady_tol: float = _f(1e-4, "-", "numerics",
-                           "Cycle-to-cycle change (relative) below which the periodic state is reached.",
-                           1e-9, 1e-1)
+    steady_tol: float = _f(
+        1e-4,
+        "-",
+        "numerics",
+        "Cycle-to-cycle change (relative) below which the periodic state is reached.",
+        1e-9,
+        1e-1,
+    )
     max_revolutions: int = _f(40, "-", "numerics", "Most revolutions run to reach the periodic state.", 2, 1000)
 
     def __post_init__(self):
@@ -180,7 +310,7 @@ class Parameters:
             )
 
     # ------------------------------------------------------------------------------
-    def replace(self, **changes) -> "Parameters":
+    def replace(self, **changes) -> Parameters:
         """A copy with ``changes`` applied (validated). Unknown names raise ValueError."""
         names = {f.name for f in fields(self)}
         for k in changes:
@@ -252,8 +382,10 @@ def _volume_dip_cm3(p) -> float:
     theta = np.linspace(0.0, np.pi / 2.0, 2001)
     rr, rc = p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3
     length, t = p.chamber_length_mm * 1e-3, p.vane_thickness_mm * 1e-3
-    s = geometry.swept_area_integral.py_func(theta, rr, rc, length)
-    vane = 0.5 * t * length * (geometry.vane_length.py_func(theta, rr, rc) - rr)
+    swept = getattr(geometry.swept_area_integral, "py_func", geometry.swept_area_integral)  # plain with
+    vane_length = getattr(geometry.vane_length, "py_func", geometry.vane_length)  # NUMBA_DISABLE_JIT=1
+    s = swept(theta, rr, rc, length)
+    vane = 0.5 * t * length * (vane_length(theta, rr, rc) - rr)
     return float(max(0.0, -(s - vane).min()) * 1e6)
 
 

@@ -75,8 +75,8 @@ class Result:
                 "suction_temperature_K": out_y[:, K.Y_TS],
                 "discharge_temperature_K": out_y[:, K.Y_TD],
                 "contact_force_N": out_aux[:, K.X_FC],
-                "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w,
-                                                         s.r_r, s.r_c)[0] * 1e6,
+                "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w, s.r_r, s.r_c)[0]
+                * 1e6,
                 "kinematic_ratio": k,
                 # flows as the rate of the integrated mass between output angles: the
                 # instantaneous port flow of a chamber held at a few Pa from a reservoir carries
@@ -159,6 +159,7 @@ def _books(s, out_y, out_aux, output_torque):
     m_born = start[K.Y_MS]  # the newborn pocket: inlet gas in the dead volume
     m_in = end[K.A_MIN] + m_born
     m_out = end[K.A_MOUT] + end[K.Y_MD]  # the residual in the closing discharge dead volume goes out too
+
     # first law of the two chambers over the revolution: ΔU + W = H_in − H_out + Q
     def u(m, rho, T):
         return m * fluid.state(s.tab, rho, T)[fluid.IU]

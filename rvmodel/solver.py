@@ -14,11 +14,12 @@ import time
 
 import numpy as np
 
-from . import fluid, kernel as K
+from . import fluid
+from . import kernel as K
+from .contact import damping_ratio
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .integrator import integrate
-from .contact import damping_ratio
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 
@@ -99,7 +100,9 @@ class Setup:
         self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set])
         self.n_dyn = K.N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else K.N_DYN_RIGID
         # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
-        self.omega_start = self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
+        self.omega_start = (
+            self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
+        )
 
     def volumes_at_zero(self):
         v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
@@ -209,7 +212,7 @@ def simulate(params: Parameters | None = None) -> Result:
     steps = 0
     peaks = []
     periodic = True
-    for rev in range(1, p.max_revolutions + 1):
+    for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         r = run_revolution(s, y0, h)
         h = r.h
         steps += r.n_steps

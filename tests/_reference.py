@@ -7,9 +7,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import rvmodel
-from rvmodel import fluid, geometry
+from rvmodel import fluid, geometry, solver
 from rvmodel import kernel as K
-from rvmodel import solver
 from rvmodel.parameters import P_ATM_BAR
 
 

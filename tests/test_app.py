@@ -341,12 +341,8 @@ def test_state_has_no_panel_dependency():
 
     for name in ["state.py"]:
         tree = ast.parse((ROOT / "app" / name).read_text())
-        imported = {
-            a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names
-        }
-        imported |= {
-            n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module
-        }
+        imported = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+        imported |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module}
         assert "panel" not in imported and "bokeh" not in imported
 
 

@@ -3,7 +3,7 @@
 Run in CI (never skipped there, see conftest.py). The plots' data are read in the page from
 the named Bokeh data sources, ``Bokeh.documents[0].get_model_by_name(name).data``.
 The timings printed here (and written to the test log) are the figures quoted in
-docs/dashboard.md.
+the README ("Response times").
 """
 
 from __future__ import annotations
@@ -178,9 +178,7 @@ def test_upload_overlays_trace_and_bad_file_is_reported(app_server, new_page, tm
     open_dashboard(page, app_server.url)
     good = ROOT / "measured" / "example_trace.csv"
     page.locator("input[type=file]").set_input_files(str(good))
-    page.wait_for_function(
-        "() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0"
-    )
+    page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0")
     trace = data(page, "torque_trace")
     expected = pd.read_csv(good, comment="#")
     assert len(trace["torque_Nm"]) == len(expected)

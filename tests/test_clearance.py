@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 import rvmodel
-from rvmodel import contact, fluid, kernel as K, solver
+from rvmodel import contact, fluid, solver
+from rvmodel import kernel as K
 from rvmodel.geometry import kinematic_ratio
 
 BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
@@ -102,7 +103,7 @@ def _mechanical_energy(s, y, aux):
         [
             m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
             for m_s, t_s, m_d, t_d, v_s, v_d in zip(
-                y[:, K.Y_MS], y[:, K.Y_TS], y[:, K.Y_MD], y[:, K.Y_TD], aux[:, K.X_VS], aux[:, K.X_VD]
+                y[:, K.Y_MS], y[:, K.Y_TS], y[:, K.Y_MD], y[:, K.Y_TD], aux[:, K.X_VS], aux[:, K.X_VD], strict=True
             )
         ]
     )

@@ -95,9 +95,7 @@ def test_simulate_csv_matches_python_api(tmp_path, capsys):
 
 def test_simulate_json_summary(tmp_path, capsys):
     path = tmp_path / "summary.json"
-    code, out, err = run(
-        ["simulate", "--speed-rpm", "240", "--inlet-bar-g", "3", "--json", str(path)], capsys
-    )
+    code, out, err = run(["simulate", "--speed-rpm", "240", "--inlet-bar-g", "3", "--json", str(path)], capsys)
     assert code == 0, err
     summary = json.loads(path.read_text())
     assert SUMMARY_KEYS <= set(summary)
@@ -114,9 +112,7 @@ def test_simulate_defaults_are_parameters_defaults(tmp_path, capsys):
     code, _, err = run(["simulate", "--json", str(path)], capsys)
     assert code == 0, err
     api = rvmodel.simulate(rvmodel.Parameters()).summary
-    assert json.loads(path.read_text())["peak_output_torque_Nm"] == pytest.approx(
-        api["peak_output_torque_Nm"]
-    )
+    assert json.loads(path.read_text())["peak_output_torque_Nm"] == pytest.approx(api["peak_output_torque_Nm"])
 
 
 def test_parse_set_by_field_type():
@@ -181,9 +177,7 @@ def test_bad_input_exit_2_one_line_no_file(args, needle, tmp_path, capsys):
     assert list(tmp_path.iterdir()) == []  # no temporary leftovers either
 
 
-@pytest.mark.parametrize(
-    "args, needle", BAD[:3] + BAD[15:17], ids=["speed-5", "speed0", "nan", "unknown", "malformed"]
-)
+@pytest.mark.parametrize("args, needle", BAD[:3] + BAD[15:17], ids=["speed-5", "speed0", "nan", "unknown", "malformed"])
 def test_bad_input_does_not_clobber_existing_files(args, needle, tmp_path, capsys):
     csv, js, out_args = _outputs(tmp_path)
     csv.write_text(PRECIOUS)
@@ -198,9 +192,7 @@ def test_convergence_error_exit_2_keeps_existing_file(tmp_path, capsys):
     """A real non-converging run: two revolutions cannot meet a 1e-9 tolerance."""
     csv, js, out_args = _outputs(tmp_path)
     csv.write_text(PRECIOUS)
-    code, _, err = run(
-        ["simulate", "--set", "max_revolutions=2", "--set", "steady_tol=1e-9", *out_args], capsys
-    )
+    code, _, err = run(["simulate", "--set", "max_revolutions=2", "--set", "steady_tol=1e-9", *out_args], capsys)
     assert code == 2
     _assert_one_error_line(err, "ConvergenceError")
     assert "residual" in err
@@ -212,9 +204,7 @@ def test_convergence_error_exit_2_keeps_existing_file(tmp_path, capsys):
     "exc",
     [
         NotImplementedError("slot_clearance_mm > 0 (vane knocking) is not implemented yet"),
-        solver.ConvergenceError(
-            "no periodic steady state after 40 revolutions\n(residual 0.3)", residual=0.3
-        ),
+        solver.ConvergenceError("no periodic steady state after 40 revolutions\n(residual 0.3)", residual=0.3),
         rvmodel.result.PhysicsError("mass books do not close: 2%"),
     ],
     ids=["not-implemented", "convergence-multiline", "physics"],

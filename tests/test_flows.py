@@ -46,7 +46,9 @@ def test_nozzle_critical_ratio_is_continuous():
     assert below == pytest.approx(_choked(A, pu, T_U), rel=1e-7)
 
 
-@pytest.mark.parametrize("p1,t1,p2,t2", [(3e5, 300, 1e5, 250), (1.2e5, 350, 1.19e5, 300), (2e5, 300, 2e5 * (1 - 2e-5), 300)])
+@pytest.mark.parametrize(
+    "p1,t1,p2,t2", [(3e5, 300, 1e5, 250), (1.2e5, 350, 1.19e5, 300), (2e5, 300, 2e5 * (1 - 2e-5), 300)]
+)
 def test_nozzle_antisymmetric(p1, t1, p2, t2):
     forward = flows.nozzle_flow(A, p1, t1, p2, t2)
     assert forward > 0.0

@@ -45,10 +45,21 @@ def test_vane_shorter_than_largest_protrusion(length):
 def test_inlet_pressure_not_above_outlet():
     _raises("inlet_pressure_bar_g", 0.0, r"\(0, 20\]", inlet_pressure_bar_g=0.0)
     _raises("inlet_pressure_bar_g", -0.5, r"\(0, 20\]", inlet_pressure_bar_g=-0.5)
-    msg = _raises("inlet_pressure_bar_g", 2.0, r"> ?2\.48675|> ?2\.487", inlet_pressure_bar_g=2.0, outlet_pressure_bar=3.5)
+    msg = _raises(
+        "inlet_pressure_bar_g",
+        2.0,
+        r"> ?2\.48675|> ?2\.487",
+        inlet_pressure_bar_g=2.0,
+        outlet_pressure_bar=3.5,
+    )
     assert "outlet_pressure_bar" in msg
-    _raises("inlet_pressure_bar_g", 1.0, r"inlet_pressure_bar_g >", inlet_pressure_bar_g=1.0,
-            outlet_pressure_bar=P_ATM_BAR + 1.0)  # equal: not above
+    _raises(
+        "inlet_pressure_bar_g",
+        1.0,
+        r"inlet_pressure_bar_g >",
+        inlet_pressure_bar_g=1.0,
+        outlet_pressure_bar=P_ATM_BAR + 1.0,
+    )  # equal: not above
 
 
 @pytest.mark.parametrize("speed", [0.0, -1.0, -240.0])
@@ -56,9 +67,7 @@ def test_speed_not_positive(speed):
     _raises("speed_rpm", speed, r"\(0, 3000\]", speed_rpm=speed)
 
 
-@pytest.mark.parametrize(
-    "name", ["rotor_inertia_kgm2", "cylinder_inertia_kgm2", "flywheel_inertia_kgm2"]
-)
+@pytest.mark.parametrize("name", ["rotor_inertia_kgm2", "cylinder_inertia_kgm2", "flywheel_inertia_kgm2"])
 def test_negative_inertia(name):
     _raises(name, -1e-4, r"[\[(]0, 1\]", **{name: -1e-4})
 
@@ -70,8 +79,11 @@ def test_zero_member_inertia(name):
 
 @pytest.mark.parametrize(
     "name,value,allowed",
-    [("slot_clearance_mm", -0.01, r"\[0, 0\.5\]"), ("radial_gap_um", -1.0, r"\[0, 500\]"),
-     ("end_gap_um", -5.0, r"\[0, 500\]")],
+    [
+        ("slot_clearance_mm", -0.01, r"\[0, 0\.5\]"),
+        ("radial_gap_um", -1.0, r"\[0, 500\]"),
+        ("end_gap_um", -5.0, r"\[0, 500\]"),
+    ],
 )
 def test_negative_clearance(name, value, allowed):
     _raises(name, value, allowed, **{name: value})
@@ -97,8 +109,15 @@ def test_nan_via_replace_rejected():
 
 
 @pytest.mark.parametrize(
-    "name,value", [("variant", "III"), ("variant", "i"), ("gas", "perfect"), ("load", "brake"),
-                   ("leakage_model", "fano"), ("friction_form", "signed")],
+    "name,value",
+    [
+        ("variant", "III"),
+        ("variant", "i"),
+        ("gas", "perfect"),
+        ("load", "brake"),
+        ("leakage_model", "fano"),
+        ("friction_form", "signed"),
+    ],
 )
 def test_wrong_choice_strings(name, value):
     with pytest.raises(ValueError) as info:
@@ -185,8 +204,8 @@ def test_defaults_within_their_own_ranges():
         if not m:
             continue
         lo, hi, v = float(m.group(2)), float(m.group(3)), float(r["default"])
-        assert (lo < v if m.group(1) == "(" else lo <= v), r
-        assert (v < hi if m.group(4) == ")" else v <= hi), r
+        assert lo < v if m.group(1) == "(" else lo <= v, r
+        assert v < hi if m.group(4) == ")" else v <= hi, r
 
 
 def test_dead_volume_too_small_for_vane_correction_rejected():

@@ -18,13 +18,12 @@ indicated work ≈ 3e-5, mass per revolution ≈ 1e-4 (default prototype).
 
 import numpy as np
 import pytest
+from _reference import fast_last_revolution, ideal_cycle_work, reference_revolution
 
 import rvmodel
 from rvmodel import Parameters, geometry
 from rvmodel import kernel as K
 from rvmodel.parameters import P_ATM_BAR
-
-from _reference import fast_last_revolution, ideal_cycle_work, reference_revolution
 
 IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
              load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,

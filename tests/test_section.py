@@ -14,9 +14,7 @@ ANGLES = np.radians([0.0, 1.0, 30.0, 90.0, 163.0, 180.0, 250.0, 330.0, 359.0])
 def _inside(poly, pt):
     """Point in convex polygon (corners in order), either orientation."""
     x, y = poly
-    cross = [
-        (x[(i + 1) % 4] - x[i]) * (pt[1] - y[i]) - (y[(i + 1) % 4] - y[i]) * (pt[0] - x[i]) for i in range(4)
-    ]
+    cross = [(x[(i + 1) % 4] - x[i]) * (pt[1] - y[i]) - (y[(i + 1) % 4] - y[i]) * (pt[0] - x[i]) for i in range(4)]
     return all(c >= -1e-12 for c in cross) or all(c <= 1e-12 for c in cross)
 
 

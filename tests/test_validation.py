@@ -31,9 +31,7 @@ class _Fake:
 def test_error_sign_is_the_papers():
     t = load_table3()
     # the paper's printed error column is reproduced by 100 (measured - calculated) / measured
-    np.testing.assert_allclose(
-        error_pct(t["measured_peak_Nm"], t["paper_peak_Nm"]), t["paper_error_pct"], atol=0.06
-    )
+    np.testing.assert_allclose(error_pct(t["measured_peak_Nm"], t["paper_peak_Nm"]), t["paper_error_pct"], atol=0.06)
     assert error_pct(0.540, 0.731) == pytest.approx(-35.37, abs=0.01)  # over-prediction is negative
 
 
@@ -52,9 +50,7 @@ def test_one_parameter_set_for_all_cases(monkeypatch):
         assert p.replace(speed_rpm=base.speed_rpm, inlet_pressure_bar_g=base.inlet_pressure_bar_g) == base
     expect = 0.1 * t["inlet_bar_g"] + 1e-3 * t["speed_rpm"]
     np.testing.assert_allclose(df["model_peak_Nm"], expect)
-    np.testing.assert_allclose(
-        df["error_pct"], 100 * (t["measured_peak_Nm"] - expect) / t["measured_peak_Nm"]
-    )
+    np.testing.assert_allclose(df["error_pct"], 100 * (t["measured_peak_Nm"] - expect) / t["measured_peak_Nm"])
 
 
 def test_columns_and_order(monkeypatch):
@@ -79,7 +75,9 @@ def test_columns_and_order(monkeypatch):
 def test_a_further_model_column_is_one_line(monkeypatch):
     fake = _Fake()
     monkeypatch.setattr(validation, "simulate", fake)
-    wide = ModelColumn("wide_clearance_peak_Nm", "wide_clearance_error_pct", lambda p: p.replace(slot_clearance_mm=0.05))
+    wide = ModelColumn(
+        "wide_clearance_peak_Nm", "wide_clearance_error_pct", lambda p: p.replace(slot_clearance_mm=0.05)
+    )
     df = validate(columns=[MODEL_COLUMNS[0], wide])
     assert list(df.columns)[-4:] == [
         "model_peak_Nm",
@@ -108,9 +106,7 @@ def test_validate_runs_the_model():
     assert np.isfinite(df.to_numpy()).all()
     row = df.iloc[3]  # 240 rpm, 3 bar(g)
     p = rvmodel.Parameters(speed_rpm=240.0, inlet_pressure_bar_g=3.0)
-    assert row["model_peak_Nm"] == pytest.approx(
-        rvmodel.simulate(p).summary["peak_output_torque_Nm"], rel=1e-9
-    )
+    assert row["model_peak_Nm"] == pytest.approx(rvmodel.simulate(p).summary["peak_output_torque_Nm"], rel=1e-9)
     # physical sanity: a higher inlet pressure gives a higher peak at the same speed
     assert df.iloc[1]["model_peak_Nm"] > df.iloc[0]["model_peak_Nm"]
     assert df.iloc[5]["model_peak_Nm"] > df.iloc[4]["model_peak_Nm"]

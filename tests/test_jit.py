@@ -1,0 +1,37 @@
+"""The compiled path and the plain-Python path are the same code (rvmodel/_jit.py)."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from rvmodel import kernel as K
+from rvmodel.parameters import Parameters
+from rvmodel.solver import Setup, _initial_state, run_revolution
+
+_ONE_REV = """
+import json
+from rvmodel import kernel as K
+from rvmodel.parameters import Parameters
+from rvmodel.solver import Setup, _initial_state, run_revolution
+s = Setup(Parameters())
+r = run_revolution(s, _initial_state(s))
+print(json.dumps({"work": r.y[-1, K.A_WGAS], "mass": r.y[-1, K.A_MIN], "steps": r.n_steps}))
+"""
+
+
+@pytest.mark.slow
+def test_plain_python_path_matches_compiled():
+    env = dict(os.environ, NUMBA_DISABLE_JIT="1")
+    out = subprocess.run([sys.executable, "-c", _ONE_REV], env=env, capture_output=True, text=True, check=True)
+    plain = json.loads(out.stdout.strip().splitlines()[-1])
+    s = Setup(Parameters())
+    r = run_revolution(s, _initial_state(s))
+    # not bit-identical (LLVM contracts multiply-adds, libm differs), so the step control
+    # takes other steps; the answers agree to the integration tolerance
+    assert abs(plain["steps"] - r.n_steps) < 0.1 * r.n_steps
+    assert np.isclose(plain["work"], r.y[-1, K.A_WGAS], rtol=1e-4)
+    assert np.isclose(plain["mass"], r.y[-1, K.A_MIN], rtol=1e-3)
