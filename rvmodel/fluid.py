@@ -205,16 +205,19 @@ def isentropic_enthalpy_drop(tab: FluidTables, p_in, t_in, p_out) -> float:
 
 
 @jit
-def interp2(grid, table, rho, T):
-    """Bilinear interpolation of one (n_rho, n_T) table at (ρ kg/m³, T K)."""
-    n_rho = int(grid[2])
-    n_t = int(grid[5])
+def _cell(grid, rho, T):
+    """Grid cell (i, j) and fractions (fx, fy) of (ρ kg/m³, T K); the edge cell outside the grid."""
     x = (rho - grid[0]) / grid[1]
     y = (T - grid[3]) / grid[4]
-    i = min(max(int(np.floor(x)), 0), n_rho - 2)
-    j = min(max(int(np.floor(y)), 0), n_t - 2)
-    fx = x - i
-    fy = y - j
+    i = min(max(int(np.floor(x)), 0), int(grid[2]) - 2)
+    j = min(max(int(np.floor(y)), 0), int(grid[5]) - 2)
+    return i, j, x - i, y - j
+
+
+@jit
+def interp2(grid, table, rho, T):
+    """Bilinear interpolation of one (n_rho, n_T) table at (ρ kg/m³, T K)."""
+    i, j, fx, fy = _cell(grid, rho, T)
     return (1.0 - fx) * ((1.0 - fy) * table[i, j] + fy * table[i, j + 1]) + fx * (
         (1.0 - fy) * table[i + 1, j] + fy * table[i + 1, j + 1]
     )
@@ -227,14 +230,7 @@ def props_at(grid, props, rho, T, out):
     Outside the grid the edge cell is extrapolated linearly (the tables span 0.02-60 kg/m³
     and 120-700 K, beyond any state of a 0-20 bar(g) air expander).
     """
-    n_rho = int(grid[2])
-    n_t = int(grid[5])
-    x = (rho - grid[0]) / grid[1]
-    y = (T - grid[3]) / grid[4]
-    i = min(max(int(np.floor(x)), 0), n_rho - 2)
-    j = min(max(int(np.floor(y)), 0), n_t - 2)
-    fx = x - i
-    fy = y - j
+    i, j, fx, fy = _cell(grid, rho, T)
     w00 = (1.0 - fx) * (1.0 - fy)
     w10 = fx * (1.0 - fy)
     w01 = (1.0 - fx) * fy

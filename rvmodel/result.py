@@ -191,8 +191,10 @@ def _books(s, out_y, out_aux, output_torque):
         friction_work_J=float(end[K.A_FRIC]),
         heat_J=float(q),
         energy_balance_error=float(energy_err),
-        isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 else 0.0,
-        indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 else 0.0,
+        # work out over the isentropic work of the air through it; 0 where the machine takes
+        # work instead of giving it (driven by the motor), where the ratio means nothing
+        isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 and w_shaft > 0 else 0.0,
+        indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 and w_ind > 0 else 0.0,
         motor_zero_torque_speed_rpm=float(s.P[K.P_W0] * RPM),
     )
 

@@ -165,3 +165,28 @@ def test_constant_speed_drive_with_clearance():
     r2 = rvmodel.simulate(BASE.replace(load="constant_speed", slot_clearance_mm=0.02, variant="II"))
     assert np.allclose(r2.frame.cylinder_speed_rpm, 120.0, rtol=1e-9)
     assert r2.summary["knocks_per_rev"] >= 0
+
+
+def test_not_repeating_knocking_is_reported_not_hidden():
+    """A clearance run that has not settled within max_revolutions says so (periodic False and
+    the spread of the peak) instead of raising or passing one revolution off as the answer."""
+    r = rvmodel.simulate(BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9))
+    assert r.summary["periodic"] is False
+    assert r.summary["revolutions"] == 2
+    assert r.summary["peak_output_torque_spread_Nm"] > 0
+    assert np.isfinite(r.summary["residual"]) and r.summary["residual"] > 1e-9
+    # the rigid model under the same settings raises with its residual (issue: no silent answer)
+    with pytest.raises(rvmodel.ConvergenceError):
+        rvmodel.simulate(BASE.replace(max_revolutions=2, steady_tol=1e-9))
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_clearance_with_flywheel(variant):
+    p = BASE.replace(variant=variant, slot_clearance_mm=0.02, flywheel_inertia_kgm2=5e-3)
+    r = rvmodel.simulate(p)
+    rigid = rvmodel.simulate(p.replace(slot_clearance_mm=0.0))
+    assert r.summary["periodic"] and r.summary["knocks_per_rev"] > 0
+    assert abs(r.summary["mean_speed_rpm"] - 120.0) < 0.1
+    # knocking changes the books only by the contact's own losses: shaft work within 2 %
+    assert r.summary["shaft_work_J"] == pytest.approx(rigid.summary["shaft_work_J"], rel=0.02)
+    assert abs(r.summary["mass_balance_error"]) < 1e-3 and abs(r.summary["energy_balance_error"]) < 5e-3
