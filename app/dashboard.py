@@ -14,7 +14,7 @@ import panel as pn
 from bokeh.models import Range1d
 
 from .compute import SessionRunner, cached_simulate
-from .state import ADVANCED_FIELDS, PRESETS, RIGID_NOTE, DashboardState, describe, run_label
+from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
 from .views import (
     ComponentsPlot,
     PressurePlot,
@@ -228,8 +228,8 @@ class Controls(pn.viewable.Viewer):
         self.error_alert.visible = bool(self.state.error)
 
     def _show_note(self, *events) -> None:
-        if self.state.note == RIGID_NOTE:
-            self.clearance_note.object = RIGID_NOTE
+        if self.state.note:
+            self.clearance_note.object = self.state.note
         elif self.state.slot_clearance_mm == 0:
             self.clearance_note.object = "Clearance 0: rigid vane."
         else:

@@ -118,7 +118,22 @@ PRESETS = {
 #: A model run faster than this (s) lets the plots follow a slider while it is dragged.
 FAST_RUN_S = 0.15
 
-RIGID_NOTE = "Vane-slot clearance is not modelled yet: the rigid model (clearance 0) is in use."
+
+def knocking_note(res) -> str:
+    """One line on the vane knocking of a result ("" for the rigid vane)."""
+    s = res.summary
+    if res.params.slot_clearance_mm <= 0:
+        return ""
+    text = (
+        f"Vane knocking: {s['knocks_per_rev']:.0f} knocks per revolution, largest contact force "
+        f"{s['max_contact_force_N']:.0f} N, impact speed up to {s['max_impact_speed_m_s'] * 1e3:.0f} mm/s."
+    )
+    if not s.get("periodic", True):
+        text += (
+            f" The knocking does not repeat from one revolution to the next: the plots show the last of "
+            f"{s['revolutions']} revolutions; its peak varies by {s['peak_output_torque_spread_Nm']:.3f} N·m."
+        )
+    return text
 
 
 def run_label(p: rvmodel.Parameters) -> str:
@@ -200,7 +215,6 @@ class DashboardState(param.Parameterized):
         super().__init__(**params)
         self._simulate = simulate or rvmodel.simulate
         self.runner: Callable[[DashboardState], None] | None = None
-        self._clearance_supported: bool | None = None
         self._runtimes: deque[float] = deque(maxlen=3)
         self.param.watch(self._on_model_change, list(MODEL_FIELDS))
 
@@ -227,21 +241,12 @@ class DashboardState(param.Parameterized):
     def run(self, p: rvmodel.Parameters):
         """Run the model for ``p``; thread-safe (touches no state). Returns (result, note).
 
-        While rvmodel has no vane-slot clearance model (simulate raises NotImplementedError
-        for slot_clearance_mm > 0) the rigid model is run instead and the note says so.
+        The note reports the vane knocking of a run with a slot clearance, and says so when
+        the knocking did not settle into a repeating pattern (rvmodel's ``periodic``): the
+        plots then show the last revolution of several different ones.
         """
-        if p.slot_clearance_mm > 0 and self._clearance_supported is False:
-            return self._simulate(p.replace(slot_clearance_mm=0.0)), RIGID_NOTE
-        try:
-            res = self._simulate(p)
-        except NotImplementedError:
-            if p.slot_clearance_mm <= 0:
-                raise
-            self._clearance_supported = False
-            return self._simulate(p.replace(slot_clearance_mm=0.0)), RIGID_NOTE
-        if p.slot_clearance_mm > 0:
-            self._clearance_supported = True
-        return res, ""
+        res = self._simulate(p)
+        return res, knocking_note(res)
 
     def apply(self, res, note: str = "") -> None:
         """Show a good result."""

@@ -93,7 +93,10 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
     """
     s_n, s_dot = slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl)
     lever_c = np.sqrt(r_cyl * r_cyl - (r_cyl - r_rotor) ** 2 * np.sin(theta) ** 2)
-    m_eff = effective_mass(lever_c, r_rc, i_cyl, i_rotor)
+    if constant_speed:  # the drive holds the shaft member: only the free one moves at the contact
+        m_eff = i_rotor / (r_rc * r_rc) if type2 else i_cyl / (lever_c * lever_c)
+    else:
+        m_eff = effective_mass(lever_c, r_rc, i_cyl, i_rotor)
     damping = 2.0 * zeta * np.sqrt(stiffness * m_eff)
     f = contact_force(s_n, s_dot, half_clearance, stiffness, damping)
     sg = 1.0 if s_n >= 0.0 else -1.0

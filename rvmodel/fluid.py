@@ -228,7 +228,8 @@ def props_at(grid, props, rho, T, out):
     """Bilinear interpolation of the property tables at (ρ kg/m³, T K) into ``out`` (NQ,).
 
     Outside the grid the edge cell is extrapolated linearly (the tables span 0.02-60 kg/m³
-    and 120-700 K, beyond any state of a 0-20 bar(g) air expander).
+    and 120-700 K); a result whose states leave that range is refused
+    (:meth:`rvmodel.Result.check`).
     """
     i, j, fx, fy = _cell(grid, rho, T)
     w00 = (1.0 - fx) * (1.0 - fy)

@@ -20,7 +20,7 @@ import numpy as np
 
 from ._jit import jit
 from .contact import KNOCK_SPEED_MIN
-from .kernel import N_AUX, N_DYN, N_DYN_RIGID, N_STATE, X_FC, contact_state, rhs
+from .kernel import N_AUX, N_DYN, N_DYN_RIGID, N_STATE, X_FC, X_LOAD, contact_state, rhs
 
 GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
 ND1 = N_DYN + 1  # dynamic states plus the crank angle
@@ -120,6 +120,8 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     n_steps, n_rejected, h : accepted and rejected steps, last step size (rad)
     n_events : knocks found (may exceed the rows of ``events``; the rest are not stored)
     f_max : largest contact force magnitude at any step end (N)
+    t_max, t_min : largest and smallest output (load) torque at any step end (N·m): with a
+        clearance the torque has spikes between the output angles
     """
     n = N_STATE
     y = y0.copy()
@@ -147,13 +149,15 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     delta_old, v_old = contact_state(theta, y, P) if knocks else (0.0, 0.0)
 
     rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
+    t_max = aux[X_LOAD]
+    t_min = aux[X_LOAD]
     out_y[0, :] = y
     out_aux[0, :] = aux
     for j in range(1, n_out + 1):
         target = j * d_theta
         while theta < target - 1e-12 * d_theta:
             if h < 1e-12:
-                return 2, n_steps, n_rej, h, n_ev, f_max
+                return 2, n_steps, n_rej, h, n_ev, f_max, t_max, t_min
             last = False
             if theta + h >= target - 1e-9 * d_theta:
                 h = target - theta
@@ -231,8 +235,10 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
                                   st_s, st_d)  # fmt: skip
                         jac_age = 0
                     if h < 1e-12:
-                        return (1 if not ok else 2), n_steps, n_rej, h, n_ev, f_max
+                        return (1 if not ok else 2), n_steps, n_rej, h, n_ev, f_max, t_max, t_min
             rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
+            t_max = max(t_max, aux[X_LOAD])
+            t_min = min(t_min, aux[X_LOAD])
             if knocks:
                 f_max = max(f_max, abs(aux[X_FC]))
                 delta, v = contact_state(theta, y, P)
@@ -245,4 +251,4 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
             h = min(h_next, d_theta)
         out_y[j, :] = y
         out_aux[j, :] = aux
-    return 0, n_steps, n_rej, h, n_ev, f_max
+    return 0, n_steps, n_rej, h, n_ev, f_max, t_max, t_min

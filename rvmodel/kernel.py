@@ -43,10 +43,10 @@ N_DYN = N_DYN_CLEARANCE  # the largest
  P_LEAK, P_GAPR, P_GAPE, P_CDLEAK, P_LTAN,
  P_HT, P_TWALL,
  P_XI, P_ZETA, P_FSIGNED,
- P_LOADKIND, P_W0, P_WSET,
- P_IR, P_IC, P_VARIANT, P_RHOIN,
- P_CLEAR, P_KC, P_ZETAC) = range(36)  # fmt: skip
-P_A1 = 36  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+ P_LOADKIND, P_W0,
+ P_IR, P_IC, P_VARIANT,
+ P_CLEAR, P_KC, P_ZETAC) = range(34)  # fmt: skip
+P_A1 = 34  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
 N_PARAM = P_A1 + 6
 
 # --- auxiliary outputs ---------------------------------------------------------------

@@ -88,7 +88,7 @@ class Result:
                 "discharge_heat_W": out_aux[:, K.X_QD],
             }
         )
-        summary = _books(s, out_y, out_aux, out)
+        summary = _books(s, rev, out)
         summary.update(_knocks(rev))
         summary.update(extra)
         summary.update(revolutions=int(revolutions), residual=float(residual), steps=int(steps),
@@ -107,6 +107,16 @@ class Result:
         for k, v in self.summary.items():
             if isinstance(v, float) and not math.isfinite(v):
                 raise PhysicsError(f"summary {k} is {v}")
+        from .fluid import RHO_MAX, T_MAX, T_MIN
+
+        t_lo, t_hi = self.summary["min_gas_temperature_K"], self.summary["max_gas_temperature_K"]
+        if t_lo < T_MIN or t_hi > T_MAX or self.summary["max_gas_density_kg_m3"] > RHO_MAX:
+            raise PhysicsError(
+                f"the chamber gas leaves the range of the property tables ({T_MIN:g}-{T_MAX:g} K, up to "
+                f"{RHO_MAX:g} kg/m^3): {t_lo:.1f}-{t_hi:.1f} K, {self.summary['max_gas_density_kg_m3']:.3g} kg/m^3"
+                + (" (air condenses near 80 K): the expansion is too deep; raise inlet_temperature_K or lower "
+                   "the pressure ratio" if t_lo < T_MIN else "")
+            )  # fmt: skip
         if abs(self.summary["mass_balance_error"]) > 0.01:
             raise PhysicsError(f"mass books do not close: {self.summary['mass_balance_error']:.3%}")
         if abs(self.summary["energy_balance_error"]) > 0.01:
@@ -150,8 +160,18 @@ def write_atomic(path, text: str):
             os.remove(tmp)
 
 
-def _books(s, out_y, out_aux, output_torque):
-    """Mass, energy and work books of the last revolution (units in the keys)."""
+def _books(s, rev, output_torque):
+    """Mass, energy and work books of the last revolution (units in the keys).
+
+    ``mass_balance_error`` is (in − out)/in per revolution, in counting the newborn pocket and
+    out the residual in the closing discharge dead volume. The integrator keeps the mass
+    books to round-off within a revolution, so this measures how well the revolution repeats
+    (the pocket leaving suction against the one that entered discharge): "mass in = mass
+    out at steady state". ``energy_balance_error`` is the first law of the two chambers over
+    the revolution, ΔU + W − (H_in − H_out) − Q, over the indicated work |W| (not over H_in,
+    whose size depends on the property tables' reference state).
+    """
+    out_y, out_aux = rev.y, rev.aux
     from . import fluid
 
     start, end = out_y[0], out_y[-1]
@@ -171,12 +191,13 @@ def _books(s, out_y, out_aux, output_torque):
     h_net = end[K.A_HIN] - end[K.A_HOUT]
     w_ind = end[K.A_WGAS]
     q = end[K.A_Q]
-    energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(end[K.A_HIN]), 1e-30)
+    energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
     w_shaft = end[K.A_LOAD]
     dh_is = _isentropic_enthalpy_drop(s)
     return dict(
-        peak_output_torque_Nm=float(output_torque.max()),
-        min_output_torque_Nm=float(output_torque.min()),
+        # extremes over every integration step, not only the 1° rows: knocks are shorter
+        peak_output_torque_Nm=float(max(output_torque.max(), rev.t_max)),
+        min_output_torque_Nm=float(min(output_torque.min(), rev.t_min)),
         mean_output_torque_Nm=float(w_shaft / TWO_PI),
         shaft_power_W=float(w_shaft / t_rev),
         mean_speed_rpm=float(60.0 / t_rev),
@@ -192,9 +213,15 @@ def _books(s, out_y, out_aux, output_torque):
         heat_J=float(q),
         energy_balance_error=float(energy_err),
         # work out over the isentropic work of the air through it; 0 where the machine takes
-        # work instead of giving it (driven by the motor), where the ratio means nothing
+        # work instead of giving it (``driven``), where the ratio means nothing
         isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 and w_shaft > 0 else 0.0,
         indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 and w_ind > 0 else 0.0,
+        driven=bool(w_shaft <= 0.0),  # the load drives the machine: it gives no work
+        min_gas_temperature_K=float(min(out_y[:, K.Y_TS].min(), out_y[:, K.Y_TD].min())),
+        max_gas_temperature_K=float(max(out_y[:, K.Y_TS].max(), out_y[:, K.Y_TD].max())),
+        max_gas_density_kg_m3=float(
+            max((out_y[:, K.Y_MS] / out_aux[:, K.X_VS]).max(), (out_y[:, K.Y_MD] / out_aux[:, K.X_VD]).max())
+        ),  # fmt: skip
         motor_zero_torque_speed_rpm=float(s.P[K.P_W0] * RPM),
     )
 

@@ -84,10 +84,8 @@ class Setup:
         P[K.P_FSIGNED] = 1.0 if p.friction_form == "paper" else 0.0
         P[K.P_LOADKIND] = K.LOAD_MOTOR if p.load == "motor" else K.LOAD_CONSTANT_SPEED
         P[K.P_W0] = self.omega_set
-        P[K.P_WSET] = self.omega_set
         P[K.P_IR], P[K.P_IC] = self.i_rotor, self.i_cyl
         P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
-        P[K.P_RHOIN] = self.rho_in
         P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
         P[K.P_CLEAR] = 0.5 * p.slot_clearance_mm * mm  # c: the gap on each side
         P[K.P_KC] = p.contact_stiffness_N_m
@@ -137,44 +135,64 @@ MAX_EVENTS = 256
 class Revolution:
     """Output of one integrated revolution (internal)."""
 
-    def __init__(self, out_y, out_aux, n_steps, h, events, n_events, f_max):
+    def __init__(self, out_y, out_aux, n_steps, h, events, n_events, f_max, t_max, t_min):
         self.y, self.aux, self.n_steps, self.h = out_y, out_aux, n_steps, h
         self.events, self.n_events, self.f_max = events, n_events, f_max
+        self.t_max, self.t_min = t_max, t_min  # output torque extremes at every step end (N·m)
 
-    def marks(self):
-        """Quantities whose repetition defines the periodic state, and their scales.
+    def marks(self, s: Setup):
+        """Quantities whose repetition defines the periodic state, with their scales.
 
-        Integrals over the revolution (inlet mass, indicated work, time) rather than the end
-        state of the pocket: the end state carries the step-size noise of the stiff, nearly
-        empty discharge chamber (~5e-4 relative at rtol 1e-5), the integrals do not (~1e-6).
-        Torque extremes are compared on the scale of the torque swing.
+        ``books``: integrals over the revolution (inlet mass, indicated and shaft work, time)
+        and the end speed. Not the end state of the pocket: it carries the step-size noise of
+        the stiff, nearly empty discharge chamber (~5e-4 relative at rtol 1e-5), the
+        integrals do not (~1e-6). For the rigid vane also the output-torque extremes, on the
+        scale of the torque swing. ``knocks`` (clearance only, a separate verdict): the knock
+        count, the end position of the vane in its slot (on the scale of the gap) and the end
+        cylinder speed. Not the torque extremes: with knocking they are spikes whose sampled
+        height jitters with the steps.
         """
         end = self.y[-1]
-        torque = self.aux[:, K.X_LOAD]
-        swing = max(torque.max() - torque.min(), 1e-6)
-        marks = np.array([end[K.A_MIN], end[K.A_WGAS], end[K.Y_W], end[K.Y_T], torque.max(), torque.min(),
-                          end[K.Y_PHI], end[K.Y_WC]])  # fmt: skip
-        scale = np.array([abs(end[K.A_MIN]), abs(end[K.A_WGAS]) + 1e-3, abs(end[K.Y_W]), end[K.Y_T], swing, swing,
-                          1e-4, abs(end[K.Y_W])])  # fmt: skip
-        return marks, scale
+        swing = max(self.t_max - self.t_min, 1e-6)
+        books = [end[K.A_MIN], end[K.A_WGAS], end[K.A_LOAD], end[K.Y_W], end[K.Y_T]]
+        books_scale = [abs(end[K.A_MIN]), abs(end[K.A_WGAS]) + 1e-3, abs(end[K.A_WGAS]) + 1e-3, abs(end[K.Y_W]),
+                       end[K.Y_T]]  # fmt: skip
+        torque, torque_scale = [self.t_max, self.t_min], [swing, swing]
+        if not s.clearance:
+            return (np.array(books + torque), np.array(books_scale + torque_scale)), None
+        gap_angle = s.P[K.P_CLEAR] / s.r_c
+        knocks = [float(self.n_events), end[K.Y_PHI], end[K.Y_WC]]
+        knocks_scale = [0.5, gap_angle, abs(end[K.Y_W])]
+        return (np.array(books), np.array(books_scale)), (np.array(knocks), np.array(knocks_scale))
 
 
-def run_revolution(s: Setup, y0, h_init=1e-3) -> Revolution:
+def run_revolution(s: Setup, y0, h_init=1e-3, revolution=0) -> Revolution:
     """Integrate one revolution from ``y0``."""
     out_y = np.empty((N_OUT + 1, K.N_STATE))
     out_aux = np.empty((N_OUT + 1, K.N_AUX))
     events = np.zeros((MAX_EVENTS, 2))
-    status, n_steps, n_rej, h, n_ev, f_max = integrate(
+    status, n_steps, n_rej, h, n_ev, f_max, t_max, t_min = integrate(
         y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
         s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux, events,
     )  # fmt: skip
     if status != 0:
         what = "a chamber state or the speed left its physical range" if status == 1 else "the step size underflowed"
         raise ConvergenceError(
-            f"integration failed: {what} (if the speed fell to zero the expander stalls: the gas torque "
-            "cannot drive this load and inertia)"
+            f"integration failed in revolution {revolution}: {what} (if the speed fell to zero the expander "
+            "stalls: the gas torque cannot drive this load and inertia)",
+            revolutions=revolution,
         )
-    return Revolution(out_y, out_aux, n_steps, h, events[: min(n_ev, MAX_EVENTS)].copy(), n_ev, f_max)
+    ev = events[: min(n_ev, MAX_EVENTS)].copy()
+    return Revolution(out_y, out_aux, n_steps, h, ev, n_ev, f_max, t_max, t_min)
+
+
+#: With a clearance, a run whose books have settled to this multiple of ``steady_tol`` but
+#: whose knock pattern has not is reported as not periodic; anything worse raises.
+NOT_PERIODIC_BOOKS_FACTOR = 100.0
+
+
+def _change(new, old):
+    return float(np.max(np.abs(new[0] - old[0]) / new[1]))
 
 
 def simulate(params: Parameters | None = None) -> Result:
@@ -188,16 +206,18 @@ def simulate(params: Parameters | None = None) -> Result:
     -------
     Result with ``.frame`` (one row per crank angle degree), ``.summary`` and ``.to_csv``.
     With a slot clearance whose knocking does not settle into a repeating pattern within
-    ``max_revolutions`` (chaotic knocking), the result says so: ``summary["periodic"]`` is
-    False and ``summary["peak_output_torque_spread_Nm"]`` gives the range of the peak over
-    the last revolutions; the frame is then the last revolution, one of many different ones.
+    ``max_revolutions`` (chaotic knocking) while the cycle's books (mass, work, speed) have
+    settled to within NOT_PERIODIC_BOOKS_FACTOR × steady_tol, the result says so:
+    ``summary["periodic"]`` is False and ``summary["peak_output_torque_spread_Nm"]`` gives
+    the range of the peak over the last revolutions; the frame is then the last
+    revolution, one of many different ones.
 
     Raises
     ------
     ValueError  for invalid parameters (raised by :class:`Parameters`).
-    ConvergenceError  if the rigid-vane revolutions do not repeat within
-        ``max_revolutions`` or the integration fails (e.g. the expander stalls); the
-        message and ``.residual`` carry the residual.
+    ConvergenceError  if the revolutions do not repeat within ``max_revolutions`` (for a
+        clearance: if the books do not settle either) or the integration fails (e.g. the
+        expander stalls); the message and ``.residual`` carry the residual.
     """
     t0 = time.perf_counter()
     p = params if params is not None else Parameters()
@@ -207,46 +227,50 @@ def simulate(params: Parameters | None = None) -> Result:
     y0 = _initial_state(s)
     motor = p.load == "motor"
     prev = None
-    residual = np.inf
+    res_books = res_knocks = np.inf
     h = 1e-3
     steps = 0
     peaks = []
-    periodic = True
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
-        r = run_revolution(s, y0, h)
+        try:
+            r = run_revolution(s, y0, h, rev)
+        except ConvergenceError as exc:
+            exc.residual = res_books  # the last cycle-to-cycle change before the failure
+            raise
         h = r.h
         steps += r.n_steps
-        marks, scale = r.marks()
-        peaks.append(marks[4])
-        omega_mean = TWO_PI / marks[3]
-        if prev is not None:
-            residual = float(np.max(np.abs(marks - prev) / scale))
+        books, knocks = r.marks(s)
+        peaks.append(r.t_max)
+        omega_mean = TWO_PI / books[0][4]
         speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
+        if prev is not None:
+            res_books = max(_change(books, prev[0]), speed_error)
+            res_knocks = _change(knocks, prev[1]) if knocks is not None else 0.0
         if motor:
             # the frequency controller: shift the zero-torque speed until the mean speed is the set one
             s.P[K.P_W0] += s.omega_set - omega_mean
-        if prev is not None and max(residual, speed_error) < p.steady_tol:
+        if max(res_books, res_knocks) < p.steady_tol:
             break
-        prev = marks
+        prev = (books, knocks)
         y0 = _next_state(s, r.y[-1])
         if motor:
             # start the next revolution on the corrected speed level too, so that the speed
             # profile does not have to drift there through the shaft inertia (a flywheel)
             y0[K.Y_W] *= s.omega_set / omega_mean
             y0[K.Y_WC] *= s.omega_set / omega_mean
-    else:
-        if not s.clearance:
-            raise ConvergenceError(
-                f"no periodic steady state after {p.max_revolutions} revolutions "
-                f"(residual {max(residual, speed_error):.3g} > steady_tol {p.steady_tol:g})",
-                residual=max(residual, speed_error), revolutions=p.max_revolutions,
-            )  # fmt: skip
-        periodic = False
+    periodic = max(res_books, res_knocks) < p.steady_tol
+    if not periodic and not (s.clearance and res_books < NOT_PERIODIC_BOOKS_FACTOR * p.steady_tol):
+        raise ConvergenceError(
+            f"no periodic steady state after {p.max_revolutions} revolutions "
+            f"(residual {res_books:.3g} > steady_tol {p.steady_tol:g})",
+            residual=res_books, revolutions=p.max_revolutions,
+        )  # fmt: skip
     if motor:
         s.P[K.P_W0] -= s.omega_set - omega_mean  # report the zero-torque speed actually used
     tail = peaks[-5:]
     extra = dict(
-        periodic=periodic,
+        periodic=bool(periodic),
         peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
     )
-    return Result.from_run(s, r, rev, max(residual, speed_error), steps, time.perf_counter() - t0, extra)
+    residual = max(res_books, res_knocks)
+    return Result.from_run(s, r, rev, residual, steps, time.perf_counter() - t0, extra)

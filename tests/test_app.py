@@ -18,7 +18,7 @@ if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an 
 import rvmodel  # noqa: E402
 from app.compute import SessionRunner, cached_simulate  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
-from app.state import PRESETS, RIGID_NOTE, DashboardState  # noqa: E402
+from app.state import PRESETS, DashboardState  # noqa: E402
 
 GOOD_TRACE = (ROOT / "measured" / "example_trace.csv").read_bytes()
 BAD_TRACE = b"crank_angle_deg,torque_Nm\n0,0.1\n5,abc\n10,0.3\n"
@@ -238,12 +238,26 @@ def test_player_moves_cursor_and_cross_section(dash):
 def test_clearance_slider(dash):
     dash.controls.widgets["slot_clearance_mm"].value = 0.02
     assert dash.state.error == ""
-    if dash.state.note == RIGID_NOTE:
-        assert dash.state.result.params.slot_clearance_mm == 0.0
-        assert "rigid" in dash.controls.clearance_note.object
-    else:  # the clearance model is in: vane knocking is counted
-        assert dash.state.result.params.slot_clearance_mm == 0.02
-        assert "knocks_per_rev" in dash.state.result.summary
+    assert dash.state.result.params.slot_clearance_mm == 0.02
+    knocks = dash.state.result.summary["knocks_per_rev"]
+    assert knocks > 0
+    assert f"{knocks:.0f} knocks per revolution" in dash.controls.clearance_note.object
+    dash.controls.widgets["slot_clearance_mm"].value = 0.0
+    assert dash.controls.clearance_note.object == "Clearance 0: rigid vane."
+
+
+def test_not_periodic_knocking_is_said(monkeypatch):
+    """A run whose knocking does not repeat says so next to the clearance slider."""
+    import rvmodel
+    from app.state import knocking_note
+
+    # a knock pattern that has not settled (forced: stop after 2 revolutions, accept any books)
+    monkeypatch.setattr(rvmodel.solver, "NOT_PERIODIC_BOOKS_FACTOR", 1e12)
+    res = rvmodel.simulate(
+        rvmodel.Parameters(slot_clearance_mm=0.02, speed_rpm=120, max_revolutions=2, steady_tol=1e-9)
+    )
+    assert res.summary["periodic"] is False
+    assert "does not repeat" in knocking_note(res)
 
 
 def test_sessions_are_independent():

@@ -141,35 +141,50 @@ def test_energy_conserved_without_losses(variant):
 def test_knocking_effect_versus_speed(runs):
     """The paper (§4.4) observes that knocking distorts the torque peak most at low speed.
 
-    What this model finds instead: the output torque is the braking motor's torque, a
-    function of the rotor speed alone (paper Eq. 23), and the rotor inertia smooths the
-    impulses, so a 20 µm clearance moves the output peak by well under 1 % at both 120
-    and 360 rpm, and slightly MORE at 360 rpm. The impacts themselves are of similar
-    strength at both speeds. This test pins that finding so that a change to it is seen.
+    What this model finds with a 20 µm clearance (peaks over every integration step): at
+    2 bar(g) the peak rises by ≈ 3 % at 120 rpm and by ≈ 0.1 % at 360 rpm, as the paper
+    observes; at 3 bar(g) it rises by ≈ 2.7 % at 120 rpm and ≈ 5 % at 360 rpm, the other
+    way round. In every case the effect is a few per cent: the output torque is the braking
+    motor's (Eq. 23), a function of the rotor speed, which the impacts change only through
+    the rotor's inertia. This test pins both findings so that a change to them is seen.
     """
-    effect = {}
-    for speed in (120.0, 360.0):
-        rigid = runs["I", speed, 0.0].summary["peak_output_torque_Nm"]
-        clear = runs["I", speed, 0.02].summary["peak_output_torque_Nm"]
-        effect[speed] = abs(clear - rigid) / rigid
-    assert effect[120.0] < 0.01 and effect[360.0] < 0.01
-    assert effect[360.0] >= effect[120.0]  # the model disagrees with the paper's observation here
+
+    def effect(speed, bar):
+        p = BASE.replace(speed_rpm=speed, inlet_pressure_bar_g=bar)
+        rigid = rvmodel.simulate(p).summary["peak_output_torque_Nm"]
+        clear = rvmodel.simulate(p.replace(slot_clearance_mm=0.02)).summary["peak_output_torque_Nm"]
+        return (clear - rigid) / rigid
+
+    e2 = {n: effect(n, 2.0) for n in (120.0, 360.0)}
+    e3 = {n: effect(n, 3.0) for n in (120.0, 360.0)}
+    assert all(0.0 <= e < 0.1 for e in (*e2.values(), *e3.values()))
+    assert e2[360.0] < 0.5 * e2[120.0]  # 2 bar(g): as the paper observes
+    assert e3[360.0] > e3[120.0]  # 3 bar(g): the model disagrees with the paper here
     f120 = runs["I", 120.0, 0.02].summary["max_contact_force_N"]
     f360 = runs["I", 360.0, 0.02].summary["max_contact_force_N"]
-    assert 0.2 < f120 / f360 < 5.0
+    assert 0.2 < f120 / f360 < 5.0  # the impacts are of similar strength at both speeds
 
 
 def test_constant_speed_drive_with_clearance():
     r = rvmodel.simulate(BASE.replace(load="constant_speed", slot_clearance_mm=0.02))
     assert np.allclose(r.frame.rotor_speed_rpm, 120.0, rtol=1e-9)
+    assert r.summary["periodic"] and r.summary["knocks_per_rev"] > 0
     r2 = rvmodel.simulate(BASE.replace(load="constant_speed", slot_clearance_mm=0.02, variant="II"))
     assert np.allclose(r2.frame.cylinder_speed_rpm, 120.0, rtol=1e-9)
-    assert r2.summary["knocks_per_rev"] >= 0
+    assert r2.summary["periodic"] and r2.summary["knocks_per_rev"] > 0
+    # the frame's 1° rows under-sample the knocks: the summary's peak covers every step
+    assert r2.summary["peak_output_torque_Nm"] >= r2.frame.output_torque_Nm.max()
 
 
-def test_not_repeating_knocking_is_reported_not_hidden():
-    """A clearance run that has not settled within max_revolutions says so (periodic False and
-    the spread of the peak) instead of raising or passing one revolution off as the answer."""
+def test_not_repeating_knocking_is_reported_not_hidden(monkeypatch):
+    """A clearance run whose knock pattern has not settled within max_revolutions, while its
+    books have, says so (periodic False and the spread of the peak) instead of raising or
+    passing one revolution off as the answer; one whose books have not settled raises."""
+    with pytest.raises(rvmodel.ConvergenceError) as info:  # books far from settled: an error
+        rvmodel.simulate(BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9))
+    assert np.isfinite(info.value.residual)
+    # the reporting path, forced: stop after 2 revolutions and accept any books
+    monkeypatch.setattr(solver, "NOT_PERIODIC_BOOKS_FACTOR", 1e12)
     r = rvmodel.simulate(BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9))
     assert r.summary["periodic"] is False
     assert r.summary["revolutions"] == 2

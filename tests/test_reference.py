@@ -68,7 +68,8 @@ def test_ideal_cycle_mass_closed_form(ideal_runs, p_gauge):
     rho_in = p_in / (287.1154896 * r.params.inlet_temperature_K)
     assert r.summary["mass_per_rev_g"] == pytest.approx(rho_in * v1 * 1e3, rel=CLOSED_FORM_TOL)
     assert abs(r.summary["mass_balance_error"]) < 1e-4
-    assert abs(r.summary["energy_balance_error"]) < 1e-3
+    # relative to the indicated work (stricter than the former H_in scale, ≈ 6× larger here)
+    assert abs(r.summary["energy_balance_error"]) < 5e-3
 
 
 def test_ideal_cycle_pressure_trace(ideal_runs):
