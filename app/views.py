@@ -505,7 +505,7 @@ class PressurePlot(CrankPlot):
         if res is None:
             return
         self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
-        self.inlet_span.location = P_ATM_BAR + res.params.inlet_pressure_bar_g
+        self.inlet_span.location = res.params.inlet_pressure_bar_abs
         self.outlet_span.location = res.params.outlet_pressure_bar
 
     def csv_parts(self):
@@ -515,7 +515,7 @@ class PressurePlot(CrankPlot):
         res = self.state.result
         if res is None:
             return {}
-        return {"inlet_pressure_bar_abs": P_ATM_BAR + res.params.inlet_pressure_bar_g}
+        return {"inlet_pressure_bar_abs": res.params.inlet_pressure_bar_abs}
 
 
 class PVPlot(PlotView):
@@ -705,7 +705,7 @@ class SectionView(PlotView):
             for rng in (self.figure.x_range, self.figure.y_range):
                 rng.start, rng.end = -lim, lim
         self.mapper.low = p.outlet_pressure_bar
-        self.mapper.high = P_ATM_BAR + p.inlet_pressure_bar_g
+        self.mapper.high = p.inlet_pressure_bar_abs
         self._update_angle()
 
     def section(self):

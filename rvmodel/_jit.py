@@ -48,4 +48,6 @@ def _configure_cache():
 
 _configure_cache()
 
-jit = numba.njit(cache=True, error_model="numpy")
+# nogil: the dashboard runs the model on worker threads; without it each revolution would
+# hold the GIL and the server's event loop would wait on it
+jit = numba.njit(cache=True, nogil=True, error_model="numpy")

@@ -1,6 +1,6 @@
 """Calibration of the parameters the paper does not give, against Table 3 (one set for all cases).
 
-Run ``python -m rvmodel.calibrate`` (about a minute): it prints the sensitivities of the
+Run ``python -m rvmodel.calibrate`` (about 2.5 minutes on 2 cores): it prints the sensitivities of the
 six Table-3 peaks to every candidate parameter over its plausible range, the calibrated
 values as a ``Parameters(...)`` expression, the objective and the per-case errors. The
 result is written into the defaults of :mod:`rvmodel.parameters` by hand, with provenance

@@ -25,6 +25,7 @@ import os
 import sys
 
 from .parameters import Parameters
+from .result import write_files_atomic
 
 __all__ = ["main", "build_parser", "parse_set"]
 
@@ -175,24 +176,13 @@ def _check_writable(path: str):
 
 
 def _write_all(outputs: list[tuple[str, str]]):
-    """Write every (path, text) to a temporary file first, then move all into place."""
+    """Write every (path, text) all-or-nothing (rvmodel.result.write_files_atomic)."""
     if len({os.path.abspath(p) for p, _ in outputs}) != len(outputs):
         raise CliError("the same output file is given twice")
-    tmps = []
     try:
-        for path, text in outputs:
-            tmp = f"{path}.tmp{os.getpid()}"
-            tmps.append(tmp)
-            with open(tmp, "w", encoding="utf-8", newline="") as f:
-                f.write(text)
-        for (path, _), tmp in zip(outputs, tmps, strict=True):
-            os.replace(tmp, path)
+        write_files_atomic(outputs)
     except OSError as exc:
-        raise CliError(f"cannot write {exc.filename or path!r}: {exc.strerror or exc}") from None
-    finally:
-        for tmp in tmps:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        raise CliError(f"cannot write {exc.filename!r}: {exc.strerror or exc}") from None
 
 
 def _fmt(v) -> str:

@@ -154,7 +154,7 @@ class Parameters:
         20.0,
         "µm",
         "assumption (10-30 µm)",
-        "Axial gap at each vane end face (and rotor end faces).",
+        "Axial gap at each vane end face (the rotor end-face paths are not modelled separately).",
         0.0,
         500.0,
     )
@@ -349,6 +349,11 @@ class Parameters:
             if f.name == name:
                 return _TYPES[f.type] if isinstance(f.type, str) else f.type
         raise ValueError(f"unknown parameter {name!r} (see `rvmodel params` for the list)")
+
+    @property
+    def inlet_pressure_bar_abs(self) -> float:
+        """Inlet reservoir pressure, absolute (bar)."""
+        return P_ATM_BAR + self.inlet_pressure_bar_g
 
     @property
     def pressure_ratio(self) -> float:

@@ -149,15 +149,28 @@ class Result:
 
 def write_atomic(path, text: str):
     """Write ``text`` to ``path`` via a temporary file in the same folder."""
-    path = os.fspath(path)
-    tmp = f"{path}.tmp{os.getpid()}"
+    write_files_atomic([(path, text)])
+
+
+def write_files_atomic(outputs):
+    """Write every (path, text) to a temporary file first, then move all into place.
+
+    Nothing is left half-written: a failure removes the temporary files and leaves any
+    existing file as it was. Raises OSError.
+    """
+    tmps = []
     try:
-        with open(tmp, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-        os.replace(tmp, path)
+        for path, text in outputs:
+            tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
+            tmps.append(tmp)
+            with open(tmp, "w", encoding="utf-8", newline="") as f:
+                f.write(text)
+        for (path, _), tmp in zip(outputs, tmps, strict=True):
+            os.replace(tmp, path)
     finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+        for tmp in tmps:
+            if os.path.exists(tmp):
+                os.remove(tmp)
 
 
 def _books(s, rev, output_torque):
