@@ -120,3 +120,24 @@ def tangency_seal_length(gap, r_rotor, r_cyl):
     """
     r_eq = 1.0 / (1.0 / r_rotor - 1.0 / r_cyl)
     return 3.0 * np.pi / 8.0 * np.sqrt(2.0 * r_eq * max(gap, 1e-9))
+
+
+@jit
+def internal_leakage(kind, p_s, t_s, p_d, t_d, vane_out, length, vane_thickness, gap_r, gap_e, seal_length, cd, mu):
+    """Internal leakage suction → discharge (kg/s; negative back), paper §2.2.
+
+    Paths: the rotor–cylinder tangency gap (gap δ_r, width l, equivalent length
+    ``seal_length`` from the gap shape, :func:`tangency_seal_length`) and the two vane
+    end-face gaps (gap δ_e, width R_rc − R_r = ``vane_out``, length the vane thickness).
+    Rotor end faces are not modelled separately (their path is long). ``kind``: 0 none,
+    1 Fanno-type channel flow (:func:`channel_flow`), 2 isentropic nozzle through the gap
+    areas with flow coefficient ``cd``.
+
+    Parameters: pressures in Pa, temperatures in K, lengths in m, ``mu`` in Pa s.
+    """
+    if kind == 0:
+        return 0.0
+    if kind == 2:
+        return nozzle_flow(cd * (gap_r * length + 2.0 * gap_e * vane_out), p_s, t_s, p_d, t_d)
+    m = channel_flow(p_s, t_s, p_d, t_d, gap_r, length, seal_length, mu)
+    return m + 2.0 * channel_flow(p_s, t_s, p_d, t_d, gap_e, vane_out, vane_thickness, mu)

@@ -150,6 +150,23 @@ def chamber_volumes(theta, r_rotor, r_cyl, length, vane_thickness, dead_volume):
     return v_s, ds - dvane, v_d, -ds - dvane
 
 
+@jit
+def chamber_wall_areas(theta, v_s, v_d, r_rotor, r_cyl, length):
+    """Wetted wall areas (m²) of the suction and discharge chambers, for heat transfer.
+
+    Two end faces (V/l each) plus the rotor arc R_r θ, the cylinder arc R_c θ_c
+    (θ_c = θ − γ) and the vane face R_rc − R_r, times the length l; the discharge chamber
+    has the complementary arcs. An estimate: the paper gives none.
+
+    Parameters: theta in rad; v_s, v_d in m³; r_rotor, r_cyl, length in m.
+    """
+    th_c = theta - gamma(theta, r_rotor, r_cyl)
+    side = vane_length(theta, r_rotor, r_cyl) - r_rotor
+    a_s = 2.0 * v_s / length + length * (r_rotor * theta + r_cyl * th_c + side)
+    a_d = 2.0 * v_d / length + length * (r_rotor * (TWO_PI - theta) + r_cyl * (TWO_PI - th_c) + side)
+    return a_s, a_d
+
+
 def angle_at_swept_volume(volume, r_rotor, r_cyl, length, vane_thickness=0.0, dead_volume=0.0):
     """Rotor angle (rad) at which the suction volume V_s reaches ``volume`` (m³).
 

@@ -12,11 +12,11 @@ from . import fluid
 from ._jit import jit
 from .chambers import temperature_rate
 from .dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
-from .flows import channel_flow, nozzle_flow, ramp
+from .flows import internal_leakage, nozzle_flow, ramp
 from .geometry import (
     TWO_PI,
     chamber_volumes,
-    gamma,
+    chamber_wall_areas,
     kinematic_ratio,
     kinematic_ratio_derivative,
     vane_length,
@@ -54,30 +54,8 @@ N_PARAM = P_A1 + 6
  X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD, X_ALPHA_C, X_FC) = range(17)  # fmt: skip
 N_AUX = 17
 
-LEAK_NONE, LEAK_FANNO, LEAK_NOZZLE = 0, 1, 2
+LEAK_NONE, LEAK_FANNO, LEAK_NOZZLE = 0, 1, 2  # as flows.internal_leakage's kind
 LOAD_MOTOR, LOAD_CONSTANT_SPEED = 0, 1
-
-
-@jit
-def leakage(p_s, t_s, p_d, t_d, rrc, P, transport):
-    """Internal leakage suction → discharge (kg/s; negative back), paper §2.2.
-
-    Paths: the rotor–cylinder tangency gap (gap δ_r, width l, equivalent length from the
-    gap shape, see :func:`rvmodel.flows.tangency_seal_length`) and the two vane end-face
-    gaps (gap δ_e, width R_rc − R_r, length the vane thickness). Rotor end faces are not
-    modelled separately (their path is long; fold them into δ_e if needed).
-    """
-    kind = int(P[P_LEAK])
-    if kind == LEAK_NONE:
-        return 0.0
-    width_e = rrc - P[P_RR]
-    if kind == LEAK_NOZZLE:
-        area = P[P_CDLEAK] * (P[P_GAPR] * P[P_L] + 2.0 * P[P_GAPE] * width_e)
-        return nozzle_flow(area, p_s, t_s, p_d, t_d)
-    mu, _ = fluid.transport_at(transport, t_s if p_s >= p_d else t_d)
-    m = channel_flow(p_s, t_s, p_d, t_d, P[P_GAPR], P[P_L], P[P_LTAN], mu)
-    m += 2.0 * channel_flow(p_s, t_s, p_d, t_d, P[P_GAPE], width_e, P[P_TV], mu)
-    return m
 
 
 @jit
@@ -116,16 +94,16 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     a_out = P[P_AD] * ramp(theta, 0.0, TWO_PI, P[P_RAMP])
     m_in = nozzle_flow(a_in, P[P_PIN], P[P_TIN], p_s, t_s)
     m_out = nozzle_flow(a_out, p_d, t_d, P[P_POUT], P[P_TOUT])
-    m_leak = leakage(p_s, t_s, p_d, t_d, rrc, P, transport)
+    kind = int(P[P_LEAK])
+    mu_leak = fluid.transport_at(transport, t_s if p_s >= p_d else t_d)[0] if kind == LEAK_FANNO else 0.0
+    m_leak = internal_leakage(kind, p_s, t_s, p_d, t_d, rrc - rr, length, P[P_TV], P[P_GAPR], P[P_GAPE],
+                              P[P_LTAN], P[P_CDLEAK], mu_leak)  # fmt: skip
 
     # heat (W)
     q_s = 0.0
     q_d = 0.0
     if P[P_HT] > 0.0:
-        th_c = theta - gamma(theta, rr, rc)
-        side = rrc - rr
-        a_s = 2.0 * v_s / length + length * (rr * theta + rc * th_c + side)
-        a_d = 2.0 * v_d / length + length * (rr * (TWO_PI - theta) + rc * (TWO_PI - th_c) + side)
+        a_s, a_d = chamber_wall_areas(theta, v_s, v_d, rr, rc, length)
         r_mean = 0.5 * (rr + rc)
         mu_s, kg_s = fluid.transport_at(transport, t_s)
         mu_d, kg_d = fluid.transport_at(transport, t_d)
