@@ -3,9 +3,10 @@
 One revolution integrates both chambers from θ = 0 to 2π. At 2π the vane passes the
 tangency line: the suction pocket becomes the discharge chamber of the next revolution
 and a new pocket is born with inlet gas in the dead volume V₀ (PHYSICS.md §2). The run
-stops when the cycle-to-cycle change of the chamber states, the revolution time (mean
-speed) and the peak output torque is below ``steady_tol``; the number of revolutions and
-that residual are reported.
+stops when the change still to come (estimated from the cycle-to-cycle changes of the
+revolution's books, mean speed, end speed and output-torque extremes, and with a clearance
+of the knock pattern; see :meth:`Revolution.marks` and :func:`_distance_to_periodic`) is
+below ``steady_tol``; the number of revolutions and that residual are reported.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ N_OUT = 360
 class ConvergenceError(RuntimeError):
     """The periodic steady state was not reached (or the integration failed).
 
-    Attributes: ``residual`` (last cycle-to-cycle change), ``revolutions``.
+    Attributes: ``residual`` (estimated distance to the periodic state when it stopped),
+    ``revolutions``.
     """
 
     def __init__(self, message, residual=float("nan"), revolutions=0):
@@ -195,6 +197,21 @@ def _change(new, old):
     return float(np.max(np.abs(new[0] - old[0]) / new[1]))
 
 
+def _distance_to_periodic(change, last_change):
+    """Estimated remaining change to the periodic state, from two cycle-to-cycle changes.
+
+    Where the changes shrink geometrically by q = change/last_change < 0.5, the rest of the
+    series sums to change·q/(1 − q) (Aitken), less than the last change; otherwise (slow or
+    noisy convergence) the last change itself. q is taken as at least 0.2: the ratio
+    wanders from one revolution to the next (0.02-0.13 measured at the defaults), and a
+    lucky small one must not stop the run early. Saves a revolution in most runs (≈ 20 %).
+    """
+    if last_change is None or last_change <= 0.0:
+        return change
+    q = max(change / last_change, 0.2)
+    return change * q / (1.0 - q) if q < 0.5 else change
+
+
 def simulate(params: Parameters | None = None) -> Result:
     """Periodic steady state of one operating point.
 
@@ -228,6 +245,7 @@ def simulate(params: Parameters | None = None) -> Result:
     motor = p.load == "motor"
     prev = None
     res_books = res_knocks = np.inf
+    last_change = None
     h = 1e-3
     steps = 0
     peaks = []
@@ -244,7 +262,9 @@ def simulate(params: Parameters | None = None) -> Result:
         omega_mean = TWO_PI / books[0][4]
         speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
         if prev is not None:
-            res_books = max(_change(books, prev[0]), speed_error)
+            change = max(_change(books, prev[0]), speed_error)
+            res_books = _distance_to_periodic(change, last_change)
+            last_change = change
             res_knocks = _change(knocks, prev[1]) if knocks is not None else 0.0
         if motor:
             # the frequency controller: shift the zero-torque speed until the mean speed is the set one
