@@ -206,7 +206,7 @@ def _books(s, rev, output_torque):
     q = end[K.A_Q]
     energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
     w_shaft = end[K.A_LOAD]
-    dh_is = _isentropic_enthalpy_drop(s)
+    dh_is = fluid.isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)  # J/kg, ideal work per kg
     return dict(
         # extremes over every integration step, not only the 1° rows: knocks are shorter
         peak_output_torque_Nm=float(max(output_torque.max(), rev.t_max)),
@@ -248,10 +248,3 @@ def _knocks(rev):
         max_impact_speed_m_s=float(ev[:, 1].max()) if len(ev) else 0.0,
         knock_angles_deg=[round(float(a), 2) for a in np.degrees(ev[:, 0])],
     )
-
-
-def _isentropic_enthalpy_drop(s):
-    """h(p_in, T_in) − h(p_out, s_in) (J/kg): the ideal work per kg of inlet air."""
-    from .fluid import isentropic_enthalpy_drop
-
-    return isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)
