@@ -5,9 +5,19 @@
 >>> res.summary["peak_output_torque_Nm"]   # doctest: +SKIP
 """
 
+from .cancel import CancelToken, RunCancelled, RunTimeout
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 from .solver import ConvergenceError, simulate
 
-__all__ = ["Parameters", "Result", "simulate", "ConvergenceError", "P_ATM_BAR"]
+__all__ = [
+    "Parameters",
+    "Result",
+    "simulate",
+    "ConvergenceError",
+    "P_ATM_BAR",
+    "CancelToken",
+    "RunCancelled",
+    "RunTimeout",
+]
 __version__ = "0.1.0"

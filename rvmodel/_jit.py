@@ -15,39 +15,112 @@ by a hash of all of rvmodel's sources: any edit starts a fresh cache. The folder
 
 import hashlib
 import os
+import pickle
+import sys
+import tempfile
 from pathlib import Path
 
 import numba
 
 
-def _cache_dir() -> str:
-    h = hashlib.sha1(numba.__version__.encode())
-    for f in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(f.name.encode())
-        h.update(f.read_bytes())
-    base = (
+def _base_dir() -> str:
+    return (
         os.environ.get("RVMODEL_CACHE")
         or os.environ.get("NUMBA_CACHE_DIR")
         or os.path.join(os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rvmodel")
     )
-    return os.path.join(base, f"numba-{h.hexdigest()[:16]}")
 
 
-def _configure_cache():
-    path = _cache_dir()
+def _source_hash() -> str:
+    h = hashlib.sha1(numba.__version__.encode())
+    for f in sorted(Path(__file__).parent.glob("*.py")):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+def _cache_dir() -> str:
+    return os.path.join(_base_dir(), f"numba-{_source_hash()}")
+
+
+def _writable(path: str) -> bool:
     try:
         os.makedirs(path, exist_ok=True)
-        probe = os.path.join(path, ".write-test")
+        probe = os.path.join(path, f".write-test-{os.getpid()}")
         with open(probe, "w"):
             pass
         os.remove(probe)
     except OSError:
-        return  # unwritable: numba falls back to its own locations (or none)
+        return False
+    return True
+
+
+def notice(text: str) -> None:
+    """A one-line notice on standard error (damaged or unwritable caches)."""
+    print(f"rvmodel: {text}", file=sys.stderr)
+
+
+def _check_index(index: Path) -> bool:
+    """True if a numba cache index and every data file it names load (unpickle)."""
+    try:
+        with open(index, "rb") as f:
+            pickle.load(f)  # numba's version
+            _stamp, overloads = pickle.loads(f.read())
+        for name in overloads.values():
+            with open(index.with_name(name), "rb") as f:
+                pickle.loads(f.read())
+    except FileNotFoundError:
+        return True  # numba treats a missing data file as "not cached"
+    except Exception:  # truncated, empty or garbled: pickle raises many kinds
+        return False
+    return True
+
+
+def heal_numba_cache(path: str) -> list[str]:
+    """Remove the entries of the compiled-code cache in ``path`` that do not load.
+
+    numba would raise on them at the first call of the function, and again on every later
+    run; removed, the function is compiled afresh (once) and cached again. Returns the
+    names of the removed index files.
+    """
+    removed = []
+    for index in sorted(Path(path).rglob("*.nbi")):
+        if _check_index(index):
+            continue
+        stem = index.name[: -len(".nbi")]
+        for f in index.parent.glob(stem + "*.nbc"):
+            f.unlink(missing_ok=True)
+        index.unlink(missing_ok=True)
+        removed.append(index.name)
+    return removed
+
+
+def _configure_cache() -> str | None:
+    """Point numba's cache at a writable folder; return it (None: no disk cache at all).
+
+    The usual folder is under ``RVMODEL_CACHE``, ``NUMBA_CACHE_DIR`` or ``~/.cache``; if it
+    cannot be written (a container run with ``--read-only`` or ``--user``, an unwritable
+    HOME) a temporary folder is used instead, with a one-line notice.
+    """
+    path = _cache_dir()
+    if not _writable(path):
+        fallback = os.path.join(tempfile.gettempdir(), f"rvmodel-cache-{os.getuid()}", f"numba-{_source_hash()}")
+        if not _writable(fallback):
+            notice(f"cache folder {path} is not writable, nor a temporary one; compiling without a disk cache")
+            return None
+        notice(f"cache folder {path} is not writable; using {fallback}")
+        path = fallback
+    removed = heal_numba_cache(path)
+    if removed:
+        notice(f"the compiled-code cache in {path} was damaged ({len(removed)} entries); recompiling them")
     numba.config.CACHE_DIR = path
+    return path
 
 
-_configure_cache()
+CACHE_DIR = _configure_cache()
+#: Where the property tables are cached (beside the compiled code), or None.
+CACHE_BASE = os.path.dirname(CACHE_DIR) if CACHE_DIR else None
 
 # nogil: the dashboard runs the model on worker threads; without it each revolution would
 # hold the GIL and the server's event loop would wait on it
-jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy")

@@ -24,12 +24,14 @@ import json
 import os
 import sys
 
+from .cancel import RunTimeout
 from .parameters import Parameters
 from .result import write_files_atomic
 
 __all__ = ["main", "build_parser", "parse_set"]
 
 EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130
 
 #: Dedicated ``simulate`` options and the Parameters field each one sets.
 _OPTIONS = {
@@ -83,6 +85,16 @@ def parse_set(item: str) -> tuple[str, object]:
     return name, text
 
 
+def _seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number of seconds") from None
+    if not (value > 0 and value < float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a positive number of seconds")
+    return value
+
+
 def _default(name):
     return Parameters.__dataclass_fields__[name].default
 
@@ -131,11 +143,13 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FIELD=VALUE",
         help="any Parameters field by its Python name (see `rvmodel params`); repeatable",
     )
-    sim.add_argument("--csv", metavar="FILE", help="write the per-angle frame as CSV")
-    sim.add_argument("--json", metavar="FILE", help="write the summary as JSON")
+    sim.add_argument("--csv", metavar="FILE", help="write the per-angle frame as CSV ('-': standard output)")
+    sim.add_argument("--json", metavar="FILE", help="write the summary as JSON ('-': standard output)")
+    sim.add_argument("--timeout", type=_seconds, metavar="SECONDS", help="stop a run that takes longer (exit 2)")
 
     val = sub.add_parser("validate", help="compare with the paper's Table 3 (six cases, one parameter set)")
     val.add_argument("--json", metavar="FILE", help="write the six cases as a JSON list")
+    val.add_argument("--timeout", type=_seconds, metavar="SECONDS", help="time budget of each of the runs")
 
     par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
     par.add_argument("--json", metavar="FILE", help="write the list as JSON")
@@ -166,7 +180,18 @@ def _json_text(obj) -> str:
 
 def _check_writable(path: str):
     """Fail before computing if ``path`` cannot be written (missing folder, a directory, ...)."""
-    folder = os.path.dirname(os.path.abspath(path)) or "."
+    if path == "":
+        raise CliError("cannot write '': empty file name")
+    if path == "-":
+        return  # standard output
+    real = os.path.realpath(path)
+    if os.path.exists(real) and not os.path.isfile(real) and not os.path.isdir(real):
+        # a device or FIFO: written directly (never replaced), so only it must be writable
+        if not os.access(real, os.W_OK):
+            raise CliError(f"cannot write {path!r}: permission denied")
+        return
+    path = real
+    folder = os.path.dirname(path) or "."
     if os.path.isdir(path):
         raise CliError(f"cannot write {path!r}: it is a directory")
     if not os.path.isdir(folder):
@@ -177,12 +202,13 @@ def _check_writable(path: str):
 
 def _write_all(outputs: list[tuple[str, str]]):
     """Write every (path, text) all-or-nothing (rvmodel.result.write_files_atomic)."""
-    if len({os.path.abspath(p) for p, _ in outputs}) != len(outputs):
+    if len({os.path.realpath(p) if p != "-" else p for p, _ in outputs}) != len(outputs):
         raise CliError("the same output file is given twice")
     try:
         write_files_atomic(outputs)
     except OSError as exc:
-        raise CliError(f"cannot write {exc.filename!r}: {exc.strerror or exc}") from None
+        where = exc.filename if exc.filename is not None else " and ".join(repr(p) for p, _ in outputs)
+        raise CliError(f"cannot write {where!r}: {exc.strerror or exc}") from None
 
 
 def _fmt(v) -> str:
@@ -217,29 +243,32 @@ def _cmd_simulate(args) -> int:
 
     p = _parameters(args)
     for path in (args.csv, args.json):
-        if path:
+        if path is not None:
             _check_writable(path)
-    res = simulate(p)
+    res = simulate(p, timeout_s=args.timeout)
     outputs = []
-    if args.csv:
+    if args.csv is not None:
         outputs.append((args.csv, res.to_csv(None)))
-    if args.json:
+    if args.json is not None:
         outputs.append((args.json, _json_text(res.summary)))
     _write_all(outputs)
-    print(_summary_text(p, res.summary))
+    if "-" not in (args.csv, args.json):  # keep standard output machine-readable
+        print(_summary_text(p, res.summary))
     return 0
 
 
 def _cmd_validate(args) -> int:
     from .validation import validate
 
-    if args.json:
+    if args.json is not None:
         _check_writable(args.json)
-    df = validate()
+    df = validate(timeout_s=args.timeout) if args.timeout is not None else validate()
     rows = df.to_dict(orient="records")
     rows = [{k: (float(v) if isinstance(v, (int, float)) else v) for k, v in r.items()} for r in rows]
-    if args.json:
+    if args.json is not None:
         _write_all([(args.json, _json_text(rows))])
+        if args.json == "-":
+            return 0
     shown = df.copy()
     shown["paper_error_pct"] = 100.0 * (shown["measured_peak_Nm"] - shown["paper_peak_Nm"]) / shown["measured_peak_Nm"]
     cols = list(df.columns) + ["paper_error_pct"]
@@ -263,9 +292,11 @@ def _cmd_validate(args) -> int:
 
 def _cmd_params(args) -> int:
     rows = Parameters.describe()
-    if args.json:
+    if args.json is not None:
         _check_writable(args.json)
         _write_all([(args.json, _json_text(rows))])
+        if args.json == "-":
+            return 0
     print(_table_text(rows, ["name", "default", "unit", "allowed", "provenance"]))
     return 0
 
@@ -290,11 +321,16 @@ def main(argv: list[str] | None = None) -> int:
     except BrokenPipeError:  # stdout closed early (e.g. `| head`): not an error of the run
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
+    except KeyboardInterrupt:  # Ctrl-C: one line, no traceback, the shell's 128 + SIGINT
+        print("rvmodel: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except CliError as exc:
         msg = _one_line(exc)
     except NotImplementedError as exc:
         msg = f"not implemented: {_one_line(exc)}"
     except ValueError as exc:  # invalid parameters (names the field, value and range)
+        msg = _one_line(exc)
+    except RunTimeout as exc:
         msg = _one_line(exc)
     except RuntimeError as exc:  # ConvergenceError (with its residual), PhysicsError
         msg = f"{type(exc).__name__}: {_one_line(exc)}"

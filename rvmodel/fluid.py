@@ -17,6 +17,8 @@ from __future__ import annotations
 import functools
 import hashlib
 import os
+import threading
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -38,7 +40,7 @@ NQ = 5
 RHO_MIN, RHO_MAX = 0.02, 60.0  # kg/m^3
 T_MIN, T_MAX = 120.0, 700.0  # K
 N_RHO, N_T = 601, 291
-_TABLE_VERSION = 2
+_TABLE_VERSION = 3  # 3: with a sha256 of the arrays
 
 
 @dataclass(frozen=True)
@@ -119,11 +121,49 @@ def _build_ideal(transport):
     return grid, props, transport, entropy
 
 
-def _cache_dir() -> Path:
-    base = os.environ.get("RVMODEL_CACHE") or os.path.join(
-        os.environ.get("XDG_CACHE_HOME", os.path.expanduser("~/.cache")), "rvmodel"
-    )
-    return Path(base)
+def _cache_dir() -> Path | None:
+    from . import _jit
+
+    return Path(_jit.CACHE_BASE) if _jit.CACHE_BASE else None
+
+
+_SHAPES = {"grid": (6,), "props": (NQ, N_RHO, N_T), "transport": (3, N_T), "entropy": (N_RHO, N_T)}
+
+
+def _checksum(arrays: dict) -> str:
+    h = hashlib.sha256()
+    for name in _SHAPES:
+        h.update(np.ascontiguousarray(arrays[name], dtype=float).tobytes())
+    return h.hexdigest()
+
+
+def _load_table_file(path: Path):
+    """(grid, props, transport, entropy) from a cached table; raise ValueError if damaged."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {name: np.array(z[name]) for name in _SHAPES}
+            stored = str(z["sha256"])
+    except (OSError, EOFError, KeyError, ValueError, zipfile.BadZipFile) as exc:
+        raise ValueError(f"{type(exc).__name__}: {exc}") from None
+    for name, shape in _SHAPES.items():
+        if arrays[name].shape != shape:
+            raise ValueError(f"{name} has shape {arrays[name].shape}, expected {shape}")
+        if not np.all(np.isfinite(arrays[name])):
+            raise ValueError(f"{name} is not finite")
+    if _checksum(arrays) != stored:
+        raise ValueError("checksum mismatch")
+    return tuple(arrays[name] for name in _SHAPES)
+
+
+def _save_table_file(path: Path, grid, props, transport, entropy) -> None:
+    arrays = dict(grid=grid, props=props, transport=transport, entropy=entropy)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(f".{path.stem}.{os.getpid()}.{threading.get_ident()}.tmp.npz")
+        np.savez(tmp, sha256=np.array(_checksum(arrays)), **arrays)
+        os.replace(tmp, path)
+    except OSError:
+        pass  # an unwritable cache only costs the rebuild next time
 
 
 @functools.lru_cache(maxsize=2)
@@ -132,8 +172,10 @@ def tables(kind: str = "real") -> FluidTables:
 
     Real-gas tables take about 0.5 s to build (plus ~2.5 s to import CoolProp) and are
     cached on disk (``RVMODEL_CACHE`` or ``~/.cache/rvmodel``), so later runs do not import
-    CoolProp at all; a cache that cannot be written is skipped silently. The ideal gas
-    shares the real tables' transport properties (μ, k of air).
+    CoolProp at all; a cache that cannot be written is skipped silently. A cached table that
+    does not load, has the wrong shape or fails its checksum is rebuilt (once, with a
+    one-line notice on standard error). The ideal gas shares the real tables' transport
+    properties (μ, k of air).
     """
     if kind not in ("real", "ideal"):
         raise ValueError(f"gas = {kind!r} is not allowed (allowed: real | ideal)")
@@ -145,21 +187,23 @@ def tables(kind: str = "real") -> FluidTables:
     key = hashlib.sha1(
         f"{_TABLE_VERSION}-{version('CoolProp')}-{RHO_MIN}-{RHO_MAX}-{N_RHO}-{T_MIN}-{T_MAX}-{N_T}".encode()
     ).hexdigest()[:12]
-    path = _cache_dir() / f"air-heos-{key}.npz"
-    try:
-        with np.load(path) as z:
-            return FluidTables(z["grid"], z["props"], z["transport"], kind, z["entropy"])
-    except (OSError, KeyError, ValueError):
-        pass
+    folder = _cache_dir()
+    path = folder / f"air-heos-{key}.npz" if folder is not None else None
+    if path is not None and path.exists():
+        try:
+            return _tables(*_load_table_file(path))
+        except ValueError as exc:
+            from ._jit import notice
+
+            notice(f"property table {path} is damaged ({exc}); rebuilding it")
     grid, props, transport, entropy = _build_real()
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(f".{os.getpid()}.tmp.npz")
-        np.savez(tmp, grid=grid, props=props, transport=transport, entropy=entropy)
-        os.replace(tmp, path)
-    except OSError:
-        pass
+    if path is not None:
+        _save_table_file(path, grid, props, transport, entropy)
     return FluidTables(grid, props, transport, kind, entropy)
+
+
+def _tables(grid, props, transport, entropy):
+    return FluidTables(grid, props, transport, "real", entropy)
 
 
 def density_from_pT(p, T, kind: str = "real") -> float:

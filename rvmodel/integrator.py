@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
+from .cancel import STATUS_CANCELLED
 from .contact import KNOCK_SPEED_MIN
 from .kernel import N_AUX, N_DYN, N_DYN_RIGID, N_STATE, X_FC, X_LOAD, contact_state, rhs
 
@@ -102,7 +103,9 @@ def _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, 
 
 
 @jit
-def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux, events):
+def integrate(
+    y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux, events, cancel
+):
     """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 rows.
 
     Parameters
@@ -113,10 +116,13 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
     out_y : (n_out + 1, N_STATE) output  out_aux : (n_out + 1, N_AUX) output
     events : (max_events, 2) output: crank angle (rad) and approach speed (m/s) of each
         vane knock (a contact onset faster than KNOCK_SPEED_MIN; clearance model only)
+    cancel : (1,) int64, the flag of a :class:`rvmodel.cancel.CancelToken`: checked between
+        steps; when it is not zero the integration stops with status STATUS_CANCELLED
 
     Returns
     -------
-    status : 0 ok, 1 a state left its physical range (m, T, ω ≤ 0), 2 step size underflow
+    status : 0 ok, 1 a state left its physical range (m, T, ω ≤ 0), 2 step size underflow,
+        3 (STATUS_CANCELLED) stopped on the cancel flag
     n_steps, n_rejected, h : accepted and rejected steps, last step size (rad)
     n_events : knocks found (may exceed the rows of ``events``; the rest are not stored)
     f_max : largest contact force magnitude at any step end (N)
@@ -158,6 +164,8 @@ def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, 
         while theta < target - 1e-12 * d_theta:
             if h < 1e-12:
                 return 2, n_steps, n_rej, h, n_ev, f_max, t_max, t_min
+            if cancel[0] != 0:
+                return STATUS_CANCELLED, n_steps, n_rej, h, n_ev, f_max, t_max, t_min
             last = False
             if theta + h >= target - 1e-9 * d_theta:
                 h = target - theta

@@ -297,6 +297,14 @@ class Parameters:
                 f"{2 * self.rotor_radius_mm:g} mm"
             )
         dip = _volume_dip_cm3(self)
+        if self.dead_volume_cm3 < 2.0 * dip and self._vane_is_the_change():
+            t_max = _largest_vane_thickness_mm(self)
+            raise ValueError(
+                f"vane_thickness_mm = {self.vane_thickness_mm!r} is too thick for this geometry with dead_volume_cm3 = "
+                f"{self.dead_volume_cm3!r}: the vane's half-volume makes the chamber volume dip {dip:.3g} cm^3 below "
+                f"V0 near the tangency line (allowed: vane_thickness_mm <= {t_max:.3g}, or dead_volume_cm3 >= "
+                f"{2.0 * dip:.3g})"
+            )
         if self.dead_volume_cm3 < 2.0 * dip:
             raise ValueError(
                 f"dead_volume_cm3 = {self.dead_volume_cm3!r} is too small for this geometry: the vane's half-volume "
@@ -308,6 +316,14 @@ class Parameters:
                 f"inlet_cutoff_deg = {self.inlet_cutoff_deg!r} must be after inlet_open_deg = "
                 f"{self.inlet_open_deg!r} (allowed: inlet_open_deg < inlet_cutoff_deg <= 350)"
             )
+
+    def _vane_is_the_change(self) -> bool:
+        """True if the vane is thicker than the default while the dead volume is the default one."""
+        d = type(self).__dataclass_fields__
+        return (
+            self.dead_volume_cm3 == d["dead_volume_cm3"].default
+            and self.vane_thickness_mm > d["vane_thickness_mm"].default
+        )
 
     # ------------------------------------------------------------------------------
     def replace(self, **changes) -> Parameters:
@@ -362,6 +378,41 @@ class Parameters:
 
 
 _TYPES = {"float": float, "int": int, "str": str, "bool": bool}
+_FIELD_NAMES = frozenset(f.name for f in fields(Parameters))
+_dataclass_init = Parameters.__init__
+
+
+def _init(self, *args, **kwargs):
+    """The dataclass __init__, with ValueError (not TypeError) for unknown or extra arguments."""
+    for k in kwargs:
+        if k not in _FIELD_NAMES:
+            raise ValueError(f"unknown parameter {k!r} (see `rvmodel params` for the list)")
+    if len(args) > len(_FIELD_NAMES):
+        raise ValueError(f"Parameters takes at most {len(_FIELD_NAMES)} values, {len(args)} given")
+    try:
+        _dataclass_init(self, *args, **kwargs)
+    except TypeError as exc:  # e.g. a field given both by position and by name
+        raise ValueError(f"Parameters: {exc}") from None
+
+
+_init.__doc__ = _dataclass_init.__doc__
+_init.__signature__ = __import__("inspect").signature(_dataclass_init)
+Parameters.__init__ = _init
+
+
+def _largest_vane_thickness_mm(p) -> float:
+    """Largest vane thickness (mm) whose volume dip the dead volume of ``p`` covers (bisection)."""
+    import types
+
+    def ok(t):
+        q = types.SimpleNamespace(**{**p.to_dict(), "vane_thickness_mm": t})
+        return p.dead_volume_cm3 >= 2.0 * _volume_dip_cm3(q)
+
+    lo, hi = 0.0, p.vane_thickness_mm
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
 
 
 def _range_text(m, ftype) -> str:
@@ -411,8 +462,13 @@ def _check_field(f, value):
         raise ValueError(f"{name} = {value!r} must be a number (allowed: {_range_text(m, ftype)})")
     if ftype is int and int(value) != value:
         raise ValueError(f"{name} = {value!r} must be an integer (allowed: {_range_text(m, ftype)})")
-    if not math.isfinite(value):
-        raise ValueError(f"{name} = {value!r} is not a finite number (allowed: {_range_text(m, ftype)})")
+    try:
+        finite = math.isfinite(value)
+    except OverflowError:  # an int too large for a float, e.g. 10**400
+        finite = False
+    if not finite:
+        shown = value if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(value))} digits"
+        raise ValueError(f"{name} = {shown} is not a finite number (allowed: {_range_text(m, ftype)})")
     lo, hi = m["lo"], m["hi"]
     bad_lo = lo is not None and (value <= lo if m["lo_open"] else value < lo)
     bad_hi = hi is not None and (value >= hi if m["hi_open"] else value > hi)

@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import errno
 import io
+import itertools
 import math
 import os
+import stat
+import sys
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -148,29 +153,117 @@ class Result:
 
 
 def write_atomic(path, text: str):
-    """Write ``text`` to ``path`` via a temporary file in the same folder."""
+    """Write ``text`` to ``path`` safely (see :func:`write_files_atomic`)."""
     write_files_atomic([(path, text)])
 
 
-def write_files_atomic(outputs):
-    """Write every (path, text) to a temporary file first, then move all into place.
+_TMP_COUNTER = itertools.count()
 
-    Nothing is left half-written: a failure removes the temporary files and leaves any
-    existing file as it was. Raises OSError.
+
+def _target(path) -> tuple[str, bool]:
+    """(real path to write, whether it is written via a temporary file and a rename).
+
+    ``-`` is standard output. A symlink is followed to its target (the link stays a link).
+    An existing target that is not a regular file (a device such as /dev/null, a FIFO, a
+    socket) is written directly, never replaced.
     """
+    name = os.fspath(path)
+    if isinstance(name, bytes):
+        name = os.fsdecode(name)
+    if name == "":
+        raise OSError(errno.ENOENT, "empty file name", name)
+    if name == "-":
+        return name, False
+    real = os.path.realpath(name)
+    try:
+        st = os.stat(real)
+    except FileNotFoundError:
+        return real, True
+    return real, stat.S_ISREG(st.st_mode)
+
+
+def _write_temp(real: str, text: str) -> str:
+    """Write ``text`` to a new temporary file beside ``real`` with ``real``'s mode; return its name.
+
+    The name is unique per process, thread and call, so concurrent writers of one path never
+    share a temporary file; the last rename wins.
+    """
+    folder, base = os.path.split(real)
+    tmp = os.path.join(folder, f".{base}.{os.getpid()}.{threading.get_ident()}.{next(_TMP_COUNTER)}.tmp")
+    try:
+        mode = stat.S_IMODE(os.stat(real).st_mode)
+    except FileNotFoundError:
+        mode = None  # a new file: 0o666 less the umask, as open() gives
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with open(fd, "w", encoding="utf-8", newline="", closefd=True) as f:
+            if mode is not None:
+                os.fchmod(f.fileno(), mode)
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+    except BaseException:
+        _remove(tmp)
+        raise
+    return tmp
+
+
+def _remove(tmp):
+    try:
+        os.remove(tmp)
+    except OSError:
+        pass
+
+
+def _write_direct(real: str, text: str):
+    if real == "-":
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return
+    with open(real, "w", encoding="utf-8", newline="") as f:
+        f.write(text)
+
+
+def write_files_atomic(outputs):
+    """Write every (path, text): regular files all-or-nothing, special files directly.
+
+    Regular files (and new ones) are written to a temporary file beside the target (a
+    symlink is followed to its target), keeping the target's mode, and moved into place
+    only when every temporary file is complete: a failure removes the temporary files and
+    leaves every existing file as it was. A target that is not a regular file (``-`` for
+    standard output, /dev/null, a FIFO) is written directly, after the regular files are in
+    place, and never replaced. An empty path is an error. Raises OSError naming the path
+    (e.g. "No space left on device").
+    """
+    targets = []
+    for path, text in outputs:
+        real, atomic = _target(path)
+        targets.append((os.fspath(path), real, atomic, text))
     tmps = []
     try:
-        for path, text in outputs:
-            tmp = f"{os.fspath(path)}.tmp{os.getpid()}"
-            tmps.append(tmp)
-            with open(tmp, "w", encoding="utf-8", newline="") as f:
-                f.write(text)
-        for (path, _), tmp in zip(outputs, tmps, strict=True):
-            os.replace(tmp, path)
+        for path, real, atomic, text in targets:
+            if atomic:
+                try:
+                    tmps.append((_write_temp(real, text), real))
+                except OSError as exc:
+                    raise _named(exc, path) from None
+        for tmp, real in tmps:
+            os.replace(tmp, real)
+        tmps = []
+        for path, real, atomic, text in targets:
+            if not atomic:
+                try:
+                    _write_direct(real, text)
+                except OSError as exc:
+                    raise _named(exc, path) from None
     finally:
-        for tmp in tmps:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        for tmp, _ in tmps:
+            _remove(tmp)
+
+
+def _named(exc: OSError, path: str) -> OSError:
+    """The same error, naming the output path (not the temporary file, nor None)."""
+    return type(exc)(exc.errno, exc.strerror or str(exc), path)
 
 
 def _books(s, rev, output_torque):

@@ -11,12 +11,14 @@ below ``steady_tol``; the number of revolutions and that residual are reported.
 
 from __future__ import annotations
 
+import threading
 import time
 
 import numpy as np
 
 from . import fluid
 from . import kernel as K
+from .cancel import STATUS_CANCELLED, CancelToken, RunCancelled, RunTimeout, timeout_message
 from .contact import damping_ratio
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
@@ -168,15 +170,21 @@ class Revolution:
         return (np.array(books), np.array(books_scale)), (np.array(knocks), np.array(knocks_scale))
 
 
-def run_revolution(s: Setup, y0, h_init=1e-3, revolution=0) -> Revolution:
-    """Integrate one revolution from ``y0``."""
+_NO_CANCEL = np.zeros(1, dtype=np.int64)
+
+
+def run_revolution(s: Setup, y0, h_init=1e-3, revolution=0, cancel=None) -> Revolution:
+    """Integrate one revolution from ``y0``; ``cancel``: the flag array of a CancelToken."""
     out_y = np.empty((N_OUT + 1, K.N_STATE))
     out_aux = np.empty((N_OUT + 1, K.N_AUX))
     events = np.zeros((MAX_EVENTS, 2))
     status, n_steps, n_rej, h, n_ev, f_max, t_max, t_min = integrate(
         y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
         s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux, events,
+        _NO_CANCEL if cancel is None else cancel,
     )  # fmt: skip
+    if status == STATUS_CANCELLED:
+        raise RunCancelled(f"run cancelled in revolution {revolution}")
     if status != 0:
         what = "a chamber state or the speed left its physical range" if status == 1 else "the step size underflowed"
         raise ConvergenceError(
@@ -212,12 +220,19 @@ def _distance_to_periodic(change, last_change):
     return change * q / (1.0 - q) if q < 0.5 else change
 
 
-def simulate(params: Parameters | None = None) -> Result:
+def simulate(
+    params: Parameters | None = None, *, timeout_s: float | None = None, cancel: CancelToken | None = None
+) -> Result:
     """Periodic steady state of one operating point.
 
     Parameters
     ----------
     params : Parameters, optional (defaults: the paper's prototype at 3 bar(g), 240 rpm)
+    timeout_s : float, optional
+        Time budget, s: the run stops (within one integration step) and raises
+        :class:`rvmodel.RunTimeout` when it takes longer.
+    cancel : rvmodel.CancelToken, optional
+        Calling ``cancel.cancel()`` from any thread stops the run (:class:`rvmodel.RunCancelled`).
 
     Returns
     -------
@@ -235,11 +250,32 @@ def simulate(params: Parameters | None = None) -> Result:
     ConvergenceError  if the revolutions do not repeat within ``max_revolutions`` (for a
         clearance: if the books do not settle either) or the integration fails (e.g. the
         expander stalls); the message and ``.residual`` carry the residual.
+    RunTimeout  if ``timeout_s`` passed; RunCancelled  if ``cancel`` was cancelled.
     """
-    t0 = time.perf_counter()
     p = params if params is not None else Parameters()
     if not isinstance(p, Parameters):
         raise TypeError("simulate() takes an rvmodel.Parameters")
+    if timeout_s is not None and not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
+        raise ValueError(f"timeout_s = {timeout_s!r} must be a positive number of seconds")
+    if timeout_s is None:
+        return _simulate(p, cancel)
+    token = cancel if cancel is not None else CancelToken()
+    timer = threading.Timer(timeout_s, token.cancel, args=("timeout",))
+    timer.daemon = True
+    timer.start()
+    try:
+        return _simulate(p, token)
+    except RunCancelled as exc:
+        if token.reason == "timeout":
+            raise RunTimeout(timeout_message(timeout_s), timeout_s) from exc
+        raise
+    finally:
+        timer.cancel()
+
+
+def _simulate(p: Parameters, cancel: CancelToken | None) -> Result:
+    t0 = time.perf_counter()
+    flag = cancel.flag if cancel is not None else None
     s = Setup(p)
     y0 = _initial_state(s)
     motor = p.load == "motor"
@@ -250,8 +286,10 @@ def simulate(params: Parameters | None = None) -> Result:
     steps = 0
     peaks = []
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
+        if flag is not None and flag[0]:
+            raise RunCancelled(f"run cancelled before revolution {rev}")
         try:
-            r = run_revolution(s, y0, h, rev)
+            r = run_revolution(s, y0, h, rev, flag)
         except ConvergenceError as exc:
             exc.residual = res_books  # the last cycle-to-cycle change before the failure
             raise

@@ -89,7 +89,9 @@ def case_parameters(params: Parameters, speed_rpm: float, inlet_bar_g: float) ->
     return params.replace(speed_rpm=float(speed_rpm), inlet_pressure_bar_g=float(inlet_bar_g))
 
 
-def validate(params: Parameters | None = None, columns: Sequence[ModelColumn] | None = None) -> pd.DataFrame:
+def validate(
+    params: Parameters | None = None, columns: Sequence[ModelColumn] | None = None, *, timeout_s: float | None = None
+) -> pd.DataFrame:
     """Run the six Table-3 cases with one parameter set and compare the peak torques.
 
     Parameters
@@ -99,6 +101,8 @@ def validate(params: Parameters | None = None, columns: Sequence[ModelColumn] | 
         ``speed_rpm`` and ``inlet_pressure_bar_g`` are replaced by each case's values.
     columns : sequence of ModelColumn, optional
         The models to compare (default :data:`MODEL_COLUMNS`).
+    timeout_s : float, optional
+        Time budget of each run, s (:class:`rvmodel.RunTimeout` beyond it).
 
     Returns
     -------
@@ -124,7 +128,7 @@ def validate(params: Parameters | None = None, columns: Sequence[ModelColumn] | 
             p = case_parameters(params, speed, inlet)
             if col.transform is not None:
                 p = col.transform(p)
-            peaks.append(simulate(p).summary["peak_output_torque_Nm"])
+            peaks.append(simulate(p, timeout_s=timeout_s).summary["peak_output_torque_Nm"])
         out[col.peak_column] = peaks
         out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
     return out.reset_index(drop=True)
