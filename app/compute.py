@@ -2,35 +2,74 @@
 
 The cache is per server process and shared by the sessions (results are immutable); it keys
 on the whole :class:`rvmodel.Parameters` record. The runner keeps the Tornado event loop
-free while the model runs, so the computing indicator shows and other sessions keep being
-served; only the newest request of a session is applied.
+free while the model runs or an upload is parsed, so the computing indicator shows and other
+sessions keep being served; only the newest request of a session is applied.
+
+Every run has an owner and a budget: it runs with ``timeout_s = RUN_BUDGET_S`` (20 s, or
+``$RVMODEL_RUN_BUDGET_S``) and a :class:`rvmodel.CancelToken` that the session cancels when
+it ends or when a newer request supersedes a slow run. The pool of worker threads is
+bounded (``$RVMODEL_WORKERS``, default 4) and a session has at most one run in it at a
+time, so one session can never take all workers.
 """
 
 from __future__ import annotations
 
 import logging
+import os
+import threading
+import time
+from collections import OrderedDict
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 
-import panel as pn
-
 import rvmodel
+from rvmodel import measured
 
 log = logging.getLogger(__name__)
 
 #: Results kept per process (a result is ~60 kB: 361 rows x 16 columns).
 CACHE_ITEMS = 128
+#: Time budget of one model run in the dashboard, s.
+RUN_BUDGET_S = float(os.environ.get("RVMODEL_RUN_BUDGET_S", "20"))
+#: Worker threads of the process (the model releases the GIL, so they run in parallel).
+WORKERS = int(os.environ.get("RVMODEL_WORKERS", "4"))
+#: A superseded run younger than this (s) is left to finish (cancelling it saves nothing).
+SUPERSEDE_AFTER_S = 0.3
 
 # Module level on purpose: shared by all sessions of the process, holds no session object.
-_EXECUTOR = ThreadPoolExecutor(max_workers=2, thread_name_prefix="rvmodel")
+_EXECUTOR = ThreadPoolExecutor(max_workers=WORKERS, thread_name_prefix="rvmodel")
 
 
-def _simulate(p: rvmodel.Parameters):
-    return rvmodel.simulate(p)
+class ResultCache:
+    """A bounded, thread-safe LRU of results by parameter set (exceptions are not cached)."""
+
+    def __init__(self, max_items: int):
+        self.max_items = max_items
+        self._items: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __call__(self, p: rvmodel.Parameters, timeout_s=None, cancel=None):
+        with self._lock:
+            if p in self._items:
+                self._items.move_to_end(p)
+                return self._items[p]
+        res = rvmodel.simulate(p, timeout_s=timeout_s, cancel=cancel)
+        with self._lock:
+            self._items[p] = res
+            while len(self._items) > self.max_items:
+                self._items.popitem(last=False)
+        return res
+
+    def __len__(self):
+        return len(self._items)
+
+    def clear(self):
+        with self._lock:
+            self._items.clear()
 
 
-#: rvmodel.simulate with a bounded per-process cache (exceptions are not cached).
-cached_simulate = pn.cache(_simulate, max_items=CACHE_ITEMS, policy="LRU")
+#: rvmodel.simulate with a bounded per-process cache.
+cached_simulate = ResultCache(CACHE_ITEMS)
 
 
 class SessionRunner:
@@ -40,13 +79,21 @@ class SessionRunner:
     Bokeh document; ``add_next_tick_callback`` is the thread-safe way back onto its loop.
     One run per session is in flight at a time: requests made meanwhile (a slider being
     dragged) collapse into the newest one, which runs next, so results arrive in order and
-    the plots follow the drag without a queue of stale runs.
+    the plots follow the drag without a queue of stale runs. A run in flight for longer
+    than SUPERSEDE_AFTER_S is cancelled when a newer request comes (it would only delay it);
+    :meth:`close` (the session ended) cancels it and drops what is pending.
     """
 
-    def __init__(self, doc):
+    def __init__(self, doc, budget_s: float | None = None, executor: ThreadPoolExecutor | None = None):
         self.doc = doc
+        self.budget_s = RUN_BUDGET_S if budget_s is None else budget_s
+        self.executor = executor or _EXECUTOR
         self.busy = False
+        self.closed = False
         self.pending: rvmodel.Parameters | None = None
+        self.token: rvmodel.CancelToken | None = None
+        self.started = 0.0
+        self.upload_seq = 0
 
     def __call__(self, state) -> None:
         try:
@@ -54,33 +101,53 @@ class SessionRunner:
         except ValueError as exc:
             state.fail(exc)
             return
+        if self.closed:
+            return
         state.computing = True
         if self.busy:
             self.pending = p
+            if self.token is not None and time.monotonic() - self.started > SUPERSEDE_AFTER_S:
+                self.token.cancel("superseded")
         else:
             self._submit(state, p)
 
     def _submit(self, state, p) -> None:
         self.busy = True
-        future = _EXECUTOR.submit(state.run, p)
-        future.add_done_callback(partial(self._done, state))
+        self.token = token = rvmodel.CancelToken()
+        self.started = time.monotonic()
+        future = self.executor.submit(state.run, p, cancel=token, timeout_s=self.budget_s)
+        future.add_done_callback(partial(self._done, partial(self._apply, state, p, future)))
 
-    def _done(self, state, future: Future) -> None:
+    def _done(self, callback, future: Future) -> None:
+        if self.closed:
+            return
         try:
-            self.doc.add_next_tick_callback(partial(self._apply, state, future))
+            self.doc.add_next_tick_callback(callback)
         except Exception:  # the session has gone; nothing to show the result in
             log.debug("session closed before the model finished", exc_info=True)
 
-    def _apply(self, state, future: Future) -> None:
+    def _apply(self, state, p, future: Future) -> None:
         from panel.io.state import set_curdoc
 
         self.busy = False
+        self.token = None
+        if self.pending is None:
+            try:  # the last value wins: if the controls moved on without a request, run them
+                now = state.parameters()
+            except ValueError:
+                now = p
+            if now != p:
+                self.pending = now
         if self.pending is not None:
-            p, self.pending = self.pending, None
-            self._submit(state, p)
+            nxt, self.pending = self.pending, None
+            self._submit(state, nxt)
         with set_curdoc(self.doc):
             try:
                 res, note = future.result()
+            except rvmodel.RunTimeout as exc:
+                state.fail(exc)
+            except rvmodel.RunCancelled:
+                pass  # superseded: the newer request is running
             except (ValueError, RuntimeError, ArithmeticError) as exc:
                 state.fail(exc)
             except Exception as exc:  # keep the server serving whatever the model does
@@ -90,6 +157,37 @@ class SessionRunner:
                 state.apply(res, note)
             finally:
                 state.computing = self.busy
+
+    # --- uploads ------------------------------------------------------------------------
+    def upload(self, state, data: bytes, filename: str) -> None:
+        """Parse an uploaded trace on a worker thread; show it (or the message) on the loop."""
+        self.upload_seq += 1
+        seq = self.upload_seq
+        future = self.executor.submit(measured.load_trace, data)
+        future.add_done_callback(partial(self._done, partial(self._apply_upload, state, filename, seq, future)))
+
+    def _apply_upload(self, state, filename, seq, future: Future) -> None:
+        from panel.io.state import set_curdoc
+
+        if seq != self.upload_seq:
+            return  # a newer upload supersedes this one
+        with set_curdoc(self.doc):
+            try:
+                df = future.result()
+            except measured.MeasuredDataError as exc:
+                state.upload_failed(filename, exc)
+            except Exception as exc:
+                log.exception("upload failed")
+                state.upload_failed(filename, f"{type(exc).__name__}: {exc}")
+            else:
+                state.show_trace(df, filename)
+
+    def close(self, *args) -> None:
+        """The session ended: cancel its run, drop what is pending, apply nothing more."""
+        self.closed = True
+        self.pending = None
+        if self.token is not None:
+            self.token.cancel("session closed")
 
 
 def warm_up() -> None:

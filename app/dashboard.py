@@ -13,7 +13,10 @@ import io
 import panel as pn
 from bokeh.models import Range1d
 
+from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
+
 from .compute import SessionRunner, cached_simulate
+from .safe import plain, plain_html
 from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
 from .views import (
     ComponentsPlot,
@@ -105,7 +108,8 @@ class Controls(pn.viewable.Viewer):
         self.upload = pn.widgets.FileInput(
             accept=".csv,text/csv", multiple=False, sizing_mode="stretch_width", label="Measured trace (CSV)"
         )
-        self.upload.param.watch(self._on_upload, "value")
+        # onlychanged=False: the same file uploaded again is read again
+        self.upload.param.watch(self._on_upload, "value", onlychanged=False)
         self.upload_alert = pn.pane.Alert(
             "",
             alert_type="success",
@@ -157,12 +161,28 @@ class Controls(pn.viewable.Viewer):
         state = self.state
         self.widgets[name] = widget
 
+        from_widget = [False]
+
+        def set_state(value):
+            if value is None:  # a cleared number field: put the value back and say so
+                old = getattr(state, name)
+                widget.value = old
+                state.fail(ValueError(f"{widget.label or name} needs a value; it is back at {old:g}"))
+                return
+            from_widget[0] = True
+            try:
+                setattr(state, name, value)
+            finally:
+                from_widget[0] = False
+
         def commit(event):
-            setattr(state, name, event.new)
+            # the widget's own current value: a release event that arrives after a newer
+            # value (quick key presses) must not take the state back (the last value wins)
+            set_state(widget.value if throttled else event.new)
 
         def drag(event):
             if state.fast:
-                setattr(state, name, event.new)
+                set_state(event.new)
 
         if throttled:
             widget.param.watch(commit, "value_throttled")
@@ -171,7 +191,10 @@ class Controls(pn.viewable.Viewer):
             widget.param.watch(commit, "value")
 
         def follow(event):
-            widget.value = event.new
+            # only changes made elsewhere (presets, code) move the widget: echoing the
+            # widget's own value back would move a slider the user has moved on since
+            if not from_widget[0] and widget.value != event.new:
+                widget.value = event.new
 
         state.param.watch(follow, name)
 
@@ -210,8 +233,22 @@ class Controls(pn.viewable.Viewer):
             self.preset.value = PRESET_PROMPT
 
     def _on_upload(self, event) -> None:
-        if event.new is not None:
-            self.state.load_trace(event.new, self.upload.filename or "upload.csv")
+        data = event.new
+        if data is None:
+            return
+        name = self.upload.filename or "upload.csv"
+        if isinstance(name, list):
+            name = name[0] if name else "upload.csv"
+        self.upload.clear()  # the browser's file field, so that the same file can be chosen again
+        if len(data) > MAX_TRACE_BYTES:
+            self.state.upload_failed(name, f"file is {len(data) / 2**20:.1f} MB, larger than the 5 MB limit")
+            return
+        runner = self.state.runner
+        if isinstance(runner, SessionRunner):
+            self.upload_alert.param.update(object=plain(f"reading {name}…"), alert_type="info", visible=True)
+            runner.upload(self.state, data, name)  # parsed on a worker thread
+        else:
+            self.state.load_trace(data, name)
 
     def _run_csv(self):
         res = self.state.result
@@ -224,12 +261,12 @@ class Controls(pn.viewable.Viewer):
         self.status.object = "computing…" if self.state.computing else ""
 
     def _show_error(self, *events) -> None:
-        self.error_alert.object = self.state.error
+        self.error_alert.object = plain(self.state.error)
         self.error_alert.visible = bool(self.state.error)
 
     def _show_note(self, *events) -> None:
         if self.state.note:
-            self.clearance_note.object = self.state.note
+            self.clearance_note.object = plain(self.state.note)
         elif self.state.slot_clearance_mm == 0:
             self.clearance_note.object = "Clearance 0: rigid vane."
         else:
@@ -238,11 +275,11 @@ class Controls(pn.viewable.Viewer):
     def _show_pin(self, *events) -> None:
         pin = self.state.pinned
         self.unpin_button.disabled = pin is None
-        self.pinned_text.object = f"Pinned: {run_label(pin.params)}" if pin is not None else ""
+        self.pinned_text.object = plain(f"Pinned: {run_label(pin.params)}") if pin is not None else ""
 
     def _show_upload(self, *events) -> None:
         s = self.state
-        self.upload_alert.object = s.upload_message
+        self.upload_alert.object = plain(s.upload_message)
         self.upload_alert.alert_type = "success" if s.upload_ok else "danger"
         self.upload_alert.visible = bool(s.upload_message)
         self.clear_trace.disabled = s.trace is None
@@ -264,6 +301,13 @@ class Controls(pn.viewable.Viewer):
             pn.Row(self.pin_button, self.unpin_button, sizing_mode="stretch_width"),
             self.pinned_text,
             pn.pane.Markdown("**Measured trace** (CSV, format of measured/README.md)", margin=(8, 10, 0, 10)),
+            pn.pane.Markdown(
+                f"At most {MAX_TRACE_BYTES // 2**20} MB, {MAX_TRACE_LINES:,} lines and {MAX_TRACE_COLUMNS} columns; "
+                "large traces are thinned for drawing, the CSV export keeps every point.",
+                styles={"font-size": "80%", "color": "#666"},
+                margin=(0, 10),
+                name="upload_limits",
+            ),
             self.upload,
             self.upload_alert,
             self.clear_trace,
@@ -323,13 +367,15 @@ class Dashboard(pn.viewable.Viewer):
         """Set up for a served session: run the model off the event loop from now on."""
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
-            self.state.runner = SessionRunner(doc)
+            self.state.runner = runner = SessionRunner(doc)
+            # the browser has gone: stop its run (it would hold a worker for up to the budget)
+            doc.on_session_destroyed(runner.close)
         return self
 
     def _notify(self, event) -> None:
         notes = pn.state.notifications
         if notes is not None and self.state.error:
-            notes.error(self.state.error + " — the plots show the last good run.", duration=8000)
+            notes.error(plain_html(self.state.error) + " — the plots show the last good run.", duration=8000)
 
     def main_area(self):
         section = pn.Column(

@@ -238,14 +238,21 @@ class DashboardState(param.Parameterized):
         return bool(self._runtimes) and min(self._runtimes) < FAST_RUN_S
 
     # --- running the model --------------------------------------------------------------
-    def run(self, p: rvmodel.Parameters):
+    def run(self, p: rvmodel.Parameters, cancel=None, timeout_s: float | None = None):
         """Run the model for ``p``; thread-safe (touches no state). Returns (result, note).
 
-        The note reports the vane knocking of a run with a slot clearance, and says so when
-        the knocking did not settle into a repeating pattern (rvmodel's ``periodic``): the
-        plots then show the last revolution of several different ones.
+        ``cancel`` (an rvmodel.CancelToken) and ``timeout_s`` go to the simulate function
+        (rvmodel's: it stops with RunCancelled / RunTimeout). The note reports the vane
+        knocking of a run with a slot clearance, and says so when the knocking did not
+        settle into a repeating pattern (rvmodel's ``periodic``): the plots then show the
+        last revolution of several different ones.
         """
-        res = self._simulate(p)
+        kwargs = {}
+        if cancel is not None:
+            kwargs["cancel"] = cancel
+        if timeout_s is not None:
+            kwargs["timeout_s"] = timeout_s
+        res = self._simulate(p, **kwargs)
         return res, knocking_note(res)
 
     def apply(self, res, note: str = "") -> None:
@@ -310,8 +317,17 @@ class DashboardState(param.Parameterized):
         try:
             df = measured.load_trace(data)
         except measured.MeasuredDataError as exc:
-            self.param.update(upload_ok=False, upload_message=f"{filename} was not loaded: {exc}")
+            self.upload_failed(filename, exc)
             return False
+        self.show_trace(df, filename)
+        return True
+
+    def upload_failed(self, filename: str, exc) -> None:
+        """Report a file that was not loaded (the trace shown before stays)."""
+        self.param.update(upload_ok=False, upload_message=f"{filename} was not loaded: {exc}")
+
+    def show_trace(self, df, filename: str) -> None:
+        """Overlay a parsed trace (rvmodel.measured.load_trace's frame)."""
         cols = ", ".join(df.columns)
         self.param.update(
             trace=df,
@@ -319,7 +335,6 @@ class DashboardState(param.Parameterized):
             upload_ok=True,
             upload_message=f"{filename}: {len(df)} points ({cols}) overlaid.",
         )
-        return True
 
     def clear_trace(self) -> None:
         self.param.update(trace=None, trace_name="", upload_ok=True, upload_message="")

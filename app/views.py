@@ -30,6 +30,7 @@ from bokeh.plotting import figure
 from rvmodel.parameters import P_ATM_BAR
 from rvmodel.section import cross_section
 
+from .safe import header_line, plain_html
 from .state import DashboardState, run_label
 
 C = Category10_10
@@ -59,12 +60,12 @@ def header_lines(state: DashboardState, title: str, extra: dict | None = None) -
     lines = [f"# rvmodel dashboard: {title}"]
     res = state.result
     if res is not None:
-        lines.append(f"# run = {run_label(res.params)}")
+        lines.append(header_line("run", run_label(res.params)))
         if state.note:
-            lines.append(f"# note = {state.note}")
-        lines += [f"# {k} = {v}" for k, v in res.params.to_dict().items()]
-    for k, v in (extra or {}).items():
-        lines.append(f"# {k} = {v}")
+            lines.append(header_line("note", state.note))
+        lines += [header_line(k, v) for k, v in res.params.to_dict().items()]
+    for k, v in (extra or {}).items():  # user text among them (the trace's file name)
+        lines.append(header_line(k, v))
     return "\n".join(lines) + "\n"
 
 
@@ -79,6 +80,31 @@ def sources_frame(parts) -> pd.DataFrame:
     if not frames:
         return pd.DataFrame()
     return pd.concat(frames, axis=1)
+
+
+#: Most points of an uploaded trace drawn in a plot (the CSV export keeps all of them).
+MAX_DRAWN_POINTS = 5000
+
+
+def drawn_trace(trace: pd.DataFrame, cols) -> dict:
+    """The columns of an uploaded trace to draw: every k-th point, at most MAX_DRAWN_POINTS."""
+    step = max(1, math.ceil(len(trace) / MAX_DRAWN_POINTS))
+    return {c: trace[c].to_numpy()[::step] for c in cols}
+
+
+class TraceColumns:
+    """The trace part of a CSV: all points of the uploaded trace (the plot may draw fewer)."""
+
+    def __init__(self, state: DashboardState, source: ColumnDataSource):
+        self.state, self.source = state, source
+
+    @property
+    def data(self) -> dict:
+        tr = self.state.trace
+        cols = list(self.source.data)
+        if tr is None or not len(next(iter(self.source.data.values()), [])):
+            return _empty(cols)
+        return {c: tr[c].to_numpy() for c in cols}
 
 
 def file_tag(state: DashboardState) -> str:
@@ -278,15 +304,12 @@ class TorquePlot(CrankPlot):
 
     def _update_trace(self, *events):
         tr = self.state.trace
-        self.trace_source.data = (
-            _empty(("crank_angle_deg", "torque_Nm"))
-            if tr is None
-            else {c: tr[c].to_numpy() for c in ("crank_angle_deg", "torque_Nm")}
-        )
+        cols = ("crank_angle_deg", "torque_Nm")
+        self.trace_source.data = _empty(cols) if tr is None else drawn_trace(tr, cols)
         _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
-        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
+        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", TraceColumns(self.state, self.trace_source))]
 
     def csv_extra(self):
         extra = {}
@@ -447,11 +470,11 @@ class SpeedPlot(CrankPlot):
         tr = self.state.trace
         cols = ("crank_angle_deg", "speed_rpm")
         ok = tr is not None and "speed_rpm" in tr.columns
-        self.trace_source.data = {c: tr[c].to_numpy() for c in cols} if ok else _empty(cols)
+        self.trace_source.data = drawn_trace(tr, cols) if ok else _empty(cols)
         _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
-        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", self.trace_source)]
+        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", TraceColumns(self.state, self.trace_source))]
 
 
 class PressurePlot(CrankPlot):
@@ -834,16 +857,16 @@ class SummaryView(pn.viewable.Viewer):
         head = "<th></th>" + "".join(
             f"<th>{label}{', ' + unit if unit else ''}</th>" for _, label, unit, _ in SUMMARY_ROWS
         )
-        rows = [("this run: " + run_label(res.params), res)]
+        rows = [("this run: " + plain_html(run_label(res.params)), res)]
         if pin is not None:
-            rows.append(("pinned: " + run_label(pin.params), pin))
+            rows.append(("pinned: " + plain_html(run_label(pin.params)), pin))
         body = "".join(
             f"<tr><td>{name}</td>"
             + "".join(f"<td>{_fmt(fmt, r.summary.get(key))}</td>" for key, _, _, fmt in SUMMARY_ROWS)
             + "</tr>"
             for name, r in rows
         )
-        note = f"<p class='rv-note'>{self.state.note}</p>" if self.state.note else ""
+        note = f"<p class='rv-note'>{plain_html(self.state.note)}</p>" if self.state.note else ""
         self.pane.object = (
             "<style>.rv-sum{border-collapse:collapse;font-size:88%;width:100%}"
             ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;border-bottom:1px solid #ddd}"

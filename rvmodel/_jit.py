@@ -68,7 +68,11 @@ def _check_index(index: Path) -> bool:
             _stamp, overloads = pickle.loads(f.read())
         for name in overloads.values():
             with open(index.with_name(name), "rb") as f:
-                pickle.loads(f.read())
+                data = f.read()
+            # not unpickled (that would import rvmodel's modules while this one is being
+            # imported): a complete pickle ends with the STOP opcode, a truncated one does not
+            if data[-1:] != pickle.STOP:
+                return False
     except FileNotFoundError:
         return True  # numba treats a missing data file as "not cached"
     except Exception:  # truncated, empty or garbled: pickle raises many kinds

@@ -245,7 +245,7 @@ def _cmd_simulate(args) -> int:
     for path in (args.csv, args.json):
         if path is not None:
             _check_writable(path)
-    res = simulate(p, timeout_s=args.timeout)
+    res = simulate(p, timeout_s=args.timeout) if args.timeout is not None else simulate(p)
     outputs = []
     if args.csv is not None:
         outputs.append((args.csv, res.to_csv(None)))

@@ -27,6 +27,9 @@ import pandas as pd
 __all__ = [
     "MeasuredDataError",
     "MAX_TRACE_BYTES",
+    "MAX_TRACE_LINES",
+    "MAX_TRACE_COLUMNS",
+    "MAX_LINE_CHARS",
     "TRACE_COLUMNS",
     "load_table3",
     "load_trace",
@@ -35,6 +38,14 @@ __all__ = [
 
 #: Largest trace accepted by :func:`load_trace`, bytes (5 MB = 5 * 2**20 bytes).
 MAX_TRACE_BYTES = 5 * 2**20
+
+#: Most lines (comments and blank lines included) of a trace: 1° steps over a thousand
+#: revolutions are 360 000 rows, far more than a plot can show.
+MAX_TRACE_LINES = 400_000
+#: Most columns of a trace's header (three are used; the rest are allowed and ignored).
+MAX_TRACE_COLUMNS = 64
+#: Longest line of a trace (characters); below csv's own field limit of 131 072.
+MAX_LINE_CHARS = 10_000
 
 #: Required and optional columns of a measured trace, in output order.
 TRACE_COLUMNS = ("crank_angle_deg", "torque_Nm", "speed_rpm")
@@ -132,6 +143,17 @@ def _read_text(source: str | bytes | os.PathLike) -> str:
         raise MeasuredDataError(f"line {line}: not UTF-8 text (byte 0x{data[exc.start]:02x})") from exc
 
 
+def _count_lines(text: str) -> int:
+    """Lines as numbered in messages: ends of line are \n, \r\n or \r (not form feed, U+2028)."""
+    return text.count("\n") + text.count("\r") - text.count("\r\n") + (not text.endswith(("\n", "\r")))
+
+
+def _lines(text: str):
+    """(line number, line without its end) for every line; the same line breaks as _count_lines."""
+    for lineno, line in enumerate(io.StringIO(text, newline=""), start=1):
+        yield lineno, line.rstrip("\r\n")
+
+
 def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
     """Read a measured torque trace (format: ``measured/README.md``).
 
@@ -139,7 +161,9 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
     ----------
     source : str, bytes or os.PathLike
         A file path; or the CSV text itself (a ``str`` containing a line break); or the raw
-        bytes of the file (as uploaded to the dashboard). At most 5 MB.
+        bytes of the file (as uploaded to the dashboard). At most 5 MB,
+        :data:`MAX_TRACE_LINES` lines, :data:`MAX_TRACE_COLUMNS` columns and
+        :data:`MAX_LINE_CHARS` characters per line.
 
     Returns
     -------
@@ -155,19 +179,32 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
     MeasuredDataError
         If the file is empty, too large, not UTF-8, has no header or misses a required
         column, has a row with the wrong number of fields, a value that is not a finite
-        number, or fewer than two data rows. The message names the line number (1-based,
-        counting every line of the file) where one applies.
+        number, a line the CSV reader cannot parse, or fewer than two data rows. The
+        message names the line number (1-based, counting every line of the file; lines end
+        at \n, \r\n or \r only) where one applies.
+
+    Notes
+    -----
+    Every check is linear in the size of the file, and the limits are checked before the
+    rows are parsed, so a hostile file costs at most a fraction of a second.
     """
     text = _read_text(source)
     if not text.strip():
         raise MeasuredDataError("line 1: file is empty")
+    n_lines = _count_lines(text)
+    if n_lines > MAX_TRACE_LINES:
+        raise MeasuredDataError(f"file has {n_lines} lines, more than the {MAX_TRACE_LINES} allowed")
     metadata: dict[str, str] = {}
     header: list[str] | None = None
     header_line = 0
     cols: dict[str, int] = {}
     rows: list[list[float]] = []
     lineno = 0
-    for lineno, line in enumerate(text.splitlines(), start=1):
+    for lineno, line in _lines(text):
+        if len(line) > MAX_LINE_CHARS:
+            raise MeasuredDataError(
+                f"line {lineno}: {len(line)} characters, more than the {MAX_LINE_CHARS} allowed per line"
+            )
         stripped = line.strip()
         if not stripped:
             continue
@@ -175,19 +212,30 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
             if (m := _META.match(stripped)) is not None:
                 metadata[m.group(1)] = m.group(2)
             continue
-        fields = [f.strip() for f in next(csv.reader(io.StringIO(stripped)))]
+        try:
+            parsed = list(csv.reader([stripped], strict=True))
+        except csv.Error as exc:
+            raise MeasuredDataError(f"line {lineno}: {exc}") from None
+        fields = [f.strip() for f in (parsed[0] if parsed else [])]
         if header is None:
             header, header_line = fields, lineno
+            if len(header) > MAX_TRACE_COLUMNS:
+                raise MeasuredDataError(
+                    f"line {lineno}: header has {len(header)} columns, more than the {MAX_TRACE_COLUMNS} allowed"
+                )
             for name in _REQUIRED:
                 if name not in header:
                     hint = " (fields must be separated by commas)" if len(header) == 1 else ""
+                    found = ", ".join(repr(h[:40] + ("…" if len(h) > 40 else "")) for h in header[:10])
                     raise MeasuredDataError(
-                        f"line {lineno}: header has no column {name!r}{hint}; "
-                        f"found {', '.join(repr(h) for h in header)}"
+                        f"line {lineno}: header has no column {name!r}{hint}; found {found}"
+                        + (f" and {len(header) - 10} more" if len(header) > 10 else "")
                     )
-            dups = sorted({h for h in header if header.count(h) > 1})
-            if dups:
-                raise MeasuredDataError(f"line {lineno}: header repeats column {dups[0]!r}")
+            seen: set[str] = set()
+            for h in header:  # linear: a set, not header.count()
+                if h in seen:
+                    raise MeasuredDataError(f"line {lineno}: header repeats column {h[:40]!r}")
+                seen.add(h)
             cols = {name: header.index(name) for name in TRACE_COLUMNS if name in header}
             continue
         if len(fields) != len(header):
@@ -199,7 +247,8 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
             try:
                 value = float(fields[i])
             except ValueError:
-                raise MeasuredDataError(f"line {lineno}: {name} {fields[i]!r} is not a number") from None
+                shown = fields[i][:40] + ("…" if len(fields[i]) > 40 else "")
+                raise MeasuredDataError(f"line {lineno}: {name} {shown!r} is not a number") from None
             if not math.isfinite(value):
                 raise MeasuredDataError(f"line {lineno}: {name} {fields[i]!r} is not finite")
             row.append(value)

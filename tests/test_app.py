@@ -324,7 +324,7 @@ def test_runner_collapses_requests_made_while_running(dash):
     doc = FakeDoc()
     calls = []
     run = dash.state.run
-    dash.state.run = lambda p: calls.append(p.inlet_pressure_bar_g) or run(p)
+    dash.state.run = lambda p, **kw: calls.append(p.inlet_pressure_bar_g) or run(p, **kw)
     dash.state.runner = SessionRunner(doc)
     for bar in (3.3, 3.6, 3.9):  # a drag: the first runs, the other two collapse into 3.9
         dash.state.inlet_pressure_bar_g = bar
