@@ -19,30 +19,13 @@ import rvmodel  # noqa: E402
 from app.compute import SessionRunner, cached_simulate  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
 
+from test_app import FakeDoc  # noqa: E402
 from test_cancel import SLOW  # noqa: E402
 
 GOOD_TRACE = (ROOT / "measured" / "example_trace.csv").read_bytes()
 FUZZ = ROOT / "tests" / "data" / "fuzz"
 IFRAME = '<iframe srcdoc="<script>parent.alert(document.domain)</script>"></iframe>'
 EVIL_NAME = "<details open ontoggle=alert(7)>x.csv"
-
-
-class FakeDoc:
-    """Stands in for a session's document: runs next-tick callbacks when asked."""
-
-    def __init__(self):
-        self.callbacks, self.lock = [], threading.Lock()
-        self.session_context = None
-
-    def add_next_tick_callback(self, cb):
-        with self.lock:
-            self.callbacks.append(cb)
-
-    def run(self):
-        with self.lock:
-            cbs, self.callbacks = self.callbacks, []
-        for cb in cbs:
-            cb()
 
 
 def wait(doc, cond, timeout=30.0):
