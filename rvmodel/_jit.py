@@ -16,6 +16,7 @@ by a hash of all of rvmodel's sources: any edit starts a fresh cache. The folder
 import hashlib
 import os
 import pickle
+import shutil
 import sys
 import tempfile
 from pathlib import Path
@@ -99,6 +100,17 @@ def heal_numba_cache(path: str) -> list[str]:
     return removed
 
 
+def _seed(readonly: str, fallback: str) -> None:
+    """Copy a read-only but filled cache (a --read-only container's image) to the fallback."""
+    try:
+        if os.path.isdir(readonly):
+            shutil.copytree(readonly, fallback, dirs_exist_ok=True)
+        for table in Path(readonly).parent.glob("air-heos-*.npz"):
+            shutil.copy2(table, Path(fallback).parent / table.name)
+    except OSError:
+        pass  # then it is compiled and built afresh
+
+
 def _configure_cache() -> str | None:
     """Point numba's cache at a writable folder; return it (None: no disk cache at all).
 
@@ -112,6 +124,7 @@ def _configure_cache() -> str | None:
         if not _writable(fallback):
             notice(f"cache folder {path} is not writable, nor a temporary one; compiling without a disk cache")
             return None
+        _seed(path, fallback)
         notice(f"cache folder {path} is not writable; using {fallback}")
         path = fallback
     removed = heal_numba_cache(path)

@@ -226,7 +226,7 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
             for name in _REQUIRED:
                 if name not in header:
                     hint = " (fields must be separated by commas)" if len(header) == 1 else ""
-                    found = ", ".join(repr(h[:40] + ("…" if len(h) > 40 else "")) for h in header[:10])
+                    found = ", ".join(repr(h[:80] + ("…" if len(h) > 80 else "")) for h in header[:10])
                     raise MeasuredDataError(
                         f"line {lineno}: header has no column {name!r}{hint}; found {found}"
                         + (f" and {len(header) - 10} more" if len(header) > 10 else "")

@@ -37,6 +37,10 @@ CHROMIUM_ARGS = [
 LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws://localhost")
 
 
+#: The README's and the Dockerfile's server options (the websocket limit above the upload limit).
+SERVE_OPTIONS = ["--websocket-max-message-size", "67108864"]
+
+
 class Server:
     def __init__(self, proc: subprocess.Popen, log_path: Path, url: str):
         self.proc, self.log_path, self.url = proc, log_path, url
@@ -57,7 +61,7 @@ def app_server(tmp_path_factory):
     log_path = tmp_path_factory.mktemp("server") / "panel.log"
     log = open(log_path, "w")
     proc = subprocess.Popen(
-        [*_panel_command(), "serve", "app", "--port", "0", "--address", "127.0.0.1"],
+        [*_panel_command(), "serve", "app", "--port", "0", "--address", "127.0.0.1", *SERVE_OPTIONS],
         cwd=ROOT,
         stdout=log,
         stderr=subprocess.STDOUT,
