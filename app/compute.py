@@ -115,7 +115,7 @@ class SessionRunner:
         self.busy = True
         self.token = token = rvmodel.CancelToken()
         self.started = time.monotonic()
-        future = self.executor.submit(state.run, p, cancel=token, timeout_s=self.budget_s)
+        future = self.executor.submit(_owned_run, state.run, p, token, self.budget_s)
         future.add_done_callback(partial(self._done, partial(self._apply, state, p, future)))
 
     def _done(self, callback, future: Future) -> None:
@@ -188,6 +188,36 @@ class SessionRunner:
         self.pending = None
         if self.token is not None:
             self.token.cancel("session closed")
+
+
+#: A run still going after this (s) yields the CPU to the quick ones: its worker thread's
+#: nice value is raised (Linux threads have their own) until the run ends.
+DEPRIORITISE_AFTER_S = 1.0
+
+
+def _nice(tid: int, value: int) -> None:
+    try:
+        os.setpriority(os.PRIO_PROCESS, tid, value)
+    except (OSError, AttributeError):  # lowering it again needs privileges; not on every OS
+        pass
+
+
+def _owned_run(run, p, token, budget_s):
+    """``run(p)`` with its cancel token and budget; a long run gets a lower CPU priority.
+
+    On two cores, two sessions' over-budget runs would otherwise take the CPU from every
+    other session's quick runs for the whole budget.
+    """
+    tid = threading.get_native_id()
+    base = os.getpriority(os.PRIO_PROCESS, tid) if hasattr(os, "getpriority") else 0
+    timer = threading.Timer(DEPRIORITISE_AFTER_S, _nice, args=(tid, min(base + 10, 19)))
+    timer.daemon = True
+    timer.start()
+    try:
+        return run(p, cancel=token, timeout_s=budget_s)
+    finally:
+        timer.cancel()
+        _nice(tid, base)
 
 
 def warm_up() -> None:
