@@ -60,27 +60,14 @@ def parse_set(item: str) -> tuple[str, object]:
     if not name:
         raise CliError(f"--set {item!r}: expected FIELD=VALUE with a field name before '='")
     try:
-        ftype = Parameters.field_type(name)
+        Parameters.field_type(name)
     except ValueError as exc:
         raise CliError(f"--set {item!r}: {exc}") from None
-    if text == "":
-        raise CliError(f"--set {item!r}: {name} has no value after '='")
-    if ftype is bool:
-        low = text.lower()
-        if low not in ("true", "false"):
-            raise CliError(f"--set {item!r}: {name} must be true or false")
-        return name, low == "true"
-    if ftype is int:
-        try:
-            return name, int(text)
-        except ValueError:
-            raise CliError(f"--set {item!r}: {name} must be an integer") from None
-    if ftype is float:
-        try:
-            return name, float(text)
-        except ValueError:
-            raise CliError(f"--set {item!r}: {name} must be a number") from None
-    return name, text
+    try:
+        return name, Parameters.parse_value(name, text)
+    except ValueError as exc:
+        what = "has no value after '='" if str(exc) == "no value" else str(exc)
+        raise CliError(f"--set {item!r}: {name} {what}") from None
 
 
 def _default(name):

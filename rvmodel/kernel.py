@@ -20,6 +20,7 @@ from .geometry import (
     kinematic_ratio,
     kinematic_ratio_derivative,
     vane_length,
+    vane_length_derivative,
 )
 from .heat import heat_flow
 from .loads import friction_torque
@@ -45,14 +46,19 @@ N_DYN = N_DYN_CLEARANCE  # the largest
  P_XI, P_ZETA, P_FSIGNED,
  P_LOADKIND, P_W0,
  P_IR, P_IC, P_VARIANT,
- P_CLEAR, P_KC, P_ZETAC) = range(34)  # fmt: skip
-P_A1 = 34  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+ P_CLEAR, P_KC, P_ZETAC,
+ P_JM, P_PBACK) = range(36)  # fmt: skip
+P_A1 = 36  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+# P_IR, P_IC: the inertias in the equation of motion, with the flywheel and the motor rotor
+# J_m (P_JM) folded into the shaft member's; P_JM alone is used for the transducer torque.
 N_PARAM = P_A1 + 6
 
 # --- auxiliary outputs ---------------------------------------------------------------
 (X_PS, X_PD, X_VS, X_VD, X_MG, X_MF, X_LOAD, X_ALPHA, X_K, X_KP,
- X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD, X_ALPHA_C, X_FC) = range(17)  # fmt: skip
-N_AUX = 17
+ X_MIN, X_MOUT, X_MLEAK, X_QS, X_QD, X_ALPHA_C, X_FC, X_MOTOR) = range(18)  # fmt: skip
+N_AUX = 18
+# X_LOAD: the torque in the transducer shaft, J_m ω̇_shaft − M_m (what the rig measures,
+# PHYSICS.md §5); X_MOTOR: the motor's own torque −M_m.
 
 LEAK_NONE, LEAK_FANNO, LEAK_NOZZLE = 0, 1, 2  # as flows.internal_leakage's kind
 LOAD_MOTOR, LOAD_CONSTANT_SPEED = 0, 1
@@ -128,8 +134,12 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dt_s = temperature_rate(m_s, v_s, st_s[fluid.ICV], st_s[fluid.ITDPDT], dv_s * w, dm_s, q_s, ex_s)
     dt_d = temperature_rate(m_d, v_d, st_d[fluid.ICV], st_d[fluid.ITDPDT], dv_d * w, dm_d, q_d, ex_d)
 
-    # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor
-    m_g = p_s * dv_s + p_d * dv_d
+    # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor.
+    # The chambers' p dV work (w_ind) plus the slot back space's: the vane leaves in the back
+    # space the volume t l dR_rc it takes from the chambers (PHYSICS.md §5), so the vane
+    # term is −(p_s + p_d − 2 p_back)(t l / 2) dR_rc/dθ. Over a revolution it does no work.
+    w_ind = p_s * dv_s + p_d * dv_d
+    m_g = w_ind + P[P_PBACK] * P[P_TV] * length * vane_length_derivative(theta, rr, rc)
     m_f = friction_torque(m_g, w, P[P_XI], P[P_ZETA], P[P_FSIGNED] > 0.0)
     type2 = P[P_VARIANT] > 1.5
     constant_speed = int(P[P_LOADKIND]) == LOAD_CONSTANT_SPEED
@@ -158,7 +168,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dy[A_MOUT] = m_out * inv_w
     dy[A_HIN] = m_in * (P[P_HIN] if m_in > 0.0 else h_s) * inv_w
     dy[A_HOUT] = m_out * (h_d if m_out > 0.0 else P[P_HOUT]) * inv_w
-    dy[A_WGAS] = m_g
+    dy[A_WGAS] = w_ind  # the chambers' indicated work (the first law's W)
     dy[A_Q] = (q_s + q_d) * inv_w
     dy[A_FRIC] = m_f
     dy[A_LOAD] = load_theta
@@ -170,7 +180,10 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     aux[X_VD] = v_d
     aux[X_MG] = m_g
     aux[X_MF] = m_f
-    aux[X_LOAD] = load_shaft
+    # the transducer between expander and motor carries the motor's torque plus what
+    # accelerates the motor rotor: T = J_m ω̇_shaft − M_m (zero extra at constant speed)
+    aux[X_LOAD] = load_shaft + P[P_JM] * (alpha_c if type2 else alpha)
+    aux[X_MOTOR] = load_shaft
     aux[X_ALPHA] = alpha
     aux[X_K] = k
     aux[X_KP] = kp

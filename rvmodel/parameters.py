@@ -17,7 +17,8 @@ import numpy as np
 P_ATM_BAR = 1.01325
 
 
-def _f(default, unit, provenance, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None):
+def _f(default, unit, provenance, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
+       none_ok=False, plausible=None):
     return field(
         default=default,
         metadata=dict(
@@ -29,6 +30,8 @@ def _f(default, unit, provenance, doc, lo=None, hi=None, lo_open=False, hi_open=
             lo_open=lo_open,
             hi_open=hi_open,
             choices=choices,
+            none_ok=none_ok,  # None is a valid value (its meaning is in the doc)
+            plausible=plausible,  # (low, high, provenance): the physically plausible range (calibration bounds)
         ),
     )
 
@@ -94,7 +97,16 @@ class Parameters:
     # --- geometry (paper Table 2) ----------------------------------------------------
     rotor_radius_mm: float = _f(29.0, "mm", "paper Table 2", "Rotor radius R_r.", 1.0, 500.0)
     cylinder_radius_mm: float = _f(35.0, "mm", "paper Table 2", "Cylinder inner radius R_c.", 1.0, 500.0)
-    chamber_length_mm: float = _f(25.0, "mm", "paper Table 2", "Axial chamber length l.", 1.0, 500.0)
+    chamber_length_mm: float = _f(
+        10.0,
+        "mm",
+        "paper Table 2's working volume 12.0 cm^3 = crescent pi(R_c^2 - R_r^2) l (PHYSICS.md §1)",
+        "Axial chamber length l. Table 2 contradicts itself: it states l = 25 mm, but its working volume "
+        "12.0 cm^3 is the crescent volume for l = 10 mm (12.06 cm^3; 25 mm gives 30.2 cm^3). 10 mm is the "
+        "reading that matches the measured peaks (README, validation); 25 mm is one --set away.",
+        1.0,
+        500.0,
+    )
     vane_length_mm: float = _f(
         16.0,
         "mm",
@@ -104,6 +116,17 @@ class Parameters:
         500.0,
     )
     vane_thickness_mm: float = _f(4.0, "mm", "paper Table 2 ('vane width')", "Vane thickness t.", 0.1, 50.0)
+    slot_back_pressure_bar: float | None = _f(
+        None,
+        "bar (absolute)",
+        "assumption: the slot's back space is vented to the outlet (PHYSICS.md §5)",
+        "Pressure in the vane slot's back space, which takes the volume t l dR_rc the vane leaves the chambers: "
+        "the vane term of the gas torque is -(p_s + p_d - 2 p_back)(t l/2) dR_rc/dθ. None = the outlet pressure; "
+        "0 = the paper's implicit zero.",
+        0.0,
+        20.0,
+        none_ok=True,
+    )
     dead_volume_cm3: float = _f(
         0.1,
         "cm^3",
@@ -205,13 +228,14 @@ class Parameters:
         choices=("motor", "constant_speed"),
     )
     motor_a1: float = _f(
-        -0.2,
+        -0.18,
         "N m/(rad/s)",
-        "calibrated (rvmodel.calibrate, README)",
-        "Eq. 23 coefficient a1 (negative: braking above the zero-torque speed).",
+        "assumption: motor class 0.37 kW 4-pole (rated torque / rated slip speed; PHYSICS.md §5)",
+        "Eq. 23 coefficient a1, the motor's torque-speed slope (negative: braking above the zero-torque speed).",
         -100.0,
         0.0,
         hi_open=True,
+        plausible=(-0.9, -0.05, "PHYSICS.md §5: 4-pole motors of 0.18-0.75 kW (rated torque / rated slip)"),
     )
     motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
     motor_a3: float = _f(0.0, "N m/(rad/s)^3", "assumption", "Eq. 23 coefficient a3.", -1e3, 1e3)
@@ -221,22 +245,37 @@ class Parameters:
 
     # --- inertias (not given in the paper) -------------------------------------------
     rotor_inertia_kgm2: float = _f(
-        2.6e-4,
+        1.0e-4,
         "kg m^2",
-        "assumption (steel rotor 2.2e-4 plus shaft)",
+        "assumption: mass estimate at l = 10 mm (steel disc R 29 mm x 10 mm: 0.87e-4; shaft 15 mm x 150 mm: "
+        "0.06e-4; vane: 0.05e-4)",
         "Rotor (with vane and shaft) moment of inertia I_r.",
         0.0,
         1.0,
         lo_open=True,
     )
     cylinder_inertia_kgm2: float = _f(
-        3.0e-3,
+        1.5e-3,
         "kg m^2",
-        "calibrated (rvmodel.calibrate, README)",
-        "Cylinder moment of inertia I_c.",
+        "assumption: mass estimate at l = 10 mm (steel ring R 35-50 mm x 10 mm: 0.59e-3; two end plates "
+        "R 50 mm x 6 mm: 0.92e-3); PHYSICS.md §6 range 1.1-2.2e-3",
+        "Cylinder (with its end plates) moment of inertia I_c. The paper says it is the heavier part.",
         0.0,
         1.0,
         lo_open=True,
+        plausible=(1.1e-3, 2.2e-3, "PHYSICS.md §6: steel cylinder with end plates at l = 10 mm"),
+    )
+    motor_inertia_kgm2: float = _f(
+        8.5e-4,
+        "kg m^2",
+        "assumption: motor class 0.37 kW 4-pole IEC 71 induction motor (catalogue rotor inertia 7-9e-4) plus "
+        "coupling halves 0.5e-4; PHYSICS.md §5 range 2e-4-3.3e-3 for 0.25-0.75 kW",
+        "Inertia J_m of the brake motor's rotor and coupling, beyond the torque transducer (paper §3). It adds to "
+        "the shaft member in the equation of motion; the transducer reads J_m dω/dt - M_m (output_torque_Nm). "
+        "0 gives the paper's M_out = -M_m. No effect with load = 'constant_speed'.",
+        0.0,
+        1.0,
+        plausible=(2e-4, 3.3e-3, "PHYSICS.md §5: catalogue rotor inertias of 0.25-0.75 kW motors"),
     )
 
     # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
@@ -347,8 +386,42 @@ class Parameters:
     def field_type(cls, name: str):
         for f in fields(cls):
             if f.name == name:
-                return _TYPES[f.type] if isinstance(f.type, str) else f.type
+                return _field_python_type(f)
         raise ValueError(f"unknown parameter {name!r} (see `rvmodel params` for the list)")
+
+    @classmethod
+    def parse_value(cls, name: str, text: str):
+        """Parse ``text`` as a value of field ``name`` by the field's type (for the CLI's
+        ``--set`` and parameter files): numbers, ``true``/``false``, the listed words, and
+        ``none`` where None is allowed. Raises ValueError with a message without the name."""
+        ftype = cls.field_type(name)
+        text = text.strip()
+        if text == "":
+            raise ValueError("no value")
+        if text.lower() == "none" and cls.__dataclass_fields__[name].metadata["none_ok"]:
+            return None
+        if ftype is bool:
+            if text.lower() not in ("true", "false"):
+                raise ValueError("must be true or false")
+            return text.lower() == "true"
+        if ftype is int:
+            try:
+                return int(text)
+            except ValueError:
+                raise ValueError("must be an integer") from None
+        if ftype is float:
+            try:
+                return float(text)
+            except ValueError:
+                raise ValueError("must be a number") from None
+        return text
+
+    @classmethod
+    def plausible_range(cls, name: str):
+        """(low, high, provenance) of a field's physically plausible values (the calibration
+        bounds), or None where none is declared."""
+        cls.field_type(name)  # unknown names raise
+        return cls.__dataclass_fields__[name].metadata["plausible"]
 
     @property
     def inlet_pressure_bar_abs(self) -> float:
@@ -361,7 +434,11 @@ class Parameters:
         return (P_ATM_BAR + self.inlet_pressure_bar_g) / self.outlet_pressure_bar
 
 
-_TYPES = {"float": float, "int": int, "str": str, "bool": bool}
+_TYPES = {"float": float, "int": int, "str": str, "bool": bool, "float | None": float}
+
+
+def _field_python_type(f):
+    return _TYPES[f.type] if isinstance(f.type, str) else f.type
 
 
 def _range_text(m, ftype) -> str:
@@ -371,7 +448,7 @@ def _range_text(m, ftype) -> str:
         return "true | false"
     lo = "(" if m["lo_open"] else "["
     hi = ")" if m["hi_open"] else "]"
-    return f"{lo}{m['lo']:g}, {m['hi']:g}{hi}"
+    return f"{lo}{m['lo']:g}, {m['hi']:g}{hi}" + (" or none" if m.get("none_ok") else "")
 
 
 def _volume_dip_cm3(p) -> float:
@@ -397,8 +474,10 @@ def _volume_dip_cm3(p) -> float:
 def _check_field(f, value):
     """Validate one field; returns the value as the field's plain Python type."""
     m = f.metadata
-    ftype = _TYPES[f.type] if isinstance(f.type, str) else f.type
+    ftype = _field_python_type(f)
     name = f.name
+    if value is None and m["none_ok"]:
+        return None
     if ftype is str:
         if value not in m["choices"]:
             raise ValueError(f"{name} = {value!r} is not allowed (allowed: {_range_text(m, ftype)})")

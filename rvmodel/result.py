@@ -19,7 +19,7 @@ FRAME_COLUMNS = (
     "crank_angle_deg", "time_s", "rotor_speed_rpm", "cylinder_speed_rpm", "output_torque_Nm",
     "gas_torque_Nm", "rotor_inertia_torque_Nm", "cylinder_inertia_torque_Nm", "friction_torque_Nm",
     "suction_pressure_bar", "discharge_pressure_bar", "suction_volume_cm3", "discharge_volume_cm3",
-    "suction_temperature_K", "discharge_temperature_K", "contact_force_N",
+    "suction_temperature_K", "discharge_temperature_K", "contact_force_N", "motor_torque_Nm",
 )  # fmt: skip
 
 RPM = 60.0 / TWO_PI
@@ -75,6 +75,8 @@ class Result:
                 "suction_temperature_K": out_y[:, K.Y_TS],
                 "discharge_temperature_K": out_y[:, K.Y_TD],
                 "contact_force_N": out_aux[:, K.X_FC],
+                # the motor's torque −M_m; output_torque_Nm is the transducer's, −M_m + J_m ω̇_shaft
+                "motor_torque_Nm": out_aux[:, K.X_MOTOR],
                 "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w, s.r_r, s.r_c)[0]
                 * 1e6,
                 "kinematic_ratio": k,
@@ -207,10 +209,21 @@ def _books(s, rev, output_torque):
     energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
     w_shaft = end[K.A_LOAD]
     dh_is = fluid.isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)  # J/kg, ideal work per kg
+    # Output-torque extremes. Rigid vane: over every integration step (the 1° rows miss a
+    # little between them). Slot clearance: over the 1° rows, with the step extremes kept
+    # apart. The motor rotor J_m is coupled rigidly here, so during a vane impact (≈ 0.2 ms)
+    # J_m ω̇ spikes by N·m; the rig's transducer and coupling are torsionally compliant (a
+    # resonance of a few hundred Hz) and do not pass a 3 kHz impact to the motor rotor, so a
+    # step-level spike is not what the transducer reads. With J_m = 0 the two agree closely.
+    if s.clearance:
+        peak, low = output_torque.max(), output_torque.min()
+    else:
+        peak, low = max(output_torque.max(), rev.t_max), min(output_torque.min(), rev.t_min)
     return dict(
-        # extremes over every integration step, not only the 1° rows: knocks are shorter
-        peak_output_torque_Nm=float(max(output_torque.max(), rev.t_max)),
-        min_output_torque_Nm=float(min(output_torque.min(), rev.t_min)),
+        peak_output_torque_Nm=float(peak),
+        min_output_torque_Nm=float(low),
+        peak_output_torque_step_Nm=float(max(output_torque.max(), rev.t_max)),
+        min_output_torque_step_Nm=float(min(output_torque.min(), rev.t_min)),
         mean_output_torque_Nm=float(w_shaft / TWO_PI),
         shaft_power_W=float(w_shaft / t_rev),
         mean_speed_rpm=float(60.0 / t_rev),

@@ -22,7 +22,7 @@ from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .integrator import integrate
 from .parameters import P_ATM_BAR, Parameters
-from .result import Result
+from .result import PhysicsError, Result
 
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
@@ -60,9 +60,14 @@ class Setup:
         self.h_in = fluid.state(self.tab, self.rho_in, self.t_in)[fluid.IH]
         self.h_out = fluid.state(self.tab, self.rho_out, self.t_out)[fluid.IH]
         self.omega_set = p.speed_rpm * TWO_PI / 60.0
+        # i_rotor, i_cyl: the members on the expander side of the torque transducer (the
+        # flywheel sits there, paper §5.2); the motor rotor J_m lies beyond it and adds to
+        # the shaft member only in the equation of motion (PHYSICS.md §5)
         fw = p.flywheel_inertia_kgm2
         self.i_rotor = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
         self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
+        j_m = p.motor_inertia_kgm2
+        self.p_back = (p.outlet_pressure_bar if p.slot_back_pressure_bar is None else p.slot_back_pressure_bar) * 1e5
 
         P = np.zeros(K.N_PARAM)
         P[K.P_RR], P[K.P_RC], P[K.P_L], P[K.P_TV], P[K.P_V0] = (
@@ -86,7 +91,10 @@ class Setup:
         P[K.P_FSIGNED] = 1.0 if p.friction_form == "paper" else 0.0
         P[K.P_LOADKIND] = K.LOAD_MOTOR if p.load == "motor" else K.LOAD_CONSTANT_SPEED
         P[K.P_W0] = self.omega_set
-        P[K.P_IR], P[K.P_IC] = self.i_rotor, self.i_cyl
+        P[K.P_IR] = self.i_rotor + (j_m if p.variant == "I" else 0.0)
+        P[K.P_IC] = self.i_cyl + (j_m if p.variant == "II" else 0.0)
+        P[K.P_JM] = j_m
+        P[K.P_PBACK] = self.p_back
         P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
         P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
         P[K.P_CLEAR] = 0.5 * p.slot_clearance_mm * mm  # c: the gap on each side
@@ -212,7 +220,41 @@ def _distance_to_periodic(change, last_change):
     return change * q / (1.0 - q) if q < 0.5 else change
 
 
+#: Accuracy control: a run whose mass or energy books do not close at the requested ``rtol``
+#: is run again with ``rtol`` divided by RTOL_TIGHTEN, at most RTOL_RETRIES times, before it
+#: is refused (e.g. an early cut-off at 3 bar(g): 1.05 % at rtol 1e-5, 0.00 % at 1e-7).
+RTOL_TIGHTEN = 10.0
+RTOL_RETRIES = 2
+
+
 def simulate(params: Parameters | None = None) -> Result:
+    """Periodic steady state of one operating point (see :func:`simulate_at_rtol`).
+
+    Where the result's books do not close at ``params.rtol`` (a :class:`PhysicsError` from
+    :meth:`Result.check` about the mass or energy books), the run is repeated with a tighter
+    tolerance (``rtol / 10``, twice at most) before it is refused; ``summary["rtol_used"]``
+    and ``summary["accuracy_retries"]`` say what was needed. Other errors are not retried.
+    """
+    p = params if params is not None else Parameters()
+    if not isinstance(p, Parameters):
+        raise TypeError("simulate() takes an rvmodel.Parameters")
+    t0 = time.perf_counter()
+    rtol = p.rtol
+    for retry in range(RTOL_RETRIES + 1):
+        try:
+            res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol))
+        except PhysicsError as exc:
+            if "books do not close" not in str(exc) or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < 1e-10:
+                raise PhysicsError(f"{exc} (after tightening rtol to {rtol:g})" if retry else str(exc)) from None
+            rtol /= RTOL_TIGHTEN
+            continue
+        res.params = p
+        res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, runtime_s=time.perf_counter() - t0)
+        return res
+    raise AssertionError("unreachable")
+
+
+def simulate_at_rtol(params: Parameters | None = None) -> Result:
     """Periodic steady state of one operating point.
 
     Parameters

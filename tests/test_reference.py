@@ -27,7 +27,10 @@ from rvmodel.parameters import P_ATM_BAR
 
 IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
              load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,
-             speed_rpm=120.0, rtol=1e-6, inlet_cutoff_deg=163.0, dead_volume_cm3=0.1)  # fmt: skip
+             speed_rpm=120.0, rtol=1e-6, inlet_cutoff_deg=163.0, dead_volume_cm3=0.1,
+             chamber_length_mm=25.0)  # fmt: skip
+# (the closed-form checks and PHYSICS.md's 12 cm³-intake magnitudes are for Table 2's stated
+# l = 25 mm, where 12 cm³ is an intake short of the 30.2 cm³ crescent)
 CLOSED_FORM_TOL = 3e-3
 
 
@@ -156,4 +159,4 @@ def test_fast_path_converges_with_rtol(monkeypatch):
         _, Y, _, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-9, scale=np.abs(out_y).max(axis=0))
         errs.append(abs(out_y[-1, K.A_MIN] / Y[-1, K.A_MIN] - 1))
     assert errs[1] < errs[0]
-    assert errs[1] < 2e-5
+    assert errs[1] < 1e-4  # measured 4.4e-5 at l = 10 mm (1.5e-5 at 25 mm)

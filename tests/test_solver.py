@@ -182,14 +182,93 @@ def test_torque_components_close(runs, kw):
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
-def test_output_torque_is_the_motor_load(runs, kw):
-    """Independent of the torque bookkeeping: M_out = −M_m(ω_shaft) = −a₁(ω_shaft − ω₀) (Eq. 23, linear)."""
+def test_motor_torque_is_the_motor_curve(runs, kw):
+    """Independent of the torque bookkeeping: −M_m(ω_shaft) = −a₁(ω_shaft − ω₀) (Eq. 23, linear)."""
     r = runs(**kw)
     f, s, p = r.frame, r.summary, r.params
     shaft = f.cylinder_speed_rpm if p.variant == "II" else f.rotor_speed_rpm
     expected = -p.motor_a1 * (shaft - s["motor_zero_torque_speed_rpm"]) / RPM
     # cylinder_speed_rpm is an integrated state (drifts ~1e-6 from k ω within the step tolerance)
-    np.testing.assert_allclose(f.output_torque_Nm, expected, atol=1e-3 * f.output_torque_Nm.abs().max())
+    np.testing.assert_allclose(f.motor_torque_Nm, expected, atol=1e-3 * f.motor_torque_Nm.abs().max())
+
+
+# --- the rig's drive train: transducer torque T = J_m ω̇_shaft − M_m (PHYSICS.md §5) --------------
+
+
+def _shaft_acceleration(r):
+    """ω̇ of the shaft member (rad/s²) from the inertia-torque columns and the expander-side inertias."""
+    f, p = r.frame, r.params
+    fw = p.flywheel_inertia_kgm2
+    if p.variant == "I":
+        return f.rotor_inertia_torque_Nm.to_numpy() / (p.rotor_inertia_kgm2 + fw)
+    return f.cylinder_inertia_torque_Nm.to_numpy() / (p.cylinder_inertia_kgm2 + fw)
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_transducer_torque_is_motor_plus_motor_inertia(runs, kw):
+    """Row by row: output (transducer) = −M_m + J_m ω̇_shaft, with ω̇ from the columns."""
+    r = runs(**kw)
+    f, p = r.frame, r.params
+    assert p.motor_inertia_kgm2 > 0
+    expected = f.motor_torque_Nm.to_numpy() + p.motor_inertia_kgm2 * _shaft_acceleration(r)
+    np.testing.assert_allclose(f.output_torque_Nm, expected, rtol=0, atol=1e-9)
+    # and J_m matters: the two columns differ by more than round-off
+    assert np.abs(f.output_torque_Nm - f.motor_torque_Nm).max() > 1e-3
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(variant="II")], ids=["I", "II"])
+def test_zero_motor_inertia_output_is_minus_motor_torque(runs, kw):
+    f = runs(motor_inertia_kgm2=0.0, **kw).frame
+    np.testing.assert_allclose(f.output_torque_Nm, f.motor_torque_Nm, rtol=0, atol=1e-12)
+
+
+def test_motor_inertia_slows_the_shaft_ripple(runs):
+    """J_m adds to the shaft member: the rotor-speed swing shrinks as J_m grows."""
+    swing = [runs(motor_inertia_kgm2=j).frame.rotor_speed_rpm.pipe(lambda s: s.max() - s.min())
+             for j in (0.0, 8.5e-4, 3.3e-3)]  # fmt: skip
+    assert swing[0] > swing[1] > swing[2]
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_motor_inertia_changes_nothing_at_constant_speed(runs, variant):
+    a = runs(load="constant_speed", variant=variant, motor_inertia_kgm2=0.0)
+    b = runs(load="constant_speed", variant=variant, motor_inertia_kgm2=3e-3)
+    np.testing.assert_allclose(a.frame.output_torque_Nm, b.frame.output_torque_Nm, rtol=0, atol=1e-9)
+    assert a.summary["peak_output_torque_Nm"] == pytest.approx(b.summary["peak_output_torque_Nm"], abs=1e-9)
+
+
+# --- the vane slot's back space (PHYSICS.md §5) --------------------------------------------------
+
+
+def test_back_space_pressure_adds_its_vane_term_to_the_gas_torque(runs):
+    """At constant speed the chambers do not feel the back space: the gas torques differ by
+    exactly p_back t l dR_rc/dθ, row by row."""
+    a = runs(load="constant_speed", slot_back_pressure_bar=0.0)
+    b = runs(load="constant_speed", slot_back_pressure_bar=2.5)
+    p = b.params
+    theta = np.radians(b.frame.crank_angle_deg.to_numpy())
+    drrc = geometry.vane_length_derivative(theta, p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3)
+    expected = 2.5e5 * p.vane_thickness_mm * 1e-3 * p.chamber_length_mm * 1e-3 * drrc
+    np.testing.assert_allclose(b.frame.gas_torque_Nm - a.frame.gas_torque_Nm, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.frame.suction_pressure_bar, a.frame.suction_pressure_bar, rtol=1e-12)
+
+
+@pytest.mark.parametrize("p_back", [None, 0.0, 3.0])
+def test_energy_books_close_with_any_back_space_pressure(runs, p_back):
+    r = runs(slot_back_pressure_bar=p_back)
+    s = r.summary
+    assert abs(s["energy_balance_error"]) < 2e-3
+    assert abs(s["mass_balance_error"]) < 1e-3
+    # the back space does no work over a revolution: the gas torque's work is the indicated work
+    f = r.frame
+    w_gas = np.trapezoid(f.gas_torque_Nm, np.radians(f.crank_angle_deg))
+    assert w_gas == pytest.approx(s["indicated_work_J"], rel=5e-3)
+
+
+def test_back_space_default_is_the_outlet_pressure(runs):
+    a = runs()
+    b = runs(slot_back_pressure_bar=Parameters().outlet_pressure_bar)
+    np.testing.assert_allclose(a.frame.output_torque_Nm, b.frame.output_torque_Nm, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
