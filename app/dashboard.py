@@ -85,7 +85,18 @@ class Controls(pn.viewable.Viewer):
             w = self._advanced_widget(f.name, d)
             self.advanced_widgets[f.name] = w
             groups.setdefault(f.group, []).append(w)
+        self.params_upload = pn.widgets.FileInput(
+            accept=".toml,text/plain", multiple=False, sizing_mode="stretch_width", label="Load parameter file",
+            description="A parameter set from `rvmodel calibrate --out FIT.toml` (name = value lines).",
+        )  # fmt: skip
+        self.params_upload.param.watch(self._on_params_upload, "value")
+        # plain text (never markup): the message quotes the file's name and content
+        self.params_text = pn.pane.Str("", name="params_message", styles={"font-size": "85%"}, margin=(0, 10))
+        state.param.watch(self._show_params, ["params_message", "params_ok"])
         self.advanced = pn.Card(
+            pn.pane.Markdown("**Parameter file**", margin=(6, 10, 0, 10)),
+            self.params_upload,
+            self.params_text,
             *[
                 item
                 for group, ws in groups.items()
@@ -212,6 +223,16 @@ class Controls(pn.viewable.Viewer):
     def _on_upload(self, event) -> None:
         if event.new is not None:
             self.state.load_trace(event.new, self.upload.filename or "upload.csv")
+
+    def _on_params_upload(self, event) -> None:
+        if event.new is not None:
+            self.state.load_params(event.new, self.params_upload.filename or "parameters.toml")
+            for name, w in self.advanced_widgets.items():
+                w.value = getattr(self.state, name)
+
+    def _show_params(self, *events) -> None:
+        self.params_text.object = self.state.params_message
+        self.params_text.styles = {"font-size": "85%", "color": "#1a7f37" if self.state.params_ok else "#b42318"}
 
     def _run_csv(self):
         res = self.state.result

@@ -53,6 +53,7 @@ ADVANCED_FIELDS = (
     AdvancedField("discharge_area_mm2", "Ports", (5.0, 200.0), 1.0),
     AdvancedField("rotor_inertia_kgm2", "Inertias and load", (1e-5, 5e-3), 1e-5),
     AdvancedField("cylinder_inertia_kgm2", "Inertias and load", (1e-4, 1e-2), 1e-4),
+    AdvancedField("motor_inertia_kgm2", "Inertias and load", (0.0, 5e-3), 1e-5),
     AdvancedField("load", "Inertias and load"),
     AdvancedField("motor_a1", "Inertias and load", (-5.0, -0.01), 0.01),
     AdvancedField("gas", "Gas and heat transfer"),
@@ -205,6 +206,8 @@ class DashboardState(param.Parameterized):
     trace_name = param.String("")
     upload_message = param.String("", doc="Result of the last upload, shown in the page.")
     upload_ok = param.Boolean(True)
+    params_message = param.String("", doc="Result of the last parameter-file load (plain text).")
+    params_ok = param.Boolean(True)
     error = param.String("", doc="Message of the last failed run; empty after a good run.")
     error_count = param.Integer(0, doc="Number of failed runs so far (a change means: notify).")
     note = param.String("", doc="Remark on the shown run (e.g. rigid model used for a clearance).")
@@ -214,6 +217,8 @@ class DashboardState(param.Parameterized):
     def __init__(self, simulate: Callable | None = None, **params):
         super().__init__(**params)
         self._simulate = simulate or rvmodel.simulate
+        #: the parameters the controls do not edit come from here (a loaded parameter file)
+        self.base = DEFAULTS
         self.runner: Callable[[DashboardState], None] | None = None
         self._runtimes: deque[float] = deque(maxlen=3)
         self.param.watch(self._on_model_change, list(MODEL_FIELDS))
@@ -225,7 +230,7 @@ class DashboardState(param.Parameterized):
 
     def parameters(self) -> rvmodel.Parameters:
         """rvmodel.Parameters of the controls; raises ValueError (rvmodel's message) if refused."""
-        return DEFAULTS.replace(**self.model_values())
+        return self.base.replace(**self.model_values())
 
     @property
     def fast(self) -> bool:
@@ -319,6 +324,39 @@ class DashboardState(param.Parameterized):
             upload_ok=True,
             upload_message=f"{filename}: {len(df)} points ({cols}) overlaid.",
         )
+        return True
+
+    def load_params(self, data: bytes | str, filename: str = "parameters.toml") -> bool:
+        """Load a parameter file (``rvmodel calibrate --out``; rvmodel.paramfile format).
+
+        Its values become the controls' values and the base of the fields the page has no
+        control for; one model run follows. A bad file changes nothing and sets
+        :attr:`params_message` to rvmodel's one-line message (file, line, field).
+        """
+        from rvmodel import paramfile
+
+        try:
+            if isinstance(data, bytes):
+                if len(data) > paramfile.MAX_BYTES:
+                    raise paramfile.ParameterFileError(f"{filename}: larger than {paramfile.MAX_BYTES} bytes")
+                try:
+                    data = data.decode("utf-8")
+                except UnicodeDecodeError as exc:
+                    raise paramfile.ParameterFileError(f"{filename}: not UTF-8 text (byte {exc.start})") from None
+            p = paramfile.loads(data, DEFAULTS, filename)
+        except paramfile.ParameterFileError as exc:
+            self.param.update(params_ok=False, params_message=f"Not loaded: {exc}")
+            return False
+        changed = [n for n in p.to_dict() if getattr(p, n) != getattr(DEFAULTS, n)]
+        self.base = p
+        controls = {n: getattr(p, n) for n in MODEL_FIELDS if getattr(p, n) != getattr(self, n)}
+        self.param.update(
+            params_ok=True, params_message=f"{filename}: loaded ({len(changed)} values differ from the defaults)."
+        )
+        if controls:
+            self.param.update(**controls)  # one model run (the watchers see one batch)
+        else:
+            self.request_update()  # only fields without a control changed
         return True
 
     def clear_trace(self) -> None:

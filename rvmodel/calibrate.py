@@ -1,273 +1,474 @@
-"""Calibration of the parameters the paper does not give, against Table 3 (one set for all cases).
+"""Calibration: fit a few parameters the paper does not give to measured data, with uncertainty.
 
-Run ``python -m rvmodel.calibrate`` (about 2.5 minutes on 2 cores): it prints the sensitivities of the
-six Table-3 peaks to every candidate parameter over its plausible range, the calibrated
-values as a ``Parameters(...)`` expression, the objective and the per-case errors. The
-result is written into the defaults of :mod:`rvmodel.parameters` by hand, with provenance
-``calibrated (rvmodel.calibrate, README)``, and recorded in the README.
+``rvmodel calibrate`` (also ``python -m rvmodel.calibrate``)::
 
-Method
-------
-- Candidates and their physically plausible ranges: :data:`CANDIDATES` (port areas and
-  cut-off, clearances, motor slope, inertias; see PHYSICS.md §2, §4-6).
-- The calibrated subset :data:`CALIBRATED` is chosen from :func:`sensitivities`: the
-  parameters that move the peaks by more than a few per cent over their range.
-- Residuals ``r_i = (measured_i - model_i) / measured_i`` over the six cases, one parameter
-  set. The objective is the robust soft-L1 sum ``Σ 2 f² (√(1 + (r_i/f)²) - 1)`` with
-  ``f = 0.10``: quadratic for errors within the paper's ±10 %, linear beyond, so the two
-  cases the paper attributes to vane knocking (120 and 360 rev/min at 2 bar(g), which the
-  rigid model cannot reproduce) do not dominate the fit. The plain sum of squares is
-  reported too.
-- A physical constraint: at every case the cycle-mean output torque must be positive (the
-  rig ran with the motor braking; an expander that needs driving is not the prototype). A
-  violation adds a residual ``-mean_output_torque / 0.05 N m``.
-- Optimiser: a fixed coarse grid over the calibrated parameters (deterministic start),
-  then :func:`scipy.optimize.least_squares` (trust-region reflective, bounds, soft-L1) from
-  the best grid points, in variables scaled to [0, 1], with a finite-difference step well
-  above the solver's tolerance noise.
+    rvmodel calibrate                                   # the defaults' fit: Table 3, DEFAULT_FIT
+    rvmodel calibrate --fit inlet_cutoff_deg,motor_a1 --prior motor_a1=-0.18±0.08
+    rvmodel calibrate --trace rig.csv --inlet-bar-g 3 --speed-rpm 240 --fit inlet_cutoff_deg
+    rvmodel calibrate --out fit.toml --json report.json
+
+Method (PHYSICS.md §8)
+----------------------
+- **Data**: the six measured Table-3 peaks (default), or one measured trace in the format of
+  ``measured/README.md``, whose whole output-torque curve is fitted (model interpolated at
+  the trace's crank angles).
+- **Residuals**, weighted by an assumed measurement scatter ``data_sd`` (relative, default
+  :data:`DATA_SD` = 5 % of the measured peak; an assumption: transducer accuracy and the
+  cycle-to-cycle scatter of a peak): ``(model_i − measured_i) / (data_sd · scale_i)`` with
+  scale the measured peak (Table 3) or the trace's largest |torque|. A Gaussian prior
+  ``NAME=MEAN±SD`` adds the row ``(x − MEAN)/SD``. For Table 3, a case whose cycle-mean
+  output torque is negative adds a penalty row (the rig ran with the motor braking).
+- **Bounds** are each field's physically plausible range (``Parameters.plausible_range``,
+  with its provenance, listed by ``rvmodel params``); a fitted value on a bound is flagged.
+- **Optimiser** (deterministic): a fixed grid (5 points for one parameter, 3 per parameter
+  otherwise) in variables scaled to [0, 1], then ``scipy.optimize.least_squares``
+  (trust-region reflective, bounds) from the two best grid points.
+- **Uncertainty**: covariance (JᵀJ)⁻¹ from the Jacobian at the optimum, multiplied by the
+  reduced χ² where that is above 1 (the model misfits by more than ``data_sd``); the
+  correlation matrix and the condition number of the scaled Jacobian. Where J is near
+  singular (condition number above :data:`PROFILE_CONDITION`), the 1-σ of each parameter
+  is taken from a profile instead: the parameter is stepped over its range with the others
+  re-fitted, and σ is half the width where χ² stays within one (scaled) unit of the
+  minimum ("> range" if it never leaves it).
+- **Leave-one-out** (Table 3): fit on five cases, predict the sixth, for each case; the RMS
+  of those prediction errors measures how well the fit predicts, not only how well it fits.
+
+The package defaults are the result of ``rvmodel calibrate`` (the README's calibration
+section is its output); fields it does not fit come from physics or a catalogue
+(PHYSICS.md §8: ξ from Table 1, l from the working volume, a₁ and J_m from a motor class,
+I_c from a mass estimate).
 """
 
 from __future__ import annotations
 
 import itertools
 import math
+import re
 import time
-from dataclasses import dataclass
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from .measured import load_table3
+from .measured import load_table3, load_trace
 from .parameters import Parameters
 from .solver import ConvergenceError, simulate
-from .validation import case_parameters
 
-__all__ = ["CANDIDATES", "CALIBRATED", "CalibrationResult", "sensitivities", "calibrate", "main"]
+__all__ = ["DEFAULT_FIT", "Data", "Prior", "CalibrationReport", "table3_data", "trace_data", "calibrate",
+           "parse_prior", "main"]  # fmt: skip
 
-#: Parameters the paper does not give, with their physically plausible ranges.
-CANDIDATES: dict[str, tuple[float, float]] = {
-    "inlet_area_mm2": (5.0, 30.0),
-    "inlet_cutoff_deg": (120.0, 200.0),
-    "discharge_area_mm2": (20.0, 100.0),
-    "radial_gap_um": (5.0, 30.0),
-    "end_gap_um": (5.0, 30.0),
-    "motor_a1": (-0.9, -0.2),
-    "cylinder_inertia_kgm2": (1.5e-3, 3.0e-3),
-    "rotor_inertia_kgm2": (2.2e-4, 6.0e-4),
-}
-
-#: The calibrated subset (chosen from :func:`sensitivities`, see the module docstring).
-CALIBRATED: tuple[str, ...] = ("inlet_cutoff_deg", "motor_a1", "cylinder_inertia_kgm2", "inlet_area_mm2")
-
-#: Scale of the soft-L1 loss: relative errors beyond it count linearly.
-F_SCALE = 0.10
-#: Scale of the positive-mean-torque constraint residual (N m).
-MEAN_TORQUE_SCALE = 0.05
-#: Residual given to a case that fails to run (stall, no convergence).
-FAIL_RESIDUAL = 10.0
+#: The parameters fitted for the package defaults: the inlet cut-off (no value in the paper,
+#: the largest sensitivity) and the motor slope (a catalogue class gives only its order).
+DEFAULT_FIT: tuple[str, ...] = ("inlet_cutoff_deg", "motor_a1")
+#: Default Gaussian priors of the defaults' fit: the motor class of PHYSICS.md §5 (0.37 kW,
+#: a₁ ≈ −0.18 N·m/(rad/s); the 0.18-0.75 kW classes span −0.09 … −0.4).
+DEFAULT_PRIORS: dict[str, tuple[float, float]] = {"motor_a1": (-0.18, 0.1)}
+#: Assumed relative scatter of a measured peak (or of a trace point, relative to its peak).
+DATA_SD = 0.05
+#: Scale (N m) of the positive-mean-torque penalty row (Table 3 only).
+MEAN_TORQUE_SCALE = 0.01
+#: Residual of a case that fails to run (stall, no periodic state), in units of data_sd.
+FAIL_RESIDUAL = 100.0
+#: Condition number of the scaled Jacobian above which σ comes from a profile.
+PROFILE_CONDITION = 1.0e3
+#: Points of a profile over a parameter's range.
+PROFILE_POINTS = 9
 
 
-def _base(base: Parameters | None) -> Parameters:
-    return Parameters() if base is None else base
+@dataclass(frozen=True)
+class Prior:
+    """Gaussian prior on a fitted parameter (units of the field)."""
+
+    mean: float
+    sd: float
 
 
-def _peaks(params: Parameters) -> tuple[np.ndarray, np.ndarray]:
-    """Peak and mean output torque (N m) of the six Table-3 cases; NaN where a case fails."""
-    table = load_table3()
-    peak, mean = [], []
-    for speed, inlet in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True):
-        try:
-            s = simulate(case_parameters(params, speed, inlet)).summary
-            peak.append(s["peak_output_torque_Nm"])
-            mean.append(s["mean_output_torque_Nm"])
-        except (ConvergenceError, RuntimeError):
-            peak.append(math.nan)
-            mean.append(math.nan)
-    return np.array(peak), np.array(mean)
+def parse_prior(text: str) -> tuple[str, Prior]:
+    """Parse ``NAME=MEAN±SD`` (or ``NAME=MEAN+-SD``); raise ValueError naming what is wrong."""
+    m = re.fullmatch(r"\s*([A-Za-z_]\w*)\s*=\s*([^±+]+?)\s*(?:±|\+-|\+/-)\s*(\S+)\s*", text)
+    if not m:
+        raise ValueError(f"--prior {text!r}: expected NAME=MEAN±SD (or NAME=MEAN+-SD), e.g. motor_a1=-0.18±0.05")
+    name = m.group(1)
+    Parameters.field_type(name)
+    try:
+        mean, sd = float(m.group(2)), float(m.group(3))
+    except ValueError:
+        raise ValueError(f"--prior {text!r}: MEAN and SD must be numbers") from None
+    if not (math.isfinite(mean) and math.isfinite(sd) and sd > 0):
+        raise ValueError(f"--prior {text!r}: MEAN must be finite and SD a positive number")
+    return name, Prior(mean, sd)
 
 
-def sensitivities(base: Parameters | None = None, candidates: dict | None = None) -> pd.DataFrame:
-    """Peak torque of the six cases at the low and high end of each candidate's range.
+# --- data ----------------------------------------------------------------------------------
+@dataclass
+class Data:
+    """What is fitted: cases (parameter changes) and, per case, the measured values.
 
-    Returns a DataFrame with one row per candidate: ``low``, ``high`` (the range), and
-    ``span_pct_<case>`` = 100 (peak(high) - peak(low)) / peak(base) per case, plus
-    ``max_abs_span_pct``.
+    ``kind`` 'peak': one value per case (the peak output torque); 'trace': per case a
+    crank-angle array ``angles_deg`` and the measured torques at them.
     """
-    base = _base(base)
-    candidates = CANDIDATES if candidates is None else candidates
-    table = load_table3()
-    labels = [f"{int(s)}rpm_{int(p)}bar" for s, p in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True)]
-    p0, _ = _peaks(base)
+
+    kind: str
+    labels: list[str]
+    cases: list[dict]
+    measured: list[np.ndarray]
+    scale: list[float]
+    angles_deg: list[np.ndarray] = field(default_factory=list)
+    source: str = ""
+
+    def subset(self, keep: Sequence[int]) -> Data:
+        """The cases ``keep`` (indices) only."""
+        angles = [self.angles_deg[i] for i in keep] if self.angles_deg else []
+        return Data(self.kind, [self.labels[i] for i in keep], [self.cases[i] for i in keep],
+                    [self.measured[i] for i in keep], [self.scale[i] for i in keep], angles, self.source)  # fmt: skip
+
+    def __len__(self):
+        return len(self.cases)
+
+
+def table3_data() -> Data:
+    """The paper's Table 3: six measured peak output torques (N m)."""
+    t = load_table3()
+    labels = [f"{s:g} rpm, {p:g} bar(g)" for s, p in zip(t.speed_rpm, t.inlet_bar_g, strict=True)]
+    cases = [dict(speed_rpm=float(s), inlet_pressure_bar_g=float(p)) for s, p in zip(t.speed_rpm, t.inlet_bar_g,
+                                                                                      strict=True)]  # fmt: skip
+    meas = [np.array([v]) for v in t.measured_peak_Nm]
+    return Data("peak", labels, cases, meas, [float(v) for v in t.measured_peak_Nm], source="paper Table 3")
+
+
+def trace_data(path, inlet_bar_g: float, speed_rpm: float) -> Data:
+    """One measured trace (``measured/README.md`` format) at the given operating point."""
+    tr = load_trace(path)
+    torque = tr["torque_Nm"].to_numpy(float)
+    scale = float(np.max(np.abs(torque))) or 1.0
+    return Data("trace", [f"trace {speed_rpm:g} rpm, {inlet_bar_g:g} bar(g)"],
+                [dict(speed_rpm=float(speed_rpm), inlet_pressure_bar_g=float(inlet_bar_g))], [torque], [scale],
+                [tr["crank_angle_deg"].to_numpy(float)], source=str(path))  # fmt: skip
+
+
+# --- the problem -----------------------------------------------------------------------------
+class _Problem:
+    """Residuals of ``data`` as a function of the scaled fitted variables u ∈ [0, 1]."""
+
+    def __init__(self, base, names, data, priors, data_sd, progress):
+        self.base, self.names, self.data, self.priors, self.data_sd = base, list(names), data, priors, data_sd
+        self.lo, self.hi = _bounds(names, priors)
+        self.progress = progress
+        self.runs = 0
+        self._cache = {}
+
+    def values(self, u) -> dict:
+        x = self.lo + np.clip(u, 0.0, 1.0) * (self.hi - self.lo)
+        return {n: float(v) for n, v in zip(self.names, x, strict=True)}
+
+    def params(self, u) -> Parameters:
+        return self.base.replace(**self.values(u))
+
+    def predict(self, p: Parameters, data: Data | None = None):
+        """Model values per case (arrays) and cycle-mean output torques; None where a case fails."""
+        data = self.data if data is None else data
+        out, means = [], []
+        for i, case in enumerate(data.cases):
+            key = (p, tuple(sorted(case.items())), data.kind)
+            if key not in self._cache:
+                self._cache[key] = self._run(p.replace(**case), data, i)
+            pred, mean = self._cache[key]
+            out.append(pred)
+            means.append(mean)
+        return out, means
+
+    def _run(self, p, data, i):
+        self.runs += 1
+        if self.progress is not None:
+            self.progress.update(1)
+        try:
+            res = simulate(p)
+        except (ConvergenceError, RuntimeError, ValueError):
+            return None, None
+        mean = res.summary["mean_output_torque_Nm"]
+        if data.kind == "peak":
+            return np.array([res.summary["peak_output_torque_Nm"]]), mean
+        f = res.frame
+        ang = np.mod(data.angles_deg[i], 360.0)
+        return np.interp(ang, f.crank_angle_deg.to_numpy(), f.output_torque_Nm.to_numpy()), mean
+
+    def residuals(self, u, data: Data | None = None) -> np.ndarray:
+        data = self.data if data is None else data
+        pred, means = self.predict(self.params(u), data)
+        rows = []
+        for m, s, y in zip(data.measured, data.scale, pred, strict=True):
+            rows.append(np.full(m.size, FAIL_RESIDUAL) if y is None else (y - m) / (self.data_sd * s))
+        if data.kind == "peak":
+            rows.append(np.array([FAIL_RESIDUAL if m is None else max(0.0, -m / MEAN_TORQUE_SCALE) for m in means]))
+        x = self.values(u)
+        rows.append(np.array([(x[n] - pr.mean) / pr.sd for n, pr in self.priors.items()]))
+        return np.concatenate(rows)
+
+
+def _bounds(names, priors):
+    lo, hi = [], []
+    for n in names:
+        if Parameters.field_type(n) is not float:
+            raise ValueError(f"--fit {n}: only numeric (float) parameters can be fitted")
+        rng = Parameters.plausible_range(n)
+        if rng is None:
+            if n not in priors:
+                raise ValueError(
+                    f"--fit {n}: no plausible range is declared for it; give a prior (--prior {n}=MEAN±SD)"
+                )
+            pr = priors[n]
+            rng = (pr.mean - 4 * pr.sd, pr.mean + 4 * pr.sd, "prior ± 4 SD")
+        lo.append(rng[0])
+        hi.append(rng[1])
+    return np.array(lo, float), np.array(hi, float)
+
+
+def _fit(prob: _Problem, data: Data, starts: Sequence[np.ndarray], max_nfev=60):
+    """Best least-squares fit over ``starts`` (scaled variables). Returns (u, cost, fun)."""
+    best = None
+    for u0 in starts:
+        sol = least_squares(lambda u: prob.residuals(u, data), u0, bounds=(0.0, 1.0), diff_step=0.01,
+                            x_scale=1.0, max_nfev=max_nfev, method="trf")  # fmt: skip
+        if best is None or sol.cost < best[1]:
+            best = (np.clip(sol.x, 0.0, 1.0), float(sol.cost), sol.fun)
+    return best
+
+
+def _grid(n: int) -> list[np.ndarray]:
+    pts = np.linspace(0.0, 1.0, 5 if n == 1 else 3)
+    return [np.array(u) for u in itertools.product(pts, repeat=n)]
+
+
+def _jacobian(prob: _Problem, u: np.ndarray, data: Data, step=0.01) -> np.ndarray:
+    """Central-difference Jacobian of the residuals in scaled variables (one-sided at a bound)."""
+    f0 = prob.residuals(u, data)
+    jac = np.empty((f0.size, u.size))
+    for j in range(u.size):
+        up, dn = u.copy(), u.copy()
+        up[j] = min(1.0, u[j] + step)
+        dn[j] = max(0.0, u[j] - step)
+        jac[:, j] = (prob.residuals(up, data) - prob.residuals(dn, data)) / (up[j] - dn[j])
+    return jac
+
+
+# --- the report ----------------------------------------------------------------------------------
+@dataclass
+class CalibrationReport:
+    """Outcome of :func:`calibrate` (values in the fields' units; see the module docstring)."""
+
+    names: list[str]
+    values: dict
+    sigma: dict  #: 1-σ per parameter (units of the field); inf where unbounded in its range
+    sigma_method: dict  #: 'jacobian' or 'profile' per parameter
+    bounds: dict  #: (low, high, provenance) per parameter
+    on_bound: list[str]
+    correlation: pd.DataFrame
+    condition_number: float
+    singular_values: list[float]
+    chi2_reduced: float
+    cases: pd.DataFrame  #: per case: label, measured, model, error_pct (paper's sign)
+    loo: pd.DataFrame | None  #: per left-out case: predicted, error_pct, refitted values
+    loo_rms_pct: float | None
+    params: Parameters
+    data_source: str
+    priors: dict
+    runs: int
+    runtime_s: float
+
+    def within_10_pct(self) -> int:
+        return int((self.cases["error_pct"].abs() <= 10.0).sum())
+
+    def to_dict(self) -> dict:
+        def clean(v):
+            return None if isinstance(v, float) and not math.isfinite(v) else v
+
+        return dict(
+            fitted={
+                n: dict(
+                    value=self.values[n],
+                    sigma=clean(self.sigma[n]),
+                    sigma_method=self.sigma_method[n],
+                    low=self.bounds[n][0],
+                    high=self.bounds[n][1],
+                    range_provenance=self.bounds[n][2],
+                    on_bound=n in self.on_bound,
+                )
+                for n in self.names
+            },  # fmt: skip
+            correlation=self.correlation.to_dict(),
+            condition_number=clean(self.condition_number),
+            singular_values=self.singular_values,
+            chi2_reduced=self.chi2_reduced,
+            data=self.data_source,
+            priors={n: dict(mean=p.mean, sd=p.sd) for n, p in self.priors.items()},
+            cases=self.cases.to_dict(orient="records"),
+            within_10_pct=self.within_10_pct(),
+            leave_one_out=None if self.loo is None else self.loo.to_dict(orient="records"),
+            leave_one_out_rms_pct=self.loo_rms_pct,
+            runs=self.runs,
+            runtime_s=self.runtime_s,
+            parameters=self.params.to_dict(),
+        )
+
+    def to_text(self) -> str:
+        out = [f"rvmodel calibrate: {', '.join(self.names)} against {self.data_source} "
+               f"({self.runs} model runs, {self.runtime_s:.1f} s)", "", "fitted parameters:"]  # fmt: skip
+        for n in self.names:
+            lo, hi, prov = self.bounds[n]
+            sig = self.sigma[n]
+            s = f"{sig:.3g}" if math.isfinite(sig) else "> range"
+            flag = "  ON A BOUND" if n in self.on_bound else ""
+            pr = f"; prior {self.priors[n].mean:g}±{self.priors[n].sd:g}" if n in self.priors else ""
+            out.append(f"  {n} = {self.values[n]:.5g} ± {s} (1σ, {self.sigma_method[n]}); "
+                       f"range {lo:g} … {hi:g} ({prov}){pr}{flag}")  # fmt: skip
+        out.append(f"condition number of the scaled Jacobian: {self.condition_number:.3g} "
+                   f"(singular values {', '.join(f'{v:.3g}' for v in self.singular_values)}); "
+                   f"reduced χ² {self.chi2_reduced:.3g} at data_sd {DATA_SD:g}")  # fmt: skip
+        if len(self.names) > 1:
+            out += ["correlation:", self.correlation.round(3).to_string()]
+        out += ["", "per case (error = 100 (measured − model) / measured):",
+                self.cases.round(4).to_string(index=False),
+                f"{self.within_10_pct()} of {len(self.cases)} within ±10 %"]  # fmt: skip
+        if self.loo is not None:
+            out += ["", "leave-one-out (fit on the others, predict this case):",
+                    self.loo.round(4).to_string(index=False),
+                    f"leave-one-out RMS error: {self.loo_rms_pct:.1f} %"]  # fmt: skip
+        return "\n".join(out)
+
+
+def _profile_sigma(prob, data, u_opt, j, chi2_min, unit):
+    """Half-width (scaled units) of the range where the profile χ² stays below chi2_min + unit."""
+    others = [i for i in range(u_opt.size) if i != j]
+    grid = np.linspace(0.0, 1.0, PROFILE_POINTS)
+    chi2 = []
+    for g in grid:
+        if not others:
+            u = u_opt.copy()
+            u[j] = g
+            chi2.append(2.0 * 0.5 * float(np.sum(prob.residuals(u, data) ** 2)))
+            continue
+
+        def sub(v, g=g):
+            u = u_opt.copy()
+            u[j] = g
+            u[others] = v
+            return prob.residuals(u, data)
+
+        sol = least_squares(sub, u_opt[others], bounds=(0.0, 1.0), diff_step=0.01, max_nfev=20)
+        chi2.append(float(np.sum(sol.fun**2)))
+    chi2 = np.array(chi2)
+    inside = grid[chi2 <= chi2_min + unit]
+    if inside.size == 0:  # the grid is coarser than the interval
+        return 0.5 / (PROFILE_POINTS - 1)
+    if inside.min() <= 0.0 and inside.max() >= 1.0:
+        return math.inf
+    return 0.5 * (inside.max() - inside.min() + 1.0 / (PROFILE_POINTS - 1))
+
+
+def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, data: Data | None = None,
+              priors: dict | None = None, loo: bool = True, data_sd: float = DATA_SD,
+              progress=None) -> CalibrationReport:  # fmt: skip
+    """Fit ``fit`` (Parameters field names) to ``data`` (default: Table 3) from ``base``.
+
+    ``priors``: {name: Prior or (mean, sd)}; by default :data:`DEFAULT_PRIORS` for the fitted
+    names among them (pass ``{}`` for none). ``progress``: an object with ``update(n)``
+    (e.g. a tqdm bar), called once per model run. Deterministic. See the module docstring.
+    """
+    t0 = time.perf_counter()
+    base = Parameters() if base is None else base
+    fit = list(dict.fromkeys(fit))
+    if not fit:
+        raise ValueError("--fit: name at least one parameter")
+    if len(fit) > 4:
+        raise ValueError(f"--fit: {len(fit)} parameters; six peaks cannot identify more than a few (PHYSICS.md §8)")
+    data = table3_data() if data is None else data
+    if priors is None:
+        priors = {n: Prior(*v) for n, v in DEFAULT_PRIORS.items() if n in fit}
+    priors = {n: (v if isinstance(v, Prior) else Prior(*v)) for n, v in priors.items()}
+    for n in priors:
+        if n not in fit:
+            raise ValueError(f"--prior {n}: not a fitted parameter (fit: {', '.join(fit)})")
+    prob = _Problem(base, fit, data, priors, data_sd, progress)
+    grid = _grid(len(fit))
+    scored = sorted(grid, key=lambda u: float(np.sum(prob.residuals(u) ** 2)))
+    u_opt, cost, fun = _fit(prob, data, scored[:2])
+    n_res = sum(m.size for m in data.measured)
+    dof = max(1, n_res + len(priors) - len(fit))
+    chi2_red = float(np.sum(fun**2) / dof)
+    scale = max(1.0, chi2_red)
+
+    jac = _jacobian(prob, u_opt, data)
+    sv = np.linalg.svd(jac, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else math.inf
+    width = prob.hi - prob.lo
+    with np.errstate(all="ignore"):
+        cov_u = np.linalg.pinv(jac.T @ jac) * scale
+    sig_u = np.sqrt(np.clip(np.diag(cov_u), 0.0, None))
+    corr = cov_u / np.outer(sig_u, sig_u) if np.all(sig_u > 0) else np.full_like(cov_u, np.nan)
+    method = {n: "jacobian" for n in fit}
+    if cond > PROFILE_CONDITION:
+        chi2_min = float(np.sum(fun**2))
+        for j, n in enumerate(fit):
+            sig_u[j] = _profile_sigma(prob, data, u_opt, j, chi2_min, scale)
+            method[n] = "profile"
+    values = prob.values(u_opt)
+    sigma = {n: float(sig_u[j] * width[j]) for j, n in enumerate(fit)}
+    bounds = {n: (float(prob.lo[j]), float(prob.hi[j]),
+                  (Parameters.plausible_range(n) or (0, 0, "prior ± 4 SD"))[2]) for j, n in enumerate(fit)}  # fmt: skip
+    on_bound = [n for j, n in enumerate(fit) if u_opt[j] < 1e-3 or u_opt[j] > 1 - 1e-3]
+    params = prob.params(u_opt)
+    pred, _ = prob.predict(params)
+    cases = _case_table(data, pred)
+    loo_table, loo_rms = None, None
+    if loo and data.kind == "peak" and len(data) > len(fit) + 1:
+        loo_table, loo_rms = _leave_one_out(prob, data, u_opt)
+    return CalibrationReport(
+        names=fit, values=values, sigma=sigma, sigma_method=method, bounds=bounds, on_bound=on_bound,
+        correlation=pd.DataFrame(corr, index=fit, columns=fit), condition_number=cond,
+        singular_values=[float(v) for v in sv], chi2_reduced=chi2_red, cases=cases, loo=loo_table,
+        loo_rms_pct=loo_rms, params=params, data_source=data.source, priors=priors, runs=prob.runs,
+        runtime_s=time.perf_counter() - t0,
+    )  # fmt: skip
+
+
+def _case_table(data: Data, pred) -> pd.DataFrame:
     rows = []
-    for name, (lo, hi) in candidates.items():
-        a, _ = _peaks(base.replace(**{name: lo}))
-        b, _ = _peaks(base.replace(**{name: hi}))
-        span = 100.0 * (b - a) / p0
-        row = {"parameter": name, "low": lo, "high": hi}
-        row.update({f"span_pct_{lab}": v for lab, v in zip(labels, span, strict=True)})
-        row["max_abs_span_pct"] = float(np.nanmax(np.abs(span)))
-        rows.append(row)
+    for lab, m, s, y in zip(data.labels, data.measured, data.scale, pred, strict=True):
+        if data.kind == "peak":
+            model = float(y[0]) if y is not None else math.nan
+            rows.append(dict(case=lab, measured_Nm=float(m[0]), model_Nm=model,
+                             error_pct=100.0 * (m[0] - model) / m[0]))  # fmt: skip
+        else:
+            rms = float(np.sqrt(np.mean((y - m) ** 2))) if y is not None else math.nan
+            rows.append(dict(case=lab, points=int(m.size), measured_peak_Nm=float(m.max()),
+                             model_peak_Nm=float(y.max()) if y is not None else math.nan, rms_Nm=rms,
+                             error_pct=100.0 * rms / s))  # fmt: skip
     return pd.DataFrame(rows)
 
 
-@dataclass
-class CalibrationResult:
-    """Outcome of :func:`calibrate`."""
-
-    values: dict  #: calibrated parameter values
-    params: Parameters  #: the base parameters with the calibrated values
-    objective: float  #: soft-L1 objective at the optimum (as defined in the module docstring)
-    sum_squares: float  #: plain sum of squared relative peak errors
-    table: pd.DataFrame  #: per case: measured, paper, model peak, error_pct, mean torque
-    evaluations: int  #: model evaluations (each six simulations)
-    runtime_s: float
-
-    def parameters_expression(self) -> str:
-        body = ", ".join(f"{k}={_fmt(v)}" for k, v in self.values.items())
-        return f"Parameters({body})"
-
-
-def _fmt(v: float) -> str:
-    return f"{v:.4g}"
-
-
-def _soft_l1(r: np.ndarray, f: float = F_SCALE) -> float:
-    return float(np.sum(2.0 * f * f * (np.sqrt(1.0 + (r / f) ** 2) - 1.0)))
-
-
-def calibrate(
-    base: Parameters | None = None,
-    names: tuple[str, ...] = CALIBRATED,
-    grid_points: int = 3,
-    starts: int = 2,
-    max_nfev: int = 40,
-    verbose: bool = False,
-) -> CalibrationResult:
-    """Fit ``names`` (within :data:`CANDIDATES` ranges) to the six measured Table-3 peaks.
-
-    Deterministic: a fixed grid of ``grid_points`` per parameter, then bounded
-    ``least_squares`` (soft-L1, ``f_scale`` = :data:`F_SCALE`) from the ``starts`` best grid
-    points. See the module docstring for the objective and the constraint.
-    """
-    t0 = time.perf_counter()
-    base = _base(base)
-    table = load_table3()
-    measured = table["measured_peak_Nm"].to_numpy()
-    lo = np.array([CANDIDATES[n][0] for n in names])
-    hi = np.array([CANDIDATES[n][1] for n in names])
-    n_eval = 0
-
-    def params_of(u):
-        u = np.clip(u, 0.0, 1.0)
-        values = {n: float(v) for n, v in zip(names, lo + u * (hi - lo), strict=True)}
-        return base.replace(**values), values
-
-    def residuals(u):
-        nonlocal n_eval
-        n_eval += 1
-        p, _ = params_of(u)
-        peak, mean = _peaks(p)
-        r = (measured - peak) / measured
-        r = np.where(np.isfinite(r), r, FAIL_RESIDUAL)
-        c = np.where(np.isfinite(mean), np.maximum(0.0, -mean / MEAN_TORQUE_SCALE), FAIL_RESIDUAL)
-        return np.concatenate([r, c])
-
-    def cost(res):
-        return _soft_l1(res)
-
-    grid = [np.array(u) for u in itertools.product(np.linspace(0.0, 1.0, grid_points), repeat=len(names))]
-    scored = sorted(((cost(residuals(u)), i) for i, u in enumerate(grid)))
-    if verbose:
-        print(f"grid: {len(grid)} points, best objective {scored[0][0]:.4f}")
-    best_u, best_cost = grid[scored[0][1]], scored[0][0]
-    for c0, i in scored[:starts]:
-        fit = least_squares(
-            residuals,
-            grid[i],
-            bounds=(0.0, 1.0),
-            loss="soft_l1",
-            f_scale=F_SCALE,
-            diff_step=0.02,
-            max_nfev=max_nfev,
-            x_scale=1.0,
-        )
-        c = cost(fit.fun)
-        if verbose:
-            print(f"start {grid[i].round(2)} objective {c0:.4f} -> {np.round(fit.x, 3)} objective {c:.4f}")
-        if c < best_cost:
-            best_u, best_cost = fit.x, c
-    params, values = params_of(best_u)
-    peak, mean = _peaks(params)
-    out = table[["speed_rpm", "inlet_bar_g", "measured_peak_Nm", "paper_peak_Nm"]].copy()
-    out["model_peak_Nm"] = peak
-    out["error_pct"] = 100.0 * (measured - peak) / measured
-    out["mean_output_torque_Nm"] = mean
-    r = (measured - peak) / measured
-    return CalibrationResult(
-        values=values,
-        params=params,
-        objective=best_cost,
-        sum_squares=float(np.sum(r**2)),
-        table=out,
-        evaluations=n_eval,
-        runtime_s=time.perf_counter() - t0,
-    )
+def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray):
+    rows = []
+    for i in range(len(data)):
+        keep = [j for j in range(len(data)) if j != i]
+        u_i, _, _ = _fit(prob, data.subset(keep), [u_opt])
+        pred, _ = prob.predict(prob.params(u_i), data.subset([i]))
+        model = float(pred[0][0]) if pred[0] is not None else math.nan
+        meas = float(data.measured[i][0])
+        row = dict(left_out=data.labels[i], measured_Nm=meas, predicted_Nm=model,
+                   error_pct=100.0 * (meas - model) / meas)  # fmt: skip
+        row.update({f"fit_{n}": v for n, v in prob.values(u_i).items()})
+        rows.append(row)
+    table = pd.DataFrame(rows)
+    return table, float(np.sqrt(np.nanmean(table["error_pct"] ** 2)))
 
 
 def main(argv=None) -> int:
-    import argparse
+    """``python -m rvmodel.calibrate [options]``: the same as ``rvmodel calibrate``."""
+    from .cli import main as cli_main
 
-    ap = argparse.ArgumentParser(prog="python -m rvmodel.calibrate", description=__doc__.split("\n")[0])
-    ap.add_argument("--no-sensitivities", action="store_true", help="skip the sensitivity table")
-    ap.add_argument(
-        "--set",
-        action="append",
-        default=[],
-        metavar="FIELD=VALUE",
-        help="change a fixed (not calibrated) parameter of the base set, for diagnostics",
-    )
-    args = ap.parse_args(argv)
-    from .cli import parse_set
-
-    fixed = dict(parse_set(item) for item in args.set)
-    pd.set_option("display.width", 200)
-    pd.set_option("display.max_columns", 20)
-    # Calibrate from the pre-calibration values so the run reproduces from any checkout.
-    base = Parameters().replace(**PRE_CALIBRATION, **fixed)
-    if fixed:
-        print(f"diagnostic run with fixed {fixed} (not the package defaults)")
-    if not args.no_sensitivities:
-        t = time.perf_counter()
-        sens = sensitivities(base)
-        print("Sensitivity of the six Table-3 peaks over each candidate's range, % of the peak:")
-        print(sens.to_string(index=False, float_format=lambda v: f"{v:.4g}"))
-        print(f"({time.perf_counter() - t:.1f} s)\n")
-    res = calibrate(base, verbose=True)
-    print(f"\ncalibrated {', '.join(CALIBRATED)} in {res.runtime_s:.1f} s ({res.evaluations} evaluations)")
-    print(
-        f"objective (soft-L1, f = {F_SCALE}): {res.objective:.5f}; sum of squared relative errors: "
-        f"{res.sum_squares:.5f}"
-    )
-    print(res.table.round(3).to_string(index=False))
-    n10 = int((res.table["error_pct"].abs() <= 10.0).sum())
-    print(f"{n10} of 6 peaks within ±10 %")
-    print("\n" + res.parameters_expression())
-    return 0
-
-
-#: The defaults before calibration (PHYSICS.md §2-6 assumptions): the calibration starts
-#: from these, so that re-running it does not depend on the already calibrated defaults.
-PRE_CALIBRATION: dict[str, float] = {
-    "inlet_area_mm2": 20.0,
-    "inlet_cutoff_deg": 163.0,
-    "discharge_area_mm2": 50.0,
-    "radial_gap_um": 20.0,
-    "end_gap_um": 20.0,
-    "motor_a1": -0.5,
-    "cylinder_inertia_kgm2": 2.0e-3,
-    "rotor_inertia_kgm2": 2.6e-4,
-}
+    return cli_main(["calibrate", *(argv if argv is not None else __import__("sys").argv[1:])])
 
 
 if __name__ == "__main__":

@@ -79,7 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rvmodel",
         description="Revolving vane air expander model (rigid vane, Type-I and Type-II).",
     )
-    sub = ap.add_subparsers(dest="command", metavar="{simulate,validate,params}", parser_class=_Parser)
+    sub = ap.add_subparsers(dest="command", metavar="{simulate,validate,params,calibrate}", parser_class=_Parser)
 
     sim = sub.add_parser("simulate", help="one operating point at periodic steady state")
     sim.add_argument(
@@ -118,21 +118,69 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="FIELD=VALUE",
         help="any Parameters field by its Python name (see `rvmodel params`); repeatable",
     )
+    _add_params_option(sim)
     sim.add_argument("--csv", metavar="FILE", help="write the per-angle frame as CSV")
     sim.add_argument("--json", metavar="FILE", help="write the summary as JSON")
 
     val = sub.add_parser("validate", help="compare with the paper's Table 3 (six cases, one parameter set)")
     val.add_argument("--json", metavar="FILE", help="write the six cases as a JSON list")
+    _add_params_option(val)
+    val.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                     help="change a field of the one parameter set, e.g. --set chamber_length_mm=25")  # fmt: skip
+
+    cal = sub.add_parser("calibrate", help="fit parameters to Table 3 or a measured trace, with uncertainty")
+    cal.add_argument("--fit", metavar="NAME[,NAME...]",
+                     help="the fields to fit (default: " + ",".join(_calibrate_default()) + ")")  # fmt: skip
+    cal.add_argument(
+        "--prior",
+        action="append",
+        default=[],
+        metavar="NAME=MEAN±SD",
+        help="Gaussian prior on a fitted field (also NAME=MEAN+-SD); repeatable. Without any "
+        "--prior the defaults' priors apply (motor_a1=-0.18±0.1); --no-priors drops them",
+    )
+    cal.add_argument("--no-priors", action="store_true", help="no priors at all")
+    cal.add_argument("--trace", metavar="FILE", help="fit this measured trace (measured/README.md format)")
+    cal.add_argument("--inlet-bar-g", type=float, metavar="BAR", help="the trace's inlet pressure, bar gauge")
+    cal.add_argument("--speed-rpm", type=float, metavar="RPM", help="the trace's mean speed, rev/min")
+    _add_params_option(cal)
+    cal.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                     help="change a fixed field of the base set, e.g. --set chamber_length_mm=25")  # fmt: skip
+    cal.add_argument("--no-loo", action="store_true", help="skip the leave-one-out table")
+    cal.add_argument("--out", metavar="FILE.toml", help="write the fitted parameter set (read it with --params)")
+    cal.add_argument("--json", metavar="FILE", help="write the full report as JSON")
 
     par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
     par.add_argument("--json", metavar="FILE", help="write the list as JSON")
     return ap
 
 
+def _calibrate_default():
+    from .calibrate import DEFAULT_FIT
+
+    return DEFAULT_FIT
+
+
+def _add_params_option(sub):
+    sub.add_argument(
+        "--params",
+        metavar="FILE.toml",
+        help="start from this parameter file (written by `rvmodel calibrate --out`, or by hand)",
+    )
+
+
+def _base_parameters(args) -> Parameters:
+    if not getattr(args, "params", None):
+        return Parameters()
+    from .paramfile import read
+
+    return read(args.params)  # ParameterFileError (a ValueError): one line naming file, line, field
+
+
 def _parameters(args) -> Parameters:
     changes = {}
     for opt, field_name in _OPTIONS.items():
-        value = getattr(args, opt)
+        value = getattr(args, opt, None)
         if value is not None:
             changes[field_name] = value
     for item in args.set:
@@ -140,7 +188,7 @@ def _parameters(args) -> Parameters:
         if name in changes:
             raise CliError(f"--set {item!r}: {name} is given twice")
         changes[name] = value
-    return Parameters(**changes)  # ValueError names the field, value and range
+    return _base_parameters(args).replace(**changes)  # ValueError names the field, value and range
 
 
 # --- output ----------------------------------------------------------------------------
@@ -222,7 +270,7 @@ def _cmd_validate(args) -> int:
 
     if args.json:
         _check_writable(args.json)
-    df = validate()
+    df = validate(_parameters(args))
     rows = df.to_dict(orient="records")
     rows = [{k: (float(v) if isinstance(v, (int, float)) else v) for k, v in r.items()} for r in rows]
     if args.json:
@@ -253,11 +301,55 @@ def _cmd_params(args) -> int:
     if args.json:
         _check_writable(args.json)
         _write_all([(args.json, _json_text(rows))])
-    print(_table_text(rows, ["name", "default", "unit", "allowed", "provenance"]))
+    print(_table_text(rows, ["name", "default", "unit", "allowed", "provenance", "plausible"]))
     return 0
 
 
-_COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cmd_params}
+def _cmd_calibrate(args) -> int:
+    from . import calibrate as cal
+    from . import paramfile
+
+    base = _parameters(args)
+    names = [n.strip() for n in args.fit.split(",") if n.strip()] if args.fit else list(cal.DEFAULT_FIT)
+    for n in names:
+        Parameters.field_type(n)  # unknown names: ValueError
+    priors = None
+    if args.no_priors:
+        priors = {}
+    if args.prior:
+        priors = dict(cal.parse_prior(t) for t in args.prior)
+    data = None
+    if args.trace:
+        if args.inlet_bar_g is None or args.speed_rpm is None:
+            raise CliError("--trace needs the trace's operating point: --inlet-bar-g BAR --speed-rpm RPM")
+        data = cal.trace_data(args.trace, args.inlet_bar_g, args.speed_rpm)
+    elif args.inlet_bar_g is not None or args.speed_rpm is not None:
+        raise CliError("--inlet-bar-g and --speed-rpm belong to --trace")
+    for path in (args.out, args.json):
+        if path:
+            _check_writable(path)
+    from tqdm import tqdm
+
+    with tqdm(desc="calibrate", unit=" runs", file=sys.stderr, disable=None, leave=False) as bar:
+        rep = cal.calibrate(base, names, data, priors, loo=not args.no_loo, progress=bar)
+    outputs = []
+    if args.out:
+        comments = {n: f"fitted, 1-sigma {rep.sigma[n]:.3g} ({rep.sigma_method[n]})" for n in rep.names}
+        header = [
+            f"rvmodel calibrate --fit {','.join(rep.names)} against {rep.data_source}",
+            f"{rep.within_10_pct()} of {len(rep.cases)} within ±10 %"
+            + (f"; leave-one-out RMS {rep.loo_rms_pct:.1f} %" if rep.loo_rms_pct is not None else ""),
+        ]
+        outputs.append((args.out, paramfile.dumps(rep.params, comments, header)))
+    if args.json:
+        outputs.append((args.json, _json_text(rep.to_dict())))
+    _write_all(outputs)
+    print(rep.to_text())
+    return 0
+
+
+_COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cmd_params,
+             "calibrate": _cmd_calibrate}  # fmt: skip
 
 
 def _one_line(exc: BaseException) -> str:

@@ -78,12 +78,16 @@ def slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl):
 
 @jit
 def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl, type2,
-                       constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta):  # fmt: skip
+                       constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta, coupled=False,
+                       coupling_torque=0.0):  # fmt: skip
     """Rotor and cylinder as two degrees of freedom coupled by the vane–slot contact (§7).
 
     I_r θ̈_r = M_g − M_f − [load on rotor] + Q_r,   I_c θ̈_c = −[load on cylinder] + Q_c,
     Q_c = −sgn(s) F R_c cos γ,  Q_r = +sgn(s) F R_rc. The ideal speed controller holds
     the shaft member's speed (θ̈ = 0 of the rotor for Type-I, of the cylinder for Type-II).
+    With ``coupled`` the shaft drives the motor rotor through the transducer coupling, whose
+    torque ``coupling_torque`` (N·m) is the load on the shaft instead of the motor curve; the
+    caller integrates the motor rotor (PHYSICS.md §5; kernel.rhs).
 
     Returns
     -------
@@ -107,7 +111,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
             alpha_c = 0.0
             load_shaft = q_c
         else:
-            load_shaft = -motor_torque(omega_c, omega_zero, coeffs)
+            load_shaft = coupling_torque if coupled else -motor_torque(omega_c, omega_zero, coeffs)
             alpha_c = (q_c - load_shaft) / i_cyl
         alpha = (drive + q_r) / i_rotor
         load_theta = load_shaft * omega_c / omega
@@ -116,7 +120,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
             alpha = 0.0
             load_shaft = drive + q_r
         else:
-            load_shaft = -motor_torque(omega, omega_zero, coeffs)
+            load_shaft = coupling_torque if coupled else -motor_torque(omega, omega_zero, coeffs)
             alpha = (drive - load_shaft + q_r) / i_rotor
         alpha_c = q_c / i_cyl
         load_theta = load_shaft

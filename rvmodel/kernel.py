@@ -23,18 +23,20 @@ from .geometry import (
     vane_length_derivative,
 )
 from .heat import heat_flow
-from .loads import friction_torque
+from .loads import friction_torque, motor_torque
 
 # --- state vector --------------------------------------------------------------------
 # chambers (kg, K), rotor speed ω (rad/s), cylinder mismatch φ = θ_c − (θ − γ) (rad) and
-# cylinder speed ω_c (rad/s) (both used only with a slot clearance), time (s), then the books.
-Y_MS, Y_TS, Y_MD, Y_TD, Y_W, Y_PHI, Y_WC, Y_T = 0, 1, 2, 3, 4, 5, 6, 7
-A_MIN, A_MOUT, A_HIN, A_HOUT, A_WGAS, A_Q, A_FRIC, A_LOAD, A_LEAK = 8, 9, 10, 11, 12, 13, 14, 15, 16
-N_STATE = 17
+# cylinder speed ω_c (rad/s) (both used only with a slot clearance), the twist ψ (rad) of the
+# transducer coupling and the motor rotor's speed ω_m (rad/s) (used only with a slot
+# clearance and a motor inertia), time (s), then the books.
+Y_MS, Y_TS, Y_MD, Y_TD, Y_W, Y_PHI, Y_WC, Y_PSI, Y_WM, Y_T = 0, 1, 2, 3, 4, 5, 6, 7, 8, 9
+A_MIN, A_MOUT, A_HIN, A_HOUT, A_WGAS, A_Q, A_FRIC, A_LOAD, A_LEAK = 10, 11, 12, 13, 14, 15, 16, 17, 18
+N_STATE = 19
 #: States the right-hand side depends on (the Jacobian's non-zero columns): the first
 #: N_DYN_RIGID for the rigid vane, the first N_DYN_CLEARANCE with a slot clearance.
 N_DYN_RIGID = 5
-N_DYN_CLEARANCE = 7
+N_DYN_CLEARANCE = 9
 N_DYN = N_DYN_CLEARANCE  # the largest
 
 # --- parameter vector ----------------------------------------------------------------
@@ -47,10 +49,12 @@ N_DYN = N_DYN_CLEARANCE  # the largest
  P_LOADKIND, P_W0,
  P_IR, P_IC, P_VARIANT,
  P_CLEAR, P_KC, P_ZETAC,
- P_JM, P_PBACK) = range(36)  # fmt: skip
-P_A1 = 36  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
-# P_IR, P_IC: the inertias in the equation of motion, with the flywheel and the motor rotor
-# J_m (P_JM) folded into the shaft member's; P_JM alone is used for the transducer torque.
+ P_JM, P_PBACK, P_COUPLED, P_KT, P_CT) = range(39)  # fmt: skip
+P_A1 = 39  # motor coefficients a1..a6 (Eq. 23) in P[P_A1 : P_A1 + 6]
+# P_IR, P_IC: the inertias in the equation of motion, with the flywheel and, for the rigid
+# vane, the motor rotor J_m (P_JM) folded into the shaft member's; P_JM alone gives the
+# transducer torque there. With a slot clearance (P_COUPLED = 1) the motor rotor is its own
+# degree of freedom behind the coupling's stiffness P_KT (N m/rad) and damping P_CT (N m s/rad).
 N_PARAM = P_A1 + 6
 
 # --- auxiliary outputs ---------------------------------------------------------------
@@ -144,11 +148,20 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     type2 = P[P_VARIANT] > 1.5
     constant_speed = int(P[P_LOADKIND]) == LOAD_CONSTANT_SPEED
     coeffs = P[P_A1 : P_A1 + 6]
+    coupled = P[P_COUPLED] > 0.0
+    psi_dot = 0.0
+    alpha_m = 0.0
     if P[P_CLEAR] > 0.0:
+        w_shaft = y[Y_WC] if type2 else w
+        coupling = P[P_KT] * y[Y_PSI] + P[P_CT] * (w_shaft - y[Y_WM]) if coupled else 0.0
         alpha, alpha_c, load_shaft, load_theta, contact, phi_dot = clearance_dynamics(
             theta, m_g - m_f, w, y[Y_PHI], y[Y_WC], rr, rc, rrc, k, P[P_IR], P[P_IC], type2, constant_speed,
-            coeffs, P[P_W0], P[P_CLEAR], P[P_KC], P[P_ZETAC],
+            coeffs, P[P_W0], P[P_CLEAR], P[P_KC], P[P_ZETAC], coupled, coupling,
         )  # fmt: skip
+        if coupled:  # the motor rotor behind the coupling: J_m ω̇_m = T − (−M_m(ω_m))
+            motor_load = -motor_torque(y[Y_WM], P[P_W0], coeffs)
+            alpha_m = (coupling - motor_load) / P[P_JM]
+            psi_dot = w_shaft - y[Y_WM]
     else:
         alpha, alpha_c, load_shaft, load_theta = rigid_dynamics(
             m_g - m_f, w, k, kp, P[P_IR], P[P_IC], type2, constant_speed, coeffs, P[P_W0])  # fmt: skip
@@ -163,6 +176,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dy[Y_W] = alpha * inv_w
     dy[Y_PHI] = phi_dot * inv_w
     dy[Y_WC] = alpha_c * inv_w
+    dy[Y_PSI] = psi_dot * inv_w
+    dy[Y_WM] = alpha_m * inv_w
     dy[Y_T] = inv_w
     dy[A_MIN] = m_in * inv_w
     dy[A_MOUT] = m_out * inv_w
@@ -181,9 +196,14 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     aux[X_MG] = m_g
     aux[X_MF] = m_f
     # the transducer between expander and motor carries the motor's torque plus what
-    # accelerates the motor rotor: T = J_m ω̇_shaft − M_m (zero extra at constant speed)
-    aux[X_LOAD] = load_shaft + P[P_JM] * (alpha_c if type2 else alpha)
-    aux[X_MOTOR] = load_shaft
+    # accelerates the motor rotor: T = J_m ω̇ − M_m (zero extra at constant speed). Rigidly
+    # coupled (rigid vane): ω̇ of the shaft; through the coupling: T is the coupling's torque.
+    if coupled and P[P_CLEAR] > 0.0:
+        aux[X_LOAD] = load_shaft
+        aux[X_MOTOR] = motor_load
+    else:
+        aux[X_LOAD] = load_shaft + P[P_JM] * (alpha_c if type2 else alpha)
+        aux[X_MOTOR] = load_shaft
     aux[X_ALPHA] = alpha
     aux[X_K] = k
     aux[X_KP] = kp

@@ -1,8 +1,9 @@
 """Model parameters: one immutable record, every field with unit, default and provenance.
 
 Defaults describe the paper's prototype (Table 1, Table 2). Values the paper does not give
-are marked ``assumption`` (a physically argued estimate) or ``calibrated`` (fitted once,
-for all six Table-3 cases together, by :mod:`rvmodel.calibrate`; see the README).
+are marked ``assumption`` (a physically argued estimate: a mass estimate, a catalogue motor
+class, PHYSICS.md) or ``calibrated`` (fitted once, for all six Table-3 cases together, by
+``rvmodel calibrate``: the inlet cut-off and the motor slope; see the README).
 """
 
 from __future__ import annotations
@@ -17,8 +18,19 @@ import numpy as np
 P_ATM_BAR = 1.01325
 
 
-def _f(default, unit, provenance, doc, lo=None, hi=None, lo_open=False, hi_open=False, choices=None,
-       none_ok=False, plausible=None):
+def _f(
+    default,
+    unit,
+    provenance,
+    doc,
+    lo=None,
+    hi=None,
+    lo_open=False,
+    hi_open=False,
+    choices=None,
+    none_ok=False,
+    plausible=None,
+):
     return field(
         default=default,
         metadata=dict(
@@ -139,17 +151,24 @@ class Parameters:
 
     # --- ports (not given in the paper) ----------------------------------------------
     inlet_area_mm2: float = _f(
-        17.33,
+        20.0,
         "mm^2",
-        "calibrated (rvmodel.calibrate, README)",
+        "assumption: the middle of PHYSICS.md §2's 10-30 mm^2 (not identifiable from Table 3, PHYSICS.md §8)",
         "Largest effective inlet port area A_in,max.",
         0.0,
         500.0,
         lo_open=True,
+        plausible=(10.0, 30.0, "PHYSICS.md §2: A_in,max of order 10-30 mm^2"),
     )
     inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
     inlet_cutoff_deg: float = _f(
-        147.7, "deg", "calibrated (rvmodel.calibrate, README)", "Inlet cut-off angle θ_ic.", 20.0, 350.0
+        182.59,
+        "deg",
+        "calibrated: `rvmodel calibrate` on Table 3, 1-sigma 7.1 (README)",
+        "Inlet cut-off angle θ_ic (the paper gives none; it sets the built-in volume ratio S(2π)/S(θ_ic)).",
+        20.0,
+        350.0,
+        plausible=(100.0, 260.0, "assumption: a built-in volume ratio between ≈ 8 and ≈ 1.1"),
     )
     discharge_area_mm2: float = _f(
         50.0,
@@ -159,6 +178,7 @@ class Parameters:
         0.0,
         1000.0,
         lo_open=True,
+        plausible=(20.0, 100.0, "PHYSICS.md §2: A_d,max of order 50 mm^2"),
     )
     port_ramp_deg: float = _f(10.0, "deg", "assumption", "Opening/closing ramp Δ of both ports.", 0.1, 90.0)
 
@@ -171,7 +191,13 @@ class Parameters:
         choices=("fanno", "nozzle", "none"),
     )
     radial_gap_um: float = _f(
-        20.0, "µm", "assumption (10-30 µm)", "Radial rotor-cylinder gap at the tangency line.", 0.0, 500.0
+        20.0,
+        "µm",
+        "assumption (10-30 µm)",
+        "Radial rotor-cylinder gap at the tangency line.",
+        0.0,
+        500.0,
+        plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
     )
     end_gap_um: float = _f(
         20.0,
@@ -180,6 +206,7 @@ class Parameters:
         "Axial gap at each vane end face (the rotor end-face paths are not modelled separately).",
         0.0,
         500.0,
+        plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
     )
     leak_flow_coefficient: float = _f(
         0.6, "-", "assumption", "Flow coefficient of the 'nozzle' leakage model.", 0.0, 1.0
@@ -204,12 +231,20 @@ class Parameters:
     # --- friction (paper Eq. 22, Table 1) -------------------------------------------
     friction_xi: float = _f(0.3, "-", "paper Table 1", "ξ: friction torque per unit gas torque.", 0.0, 0.95)
     friction_zeta_Nms: float = _f(
-        5.0e-3,
+        5.0e-3 / (2.0 * math.pi),
         "N m s/rad",
-        "paper Table 1",
-        "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω).",
+        "paper Table 1: ζ = 5.0e-3 with no unit given, read as N m per (rev/s) = 7.96e-4 N m s/rad; the reading "
+        "per rad/s (5e-3 N m s/rad) leaves 4 of 6 Table-3 peaks and a fit drives ζ to zero (README)",
+        "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω). The paper gives no unit "
+        "and says its ξ and ζ were chosen to fit its measurements.",
         0.0,
         1.0,
+        plausible=(
+            1e-4,
+            1e-2,
+            "assumption: Table 1's 5e-3 within a factor 2 up, to bearing-only friction "
+            "(1e-4) down; the paper gives no unit for ζ",
+        ),
     )
     friction_form: str = _f(
         "abs",
@@ -227,10 +262,31 @@ class Parameters:
         "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
         choices=("motor", "constant_speed"),
     )
+    coupling_stiffness_Nm_rad: float = _f(
+        300.0,
+        "N m/rad",
+        "assumption: torque transducer and two bellows couplings in series (small in-line transducers and "
+        "couplings: 100-2000 N m/rad)",
+        "Torsional stiffness of the drive train between the expander shaft and the motor rotor. Used only with a "
+        "slot clearance and motor_inertia_kgm2 > 0: the motor rotor is then its own degree of freedom behind this "
+        "spring, so a vane impact does not shake it (the rigid vane couples J_m rigidly).",
+        1.0,
+        1e6,
+        plausible=(100.0, 2000.0, "assumption: small in-line torque transducers and bellows couplings"),
+    )
+    coupling_damping_ratio: float = _f(
+        0.05,
+        "-",
+        "assumption: steel couplings, lightly damped (0.02-0.1)",
+        "Damping ratio of the drive-train coupling's torsional mode (with a slot clearance only).",
+        0.0,
+        2.0,
+    )
     motor_a1: float = _f(
-        -0.18,
+        -0.1532,
         "N m/(rad/s)",
-        "assumption: motor class 0.37 kW 4-pole (rated torque / rated slip speed; PHYSICS.md §5)",
+        "calibrated: `rvmodel calibrate` on Table 3 with the prior -0.18±0.1 of a 0.37 kW 4-pole motor "
+        "(rated torque / rated slip speed, PHYSICS.md §5), 1-sigma 0.057 (README)",
         "Eq. 23 coefficient a1, the motor's torque-speed slope (negative: braking above the zero-torque speed).",
         -100.0,
         0.0,
@@ -253,6 +309,7 @@ class Parameters:
         0.0,
         1.0,
         lo_open=True,
+        plausible=(0.8e-4, 1.5e-4, "mass estimate at l = 10 mm, shaft length 100-250 mm"),
     )
     cylinder_inertia_kgm2: float = _f(
         1.5e-3,
@@ -363,7 +420,8 @@ class Parameters:
     @classmethod
     def describe(cls) -> list[dict]:
         """One dict per field: name, default, unit, provenance, allowed (text), low, high
-        (numbers or None; see ``allowed`` for open/closed ends), choices, doc."""
+        (numbers or None; see ``allowed`` for open/closed ends), choices, plausible (the
+        physically plausible range, the calibration bounds, with its source; "" if none), doc."""
         out = []
         for f in fields(cls):
             m = f.metadata
@@ -377,8 +435,11 @@ class Parameters:
                     low=m["lo"],
                     high=m["hi"],
                     choices=m["choices"],
+                    plausible=(
+                        f"{m['plausible'][0]:g} … {m['plausible'][1]:g} ({m['plausible'][2]})" if m["plausible"] else ""
+                    ),
                     doc=m["doc"],
-                )
+                )  # fmt: skip
             )
         return out
 

@@ -63,6 +63,15 @@ class Result:
                 "rotor_speed_rpm": w * RPM,
                 # rigid vane: ω_c = k ω exactly; with a clearance the cylinder's own state
                 "cylinder_speed_rpm": (out_y[:, K.Y_WC] if s.clearance else k * w) * RPM,
+                # the brake motor's rotor: the shaft's speed, or its own behind the coupling
+                "motor_speed_rpm": (
+                    out_y[:, K.Y_WM]
+                    if s.coupled
+                    else (out_y[:, K.Y_WC] if s.clearance else k * w)
+                    if p.variant == "II"
+                    else w
+                )
+                * RPM,  # fmt: skip
                 "output_torque_Nm": out,
                 "gas_torque_Nm": gas,
                 "rotor_inertia_torque_Nm": rot,
@@ -209,21 +218,12 @@ def _books(s, rev, output_torque):
     energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
     w_shaft = end[K.A_LOAD]
     dh_is = fluid.isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)  # J/kg, ideal work per kg
-    # Output-torque extremes. Rigid vane: over every integration step (the 1° rows miss a
-    # little between them). Slot clearance: over the 1° rows, with the step extremes kept
-    # apart. The motor rotor J_m is coupled rigidly here, so during a vane impact (≈ 0.2 ms)
-    # J_m ω̇ spikes by N·m; the rig's transducer and coupling are torsionally compliant (a
-    # resonance of a few hundred Hz) and do not pass a 3 kHz impact to the motor rotor, so a
-    # step-level spike is not what the transducer reads. With J_m = 0 the two agree closely.
-    if s.clearance:
-        peak, low = output_torque.max(), output_torque.min()
-    else:
-        peak, low = max(output_torque.max(), rev.t_max), min(output_torque.min(), rev.t_min)
     return dict(
-        peak_output_torque_Nm=float(peak),
-        min_output_torque_Nm=float(low),
-        peak_output_torque_step_Nm=float(max(output_torque.max(), rev.t_max)),
-        min_output_torque_step_Nm=float(min(output_torque.min(), rev.t_min)),
+        # extremes over every integration step, not only the 1° rows: knocks are shorter (the
+        # transducer torque is smooth at the rows' scale: with a slot clearance the motor
+        # rotor sits behind the coupling's compliance, which a vane impact does not pass)
+        peak_output_torque_Nm=float(max(output_torque.max(), rev.t_max)),
+        min_output_torque_Nm=float(min(output_torque.min(), rev.t_min)),
         mean_output_torque_Nm=float(w_shaft / TWO_PI),
         shaft_power_W=float(w_shaft / t_rev),
         mean_speed_rpm=float(60.0 / t_rev),

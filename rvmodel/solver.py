@@ -67,6 +67,11 @@ class Setup:
         self.i_rotor = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
         self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
         j_m = p.motor_inertia_kgm2
+        # with a slot clearance the motor rotor sits behind the transducer coupling's
+        # compliance (its own degree of freedom): a vane impact (≈ 3 kHz) is far above the
+        # coupling's resonance (≈ 0.2-0.5 kHz) and does not shake the motor rotor. The rigid
+        # vane has no such excitation: there J_m is coupled rigidly (PHYSICS.md §5).
+        self.coupled = p.slot_clearance_mm > 0.0 and j_m > 0.0 and p.load == "motor"
         self.p_back = (p.outlet_pressure_bar if p.slot_back_pressure_bar is None else p.slot_back_pressure_bar) * 1e5
 
         P = np.zeros(K.N_PARAM)
@@ -91,9 +96,16 @@ class Setup:
         P[K.P_FSIGNED] = 1.0 if p.friction_form == "paper" else 0.0
         P[K.P_LOADKIND] = K.LOAD_MOTOR if p.load == "motor" else K.LOAD_CONSTANT_SPEED
         P[K.P_W0] = self.omega_set
-        P[K.P_IR] = self.i_rotor + (j_m if p.variant == "I" else 0.0)
-        P[K.P_IC] = self.i_cyl + (j_m if p.variant == "II" else 0.0)
+        rigid_jm = 0.0 if self.coupled else j_m
+        P[K.P_IR] = self.i_rotor + (rigid_jm if p.variant == "I" else 0.0)
+        P[K.P_IC] = self.i_cyl + (rigid_jm if p.variant == "II" else 0.0)
         P[K.P_JM] = j_m
+        if self.coupled:
+            shaft = self.i_rotor if p.variant == "I" else self.i_cyl
+            j_eff = j_m * shaft / (j_m + shaft)
+            P[K.P_COUPLED] = 1.0
+            P[K.P_KT] = p.coupling_stiffness_Nm_rad
+            P[K.P_CT] = 2.0 * p.coupling_damping_ratio * np.sqrt(p.coupling_stiffness_Nm_rad * j_eff)
         P[K.P_PBACK] = self.p_back
         P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
         P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
@@ -105,7 +117,8 @@ class Setup:
         # error-scale floors: newborn pocket mass, inlet temperature, set speed
         self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
         m0 = self.rho_in * self.v0
-        self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set])
+        self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set, 1e-4,
+                               self.omega_set])  # fmt: skip
         self.n_dyn = K.N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else K.N_DYN_RIGID
         # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
         self.omega_start = (
@@ -124,6 +137,7 @@ def _initial_state(s: Setup):
     y[K.Y_MD], y[K.Y_TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
     y[K.Y_W] = s.omega_start
     y[K.Y_WC] = s.omega_start * s.k0
+    y[K.Y_WM] = y[K.Y_WC] if s.params.variant == "II" else y[K.Y_W]  # the motor turns with the shaft
     return y
 
 
@@ -135,6 +149,7 @@ def _next_state(s: Setup, y_end):
     y[K.Y_MD], y[K.Y_TD] = y_end[K.Y_MS], y_end[K.Y_TS]
     y[K.Y_W] = y_end[K.Y_W]
     y[K.Y_PHI], y[K.Y_WC] = y_end[K.Y_PHI], y_end[K.Y_WC]
+    y[K.Y_PSI], y[K.Y_WM] = y_end[K.Y_PSI], y_end[K.Y_WM]
     return y
 
 
@@ -320,6 +335,7 @@ def simulate_at_rtol(params: Parameters | None = None) -> Result:
             # profile does not have to drift there through the shaft inertia (a flywheel)
             y0[K.Y_W] *= s.omega_set / omega_mean
             y0[K.Y_WC] *= s.omega_set / omega_mean
+            y0[K.Y_WM] *= s.omega_set / omega_mean
     periodic = max(res_books, res_knocks) < p.steady_tol
     if not periodic and not (s.clearance and res_books < NOT_PERIODIC_BOOKS_FACTOR * p.steady_tol):
         raise ConvergenceError(

@@ -364,3 +364,29 @@ def test_state_alone_runs_the_model():
     s = DashboardState()
     s.update()
     assert s.result.summary["peak_output_torque_Nm"] > 0
+
+
+# --- parameter files (issue 7: "Load parameter file" in Advanced) ---------------------------
+def test_load_parameter_file_sets_controls_and_base():
+    from app.state import DashboardState
+
+    st = DashboardState()
+    st.update()
+    text = "speed_rpm = 120\ninlet_cutoff_deg = 190.5\nrtol = 1e-6\n"
+    assert st.load_params(text.encode(), "fit.toml")
+    assert st.params_ok and "fit.toml: loaded" in st.params_message
+    assert st.speed_rpm == 120.0 and st.inlet_cutoff_deg == 190.5
+    p = st.parameters()
+    assert p.rtol == 1e-6  # a field without a control comes from the file
+    assert st.result.params.speed_rpm == 120.0 and st.result.params.rtol == 1e-6
+
+
+def test_bad_parameter_file_changes_nothing():
+    from app.state import DashboardState
+
+    st = DashboardState()
+    st.update()
+    before = st.result
+    assert not st.load_params(b"speed_rpm = 120\nmotor_a1 = 4\n", "<b>bad</b>.toml")
+    assert not st.params_ok and ":2:" in st.params_message and "motor_a1" in st.params_message
+    assert st.speed_rpm == rvmodel.Parameters().speed_rpm and st.result is before

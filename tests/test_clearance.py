@@ -31,12 +31,10 @@ def test_small_clearance_tends_to_rigid(runs, variant):
     peak_c = tiny.summary["peak_output_torque_Nm"]
     assert abs(peak_c - peak_r) / abs(peak_r) < 0.02
     # the whole trace, not only the peak, and the cylinder now follows k(θ) through the contact.
-    # The motor torque everywhere; the transducer torque (with J_m ω̇ of the rigidly coupled
-    # motor rotor) rings for a few degrees where the vane changes walls (up to 20 % of the peak
-    # at one row at 1 µm), so: close on 95 % of the rows, and the peak as above.
-    assert np.allclose(tiny.frame.motor_torque_Nm, rigid.frame.motor_torque_Nm, atol=0.02 * abs(peak_r))
-    diff = np.abs(tiny.frame.output_torque_Nm - rigid.frame.output_torque_Nm)
-    assert np.quantile(diff, 0.95) < 0.01 * abs(peak_r)
+    # the transducer torque: with the clearance the motor rotor sits behind the compliant
+    # coupling (a degree of freedom of its own), the rigid vane couples it rigidly; the two agree
+    assert np.allclose(tiny.frame.output_torque_Nm, rigid.frame.output_torque_Nm, atol=0.02 * abs(peak_r))
+    assert np.allclose(tiny.frame.motor_speed_rpm, rigid.frame.motor_speed_rpm, rtol=0.01)
     assert np.allclose(tiny.frame.cylinder_speed_rpm, rigid.frame.cylinder_speed_rpm, rtol=0.01)
 
 
@@ -103,9 +101,12 @@ def _mechanical_energy(s, y, aux):
     tab = s.tab
     theta = np.linspace(0, 2 * np.pi, y.shape[0])
     ke = 0.5 * s.P[K.P_IR] * y[:, K.Y_W] ** 2 + 0.5 * s.P[K.P_IC] * y[:, K.Y_WC] ** 2
+    # the motor rotor behind the coupling spring (with a clearance and J_m > 0)
+    ke = ke + 0.5 * s.P[K.P_JM] * y[:, K.Y_WM] ** 2 * s.coupled
+    coupling_pe = 0.5 * s.P[K.P_KT] * y[:, K.Y_PSI] ** 2
     lever = np.sqrt(s.r_c**2 - ((s.r_c - s.r_r) * np.sin(theta)) ** 2)
     delta = np.maximum(np.abs(lever * y[:, K.Y_PHI]) - s.P[K.P_CLEAR], 0.0)
-    pe = 0.5 * s.P[K.P_KC] * delta**2
+    pe = 0.5 * s.P[K.P_KC] * delta**2 + coupling_pe
     u = np.array(
         [
             m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
@@ -126,14 +127,16 @@ def test_energy_conserved_without_losses(variant):
         variant=variant, speed_rpm=240.0, slot_clearance_mm=0.02, contact_restitution=1.0,
         gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
         chamber_length_mm=1.0, dead_volume_cm3=10.0, outlet_pressure_bar=0.1, inlet_pressure_bar_g=0.01,
-        rtol=1e-7,
+        rtol=1e-7, coupling_damping_ratio=0.0,
     )  # fmt: skip
     s = solver.Setup(p)
+    assert s.coupled  # the motor rotor behind the elastic coupling takes part in the energy
     s.P[K.P_AIN] = 0.0  # sealed chambers
     s.P[K.P_AD] = 0.0
     s.P[K.P_A1 : K.P_A1 + 6] = 0.0  # no load
     y0 = solver._initial_state(s)
     y0[K.Y_WC] = y0[K.Y_W] * kinematic_ratio(0.0, s.r_r, s.r_c)
+    y0[K.Y_WM] = y0[K.Y_WC] if variant == "II" else y0[K.Y_W]
     rev = solver.run_revolution(s, y0)
     ke, pe, u = _mechanical_energy(s, rev.y, rev.aux)
     total = ke + pe + u
@@ -149,12 +152,12 @@ def test_energy_conserved_without_losses(variant):
 def test_knocking_effect_versus_speed(runs):
     """The paper (§4.4) observes that knocking distorts the torque peak most at low speed.
 
-    What this model finds with a 20 µm clearance (peaks over every integration step): at
-    2 bar(g) the peak rises by ≈ 3 % at 120 rpm and by ≈ 0.1 % at 360 rpm, as the paper
-    observes; at 3 bar(g) it rises by ≈ 2.7 % at 120 rpm and ≈ 5 % at 360 rpm, the other
-    way round. In every case the effect is a few per cent: the output torque is the braking
-    motor's (Eq. 23), a function of the rotor speed, which the impacts change only through
-    the rotor's inertia. This test pins both findings so that a change to them is seen.
+    What this model finds with a 20 µm clearance at the calibrated defaults (transducer torque,
+    peaks over every integration step; the motor rotor behind the compliant coupling): the
+    peak rises by ≈ 2 % (2 bar g) and ≈ 0.5 % (3 bar g) at 120 rpm but by ≈ 17 % and ≈ 13 % at
+    360 rpm — the other way round from the paper: the impacts grow with speed (largest contact
+    force ≈ 18-20 N at 120 rpm, ≈ 28 N at 360 rpm) and ring in the drive train. This test pins
+    the finding so that a change to it is seen.
     """
 
     def effect(speed, bar):
@@ -165,9 +168,9 @@ def test_knocking_effect_versus_speed(runs):
 
     e2 = {n: effect(n, 2.0) for n in (120.0, 360.0)}
     e3 = {n: effect(n, 3.0) for n in (120.0, 360.0)}
-    assert all(0.0 <= e < 0.1 for e in (*e2.values(), *e3.values()))
-    assert e2[360.0] < 0.5 * e2[120.0]  # 2 bar(g): as the paper observes
-    assert e3[360.0] > e3[120.0]  # 3 bar(g): the model disagrees with the paper here
+    assert all(0.0 <= e < 0.25 for e in (*e2.values(), *e3.values()))
+    assert e2[120.0] < 0.05 and e3[120.0] < 0.05  # small at low speed
+    assert e2[360.0] > 2 * e2[120.0] and e3[360.0] > 2 * e3[120.0]  # grows with speed: unlike the paper
     f120 = runs["I", 120.0, 0.02].summary["max_contact_force_N"]
     f360 = runs["I", 360.0, 0.02].summary["max_contact_force_N"]
     assert 0.2 < f120 / f360 < 5.0  # the impacts are of similar strength at both speeds

@@ -25,9 +25,10 @@ def _raises(field_name, value, allowed_pattern, **kw):
 
 def test_defaults_valid_and_describe_the_prototype():
     p = Parameters()
-    assert (p.rotor_radius_mm, p.cylinder_radius_mm, p.chamber_length_mm) == (29.0, 35.0, 25.0)
+    assert (p.rotor_radius_mm, p.cylinder_radius_mm, p.chamber_length_mm) == (29.0, 35.0, 10.0)  # PHYSICS.md §1
     assert (p.vane_length_mm, p.vane_thickness_mm) == (16.0, 4.0)
-    assert (p.friction_xi, p.friction_zeta_Nms) == (0.3, 5.0e-3)
+    # Table 1: ξ = 0.3, ζ = 5.0e-3 per (rev/s) (no unit printed; README)
+    assert (p.friction_xi, p.friction_zeta_Nms) == (0.3, pytest.approx(5.0e-3 / (2 * np.pi)))
     assert p.pressure_ratio == pytest.approx((P_ATM_BAR + p.inlet_pressure_bar_g) / p.outlet_pressure_bar)
 
 
@@ -182,7 +183,8 @@ def test_describe_lists_every_field_with_unit_and_provenance():
 ASSUMED = ["dead_volume_cm3", "inlet_area_mm2", "inlet_open_deg", "inlet_cutoff_deg", "discharge_area_mm2",
            "port_ramp_deg", "radial_gap_um", "end_gap_um", "rotor_inertia_kgm2", "cylinder_inertia_kgm2",
            "motor_a1", "inlet_temperature_K", "wall_temperature_K", "contact_stiffness_N_m",
-           "contact_restitution"]  # fmt: skip
+           "contact_restitution", "motor_inertia_kgm2", "slot_back_pressure_bar", "coupling_stiffness_Nm_rad",
+           "coupling_damping_ratio"]  # fmt: skip
 
 
 def test_assumptions_documented_as_such():
@@ -211,3 +213,20 @@ def test_defaults_within_their_own_ranges():
 def test_dead_volume_too_small_for_vane_correction_rejected():
     with pytest.raises(ValueError, match="dead_volume_cm3"):
         Parameters(dead_volume_cm3=0.0005)
+
+
+def test_every_plausible_range_has_a_provenance_and_contains_the_default():
+    for r in Parameters.describe():
+        rng = Parameters.plausible_range(r["name"])
+        if rng is None:
+            continue
+        lo, hi, prov = rng
+        assert lo < hi and prov, r["name"]
+        d = r["default"]
+        assert lo <= d <= hi, (r["name"], d, rng)
+
+
+def test_none_is_accepted_only_where_declared():
+    assert Parameters(slot_back_pressure_bar=None).slot_back_pressure_bar is None
+    with pytest.raises(ValueError, match="speed_rpm"):
+        Parameters(speed_rpm=None)

@@ -130,7 +130,7 @@ def test_shaft_work_is_indicated_minus_friction(runs, kw):
 
 def test_closed_pocket_isentropic_ideal(runs):
     """First law of the closed pocket (inlet shut after 163°, adiabatic, leak-free): p V^κ = const."""
-    r = runs(gas="ideal", **CLEAN)
+    r = runs(gas="ideal", inlet_cutoff_deg=163.0, **CLEAN)
     f = r.frame[r.frame.crank_angle_deg >= r.params.inlet_cutoff_deg + 1.0]
     pvk = f.suction_pressure_bar * f.suction_volume_cm3**fluid.KAPPA_AIR
     assert pvk.max() / pvk.min() - 1.0 < 1e-4

@@ -9,7 +9,7 @@ import pytest
 import rvmodel
 from rvmodel import validation
 from rvmodel.measured import load_table3
-from rvmodel.validation import MODEL_COLUMNS, ModelColumn, error_pct, validate
+from rvmodel.validation import MODEL_COLUMNS, ModelColumn, case_parameters, error_pct, validate
 
 
 class _Fake:
@@ -113,8 +113,77 @@ def test_validate_runs_the_model():
 
 
 def test_calibrated_defaults_reach_the_readme_figures():
-    """The README's validation table (calibrated defaults): regression guard on the fit."""
-    df = validate()
+    """The README's validation table (calibrated defaults): at least 5 of 6 peaks within ±10 %."""
+    df = validate(columns=[MODEL_COLUMNS[0]])
     within = int((df["error_pct"].abs() <= 10.0).sum())
-    assert within >= 2
-    assert (df["error_pct"].abs() <= 65.0).all()
+    assert within >= 5
+    assert (df["error_pct"].abs() <= 15.0).all()
+
+
+def test_defaults_are_the_calibration_result():
+    """`rvmodel calibrate` (the defaults' fit) from the defaults' fixed fields returns the defaults'
+    fitted values (within a tenth of their 1-sigma), none of them on a bound."""
+    from rvmodel import calibrate
+
+    rep = calibrate.calibrate(loo=False)
+    p = rvmodel.Parameters()
+    for name in calibrate.DEFAULT_FIT:
+        assert abs(rep.values[name] - getattr(p, name)) < 0.1 * rep.sigma[name], name
+    assert rep.on_bound == []
+    assert rep.within_10_pct() >= 5
+
+
+# --- the paper's qualitative findings with the defaults -------------------------------------------
+@pytest.fixture(scope="module")
+def table3_runs():
+    p = rvmodel.Parameters()
+    return {(n, b): rvmodel.simulate(case_parameters(p, n, b)) for n, b in ((120, 2), (120, 3), (236, 2), (240, 3),
+                                                                            (360, 2), (360, 3))}  # fmt: skip
+
+
+def _amplitude(col):
+    return 0.5 * float(np.ptp(col))
+
+
+def test_low_speed_output_is_expansion_driven(table3_runs):
+    """§4.3: at 120 rpm the output follows the expansion (gas) torque; the inertia torques are small."""
+    for bar in (2, 3):
+        f = table3_runs[120, bar].frame
+        assert _amplitude(f.cylinder_inertia_torque_Nm) < 0.2 * f.gas_torque_Nm.max()
+        assert np.corrcoef(f.gas_torque_Nm, f.output_torque_Nm)[0, 1] > 0.9
+
+
+def test_cylinder_inertia_torque_grows_with_speed(table3_runs):
+    """§4.3: the cylinder inertia torque grows with speed. Under the calibrated soft motor the
+    120 rpm value carries the rotor's speed ripple (±13 %), so it grows ≈ 3.7× from 120 to 360 rpm
+    rather than the 9× of speed² (README: which findings hold); at constant speed it is speed²."""
+    for bar in (2, 3):
+        a = [_amplitude(table3_runs[n, bar].frame.cylinder_inertia_torque_Nm) for n in (120, 236 if bar == 2 else 240,
+                                                                                          360)]  # fmt: skip
+        assert a[0] < a[1] < a[2]
+        assert 2.5 < a[2] / a[0] < 9.5
+    p = rvmodel.Parameters(load="constant_speed", inlet_pressure_bar_g=3.0)
+    c120, c360 = (_amplitude(rvmodel.simulate(p.replace(speed_rpm=n)).frame.cylinder_inertia_torque_Nm)
+                  for n in (120.0, 360.0))  # fmt: skip
+    assert c360 / c120 == pytest.approx(9.0, rel=0.05)
+
+
+def test_mean_output_torque_positive_at_all_table3_cases(table3_runs):
+    assert all(r.summary["mean_output_torque_Nm"] > 0.05 for r in table3_runs.values())
+
+
+def test_flywheel_lowers_the_peak_and_lifts_the_minimum():
+    """Fig. 11: 600 rpm, 5 bar(g), Type-I, with and without a flywheel."""
+    p = rvmodel.Parameters(speed_rpm=600.0, inlet_pressure_bar_g=5.0)
+    a, b = (rvmodel.simulate(p.replace(flywheel_inertia_kgm2=fw)).summary for fw in (0.0, 2e-3))
+    assert b["peak_output_torque_Nm"] < 0.9 * a["peak_output_torque_Nm"]
+    assert b["min_output_torque_Nm"] > a["min_output_torque_Nm"] + 0.1
+    assert b["mean_output_torque_Nm"] == pytest.approx(a["mean_output_torque_Nm"], rel=0.02)
+
+
+def test_type2_output_is_steadier_than_type1():
+    """Fig. 12: at 600 rpm, 5 bar(g) the cylinder-shaft machine gives a steadier output torque."""
+    p = rvmodel.Parameters(speed_rpm=600.0, inlet_pressure_bar_g=5.0)
+    one, two = (rvmodel.simulate(p.replace(variant=v)).frame.output_torque_Nm for v in ("I", "II"))
+    assert two.std() < 0.8 * one.std()
+    assert np.ptp(two) < np.ptp(one)
