@@ -236,10 +236,11 @@ def _distance_to_periodic(change, last_change):
 
 
 #: Accuracy control: a run whose mass or energy books do not close at the requested ``rtol``
-#: is run again with ``rtol`` divided by RTOL_TIGHTEN, at most RTOL_RETRIES times, before it
-#: is refused (e.g. an early cut-off at 3 bar(g): 1.05 % at rtol 1e-5, 0.00 % at 1e-7).
+#: is run again with ``rtol`` divided by RTOL_TIGHTEN, down to RTOL_FLOOR, before it is
+#: refused (e.g. an early cut-off at 3 bar(g): 1.05 % at rtol 1e-5, 0.00 % at 1e-7).
 RTOL_TIGHTEN = 10.0
-RTOL_RETRIES = 2
+RTOL_FLOOR = 1e-8
+RTOL_RETRIES = 6
 
 
 def simulate(params: Parameters | None = None) -> Result:
@@ -247,7 +248,7 @@ def simulate(params: Parameters | None = None) -> Result:
 
     Where the result's books do not close at ``params.rtol`` (a :class:`PhysicsError` from
     :meth:`Result.check` about the mass or energy books), the run is repeated with a tighter
-    tolerance (``rtol / 10``, twice at most) before it is refused; ``summary["rtol_used"]``
+    tolerance (``rtol / 10`` each time, down to 1e-8) before it is refused; ``summary["rtol_used"]``
     and ``summary["accuracy_retries"]`` say what was needed. Other errors are not retried.
     """
     p = params if params is not None else Parameters()
@@ -259,7 +260,7 @@ def simulate(params: Parameters | None = None) -> Result:
         try:
             res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol))
         except PhysicsError as exc:
-            if "books do not close" not in str(exc) or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < 1e-10:
+            if "books do not close" not in str(exc) or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
                 raise PhysicsError(f"{exc} (after tightening rtol to {rtol:g})" if retry else str(exc)) from None
             rtol /= RTOL_TIGHTEN
             continue

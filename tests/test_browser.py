@@ -177,7 +177,7 @@ def test_upload_overlays_trace_and_bad_file_is_reported(app_server, new_page, tm
     page, errors = new_page()
     open_dashboard(page, app_server.url)
     good = ROOT / "measured" / "example_trace.csv"
-    page.locator("input[type=file]").set_input_files(str(good))
+    page.locator('input[type=file][accept^=".csv"]').set_input_files(str(good))
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0")
     trace = data(page, "torque_trace")
     expected = pd.read_csv(good, comment="#")
@@ -187,11 +187,37 @@ def test_upload_overlays_trace_and_bad_file_is_reported(app_server, new_page, tm
 
     bad = tmp_path / "broken.csv"
     bad.write_text("crank_angle_deg,torque_Nm\n0,0.1\n5,abc\n")
-    page.locator("input[type=file]").set_input_files(str(bad))
+    page.locator('input[type=file][accept^=".csv"]').set_input_files(str(bad))
     message = page.get_by_text("broken.csv was not loaded")
     message.wait_for()
     assert "line 3" in message.inner_text()
     assert {n: data(page, n) for n in plots} == plots
+    assert errors == [], errors
+
+
+def test_parameter_file_loads_and_bad_file_is_reported(app_server, new_page, tmp_path):
+    """Advanced → "Load parameter file": a calibrate-style TOML file sets the controls and reruns;
+    a bad one is reported (file, line, field) as plain text and changes nothing."""
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    page.get_by_text("Advanced: parameters the paper does not give").click()
+    before = peak(page)
+    good = tmp_path / "fit.toml"
+    good.write_text("# from rvmodel calibrate\ninlet_cutoff_deg = 150.0\n")
+    page.locator('input[type=file][accept^=".toml"]').set_input_files(str(good))
+    page.get_by_text("fit.toml: loaded").wait_for()
+    page.wait_for_function(
+        f"() => Math.max(...Bokeh.documents[0].get_model_by_name('torque').data.output_torque_Nm) != {before}"
+    )
+    after = data(page, "torque")
+    bad = tmp_path / "<b>x<b>.toml"
+    bad.write_text("speed_rpm = 240\nmotor_a1 = 5\n")
+    page.locator('input[type=file][accept^=".toml"]').set_input_files(str(bad))
+    msg = page.get_by_text("Not loaded:")
+    msg.wait_for()
+    text = msg.inner_text()
+    assert ":2:" in text and "motor_a1" in text and "<b>x<b>.toml" in text  # shown literally
+    assert data(page, "torque") == after
     assert errors == [], errors
 
 

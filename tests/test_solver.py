@@ -461,3 +461,24 @@ def test_to_csv_round_trip(base, tmp_path):
     assert any("indicated_work_J" in line for line in header)
     # also from a text buffer without a path
     assert pd.read_csv(io.StringIO(base.to_csv()), comment="#").shape == back.shape
+
+
+# --- accuracy control: no false refusals --------------------------------------------------------
+
+
+def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
+    """A coarse rtol whose energy books do not close is run again tighter, not refused; the summary says so."""
+    from rvmodel import solver
+    from rvmodel.result import PhysicsError
+
+    p = Parameters(rtol=1e-2)
+    with pytest.raises(PhysicsError, match="books do not close"):
+        solver.simulate_at_rtol(p)  # the single-tolerance run is refused ...
+    r = rvmodel.simulate(p)  # ... the public one tightens and retries
+    assert r.summary["accuracy_retries"] >= 1 and r.summary["rtol_used"] < 1e-2
+    assert abs(r.summary["energy_balance_error"]) < 0.01
+    assert r.params == p  # the result reports the parameters asked for
+
+
+def test_a_run_that_closes_is_not_retried(base):
+    assert base.summary["accuracy_retries"] == 0 and base.summary["rtol_used"] == Parameters().rtol
