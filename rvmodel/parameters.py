@@ -337,9 +337,10 @@ class Parameters:
 
     # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
     contact_stiffness_N_m: float = _f(
-        1.0e8,
+        5.0e7,
         "N/m",
-        "assumption (vane bending stiffness 3EI/L^3, 5e7-4e8)",
+        "assumption: the vane's bending stiffness 3EI/L^3 of a 4 x 10 mm steel vane over its protrusion L = "
+        "8-12 mm (2e7-1.6e8)",
         "Contact stiffness K of the vane on a slot wall.",
         1e3,
         1e12,

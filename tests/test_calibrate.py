@@ -181,3 +181,19 @@ def test_cli_calibrate_bad_arguments(capsys, argv, words):
     code = cli.main(argv)
     _, err = capsys.readouterr()
     assert code == 2 and words in err and err.count("\n") == 1
+
+
+def test_near_singular_jacobian_uses_a_profile(tmp_path, monkeypatch):
+    """Where the scaled Jacobian's condition number is above PROFILE_CONDITION, σ comes from a
+    profile: the discharge area hardly moves a 240 rpm trace, so its profile σ spans the range."""
+    monkeypatch.setattr(calibrate, "PROFILE_POINTS", 5)
+    p = Parameters(speed_rpm=240.0, inlet_pressure_bar_g=3.0)
+    data = calibrate.trace_data(_trace_file(tmp_path, p, step=10), 3.0, 240.0)
+    rep = calibrate.calibrate(Parameters(), ["inlet_cutoff_deg", "discharge_area_mm2"], data, priors={}, loo=False)
+    assert rep.condition_number > calibrate.PROFILE_CONDITION
+    assert set(rep.sigma_method.values()) == {"profile"}
+    lo, hi, _ = Parameters.plausible_range("discharge_area_mm2")
+    assert rep.sigma["discharge_area_mm2"] > 0.2 * (hi - lo)  # barely determined
+    c_lo, c_hi, _ = Parameters.plausible_range("inlet_cutoff_deg")
+    assert rep.sigma["inlet_cutoff_deg"] < 0.1 * (c_hi - c_lo)  # well determined
+    assert rep.values["inlet_cutoff_deg"] == pytest.approx(p.inlet_cutoff_deg, abs=2.0)

@@ -154,9 +154,9 @@ def test_knocking_effect_versus_speed(runs):
 
     What this model finds with a 20 µm clearance at the calibrated defaults (transducer torque,
     peaks over every integration step; the motor rotor behind the compliant coupling): the
-    peak rises by ≈ 2 % (2 bar g) and ≈ 0.5 % (3 bar g) at 120 rpm but by ≈ 17 % and ≈ 13 % at
+    peak rises by ≈ 2 % (2 bar g) and ≈ 0.5 % (3 bar g) at 120 rpm but by ≈ 17 % and ≈ 13.5 % at
     360 rpm — the other way round from the paper: the impacts grow with speed (largest contact
-    force ≈ 18-20 N at 120 rpm, ≈ 28 N at 360 rpm) and ring in the drive train. This test pins
+    force ≈ 13-15 N at 120 rpm, ≈ 20 N at 360 rpm) and ring in the drive train. This test pins
     the finding so that a change to it is seen.
     """
 
@@ -216,3 +216,21 @@ def test_clearance_with_flywheel(variant):
     # knocking changes the books only by the contact's own losses: shaft work within 2 %
     assert r.summary["shaft_work_J"] == pytest.approx(rigid.summary["shaft_work_J"], rel=0.02)
     assert abs(r.summary["mass_balance_error"]) < 1e-3 and abs(r.summary["energy_balance_error"]) < 5e-3
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_transducer_torque_is_motor_torque_plus_motor_inertia_behind_the_coupling(runs, variant):
+    """With a clearance the motor rotor is its own degree of freedom behind the coupling:
+    transducer torque = J_m dω_m/dt − M_m(ω_m) (ω̇_m from the motor-speed column, central
+    differences), and the motor rotor turns with the shaft on the average."""
+    r = runs[variant, 120.0, 0.02]
+    f, p = r.frame, r.params
+    t = f.time_s.to_numpy()
+    alpha_m = np.gradient(f.motor_speed_rpm.to_numpy() * 2 * np.pi / 60, t)
+    expected = f.motor_torque_Nm.to_numpy() + p.motor_inertia_kgm2 * alpha_m
+    inner = slice(3, -3)
+    scale = f.output_torque_Nm.abs().max()
+    err = np.abs(f.output_torque_Nm.to_numpy() - expected)[inner]
+    assert np.quantile(err, 0.9) < 0.03 * scale  # differences of 1° rows resolve the ≈ 290 Hz mode roughly
+    shaft = f.cylinder_speed_rpm if variant == "II" else f.rotor_speed_rpm
+    assert f.motor_speed_rpm.mean() == pytest.approx(shaft.mean(), rel=1e-3)
