@@ -339,32 +339,49 @@ class CalibrationReport:
 
 
 def _profile_sigma(prob, data, u_opt, j, chi2_min, unit):
-    """Half-width (scaled units) of the range where the profile χ² stays below chi2_min + unit."""
+    """1-σ (scaled units) of parameter j from its profile χ²: the others re-fitted at each of
+    PROFILE_POINTS values over the range and at the optimum; σ is half the distance between
+    the two crossings of chi2_min + unit (linear interpolation between points), or the one
+    crossing's distance where the other side reaches a bound; inf if neither side crosses."""
     others = [i for i in range(u_opt.size) if i != j]
-    grid = np.linspace(0.0, 1.0, PROFILE_POINTS)
-    chi2 = []
-    for g in grid:
+
+    def chi2_at(g):
         if not others:
             u = u_opt.copy()
             u[j] = g
-            chi2.append(2.0 * 0.5 * float(np.sum(prob.residuals(u, data) ** 2)))
-            continue
+            return float(np.sum(prob.residuals(u, data) ** 2))
 
-        def sub(v, g=g):
+        def sub(v):
             u = u_opt.copy()
             u[j] = g
             u[others] = v
             return prob.residuals(u, data)
 
         sol = least_squares(sub, u_opt[others], bounds=(0.0, 1.0), diff_step=0.01, max_nfev=20)
-        chi2.append(float(np.sum(sol.fun**2)))
-    chi2 = np.array(chi2)
-    inside = grid[chi2 <= chi2_min + unit]
-    if inside.size == 0:  # the grid is coarser than the interval
-        return 0.5 / (PROFILE_POINTS - 1)
-    if inside.min() <= 0.0 and inside.max() >= 1.0:
+        return float(np.sum(sol.fun**2))
+
+    grid = np.unique(np.append(np.linspace(0.0, 1.0, PROFILE_POINTS), u_opt[j]))
+    chi2 = np.array([chi2_at(g) for g in grid])
+    level = min(chi2_min, chi2.min()) + unit
+    k = int(np.argmin(np.abs(grid - u_opt[j])))
+
+    def crossing(step):
+        i = k
+        while 0 <= i + step < grid.size:
+            a, b = chi2[i], chi2[i + step]
+            if b > level >= a:
+                return grid[i] + (level - a) / (b - a) * (grid[i + step] - grid[i])
+            i += step
+        return None
+
+    left, right = crossing(-1), crossing(+1)
+    if left is None and right is None:
         return math.inf
-    return 0.5 * (inside.max() - inside.min() + 1.0 / (PROFILE_POINTS - 1))
+    if left is None:
+        return right - u_opt[j]
+    if right is None:
+        return u_opt[j] - left
+    return 0.5 * (right - left)
 
 
 def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, data: Data | None = None,
