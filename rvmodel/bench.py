@@ -3,7 +3,12 @@
 Prints
 
 - warm: the median wall time of one operating point (default parameters, real gas) over
-  ``--repeats`` calls in this process, after one warm-up call;
+  ``--repeats`` calls in this process, after one warm-up call, for the default integrator
+  (Rodas4) and, side by side in the same run, the methods it is compared with (ROS2, the
+  integrator before it, and Rodas5P);
+- scipy's LSODA on the same compiled right-hand side (``kernel.rhs``) over the last
+  revolution of the default point, from the same start state (``res.run``), against the
+  compiled integrator: wall time, right-hand-side evaluations and the ratio;
 - cold: the wall time of the first ``simulate`` in a fresh process (a subprocess), from
   ``import rvmodel`` to the returned Result, and the whole process including interpreter
   start-up — with numba's on-disk cache warm (the normal case after the first run on a
@@ -40,13 +45,12 @@ print(json.dumps({"import_s": t1 - t0, "first_simulate_s": t2 - t1}))
 
 _ONE_REV = """
 import json, time
-from rvmodel.parameters import Parameters
-from rvmodel.solver import Setup, _initial_state, run_revolution
-s = Setup(Parameters())
-y0 = _initial_state(s)
-run_revolution(s, y0)  # compile or warm up
+import rvmodel
+from rvmodel.layout import PARAM
+from rvmodel.solver import run_revolution
+run = rvmodel.simulate(rvmodel.Parameters()).run  # compiles (or loads) and warms up
 t = time.perf_counter()
-run_revolution(s, y0)
+run_revolution(run.setup, run.y0, run.P[PARAM.W0])
 print(json.dumps({"revolution_s": time.perf_counter() - t}))
 """
 
@@ -60,18 +64,59 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def warm_time(repeats: int = 20, **changes) -> list[float]:
-    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes))``."""
+def warm_time(repeats: int = 20, method: str | None = None, **changes) -> list[float]:
+    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method)``."""
     import rvmodel
 
     p = rvmodel.Parameters(**changes)
-    rvmodel.simulate(p)
+    rvmodel.simulate(p, method=method)
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        rvmodel.simulate(p)
+        rvmodel.simulate(p, method=method)
         times.append(time.perf_counter() - t)
     return times
+
+
+def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> dict:
+    """One revolution of the periodic state, scipy LSODA against the compiled integrator.
+
+    Both integrate ``kernel.rhs`` (compiled) from the start state of the last revolution of
+    ``simulate`` (``res.run``) with the same parameter vector. Returns the best wall times (s),
+    right-hand-side evaluations and the indicated work of each.
+    """
+    import numpy as np
+    from scipy.integrate import solve_ivp
+
+    import rvmodel
+    from rvmodel import fluid
+    from rvmodel.kernel import rhs
+    from rvmodel.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
+    from rvmodel.solver import run_revolution
+
+    run = rvmodel.simulate(rvmodel.Parameters(**changes)).run
+    s, y0, P = run.setup, run.y0, run.P
+    tab = s.tab
+    dy, aux = np.empty(N_STATE), np.empty(N_AUX)
+    st_s, st_d = np.empty(fluid.NQ), np.empty(fluid.NQ)
+
+    def f(theta, y):
+        rhs(float(theta), np.ascontiguousarray(y), P, tab.grid, tab.props, tab.transport, dy, aux, st_s, st_d)
+        return dy.copy()
+
+    atol = 1e-3 * rtol * np.maximum(np.abs(run.y).max(axis=0), 1e-30)
+    atol[N_DYN_RIGID : STATE.T] = 1e-12
+    best_l = best_c = np.inf
+    for _ in range(repeats):
+        t = time.perf_counter()
+        sol = solve_ivp(f, (0.0, 2 * np.pi), y0, method="LSODA", rtol=rtol, atol=atol, first_step=1e-6)
+        best_l = min(best_l, time.perf_counter() - t)
+        t = time.perf_counter()
+        again = run_revolution(s, y0, P[PARAM.W0], rtol=rtol)
+        best_c = min(best_c, time.perf_counter() - t)
+    return dict(lsoda_s=best_l, lsoda_rhs=int(sol.nfev), lsoda_work_J=float(sol.y[STATE.W_GAS, -1]),
+                compiled_s=best_c, compiled_rhs=again.counts["rhs"], compiled_work_J=float(again.y[-1, STATE.W_GAS]),
+                method=again.method)  # fmt: skip
 
 
 def validate_time(repeats: int = 3, rigid_only: bool = False) -> list[float]:
@@ -113,20 +158,32 @@ def main(argv=None) -> int:
             f"cold, empty caches     : first simulate {cold0['first_simulate_s'] * 1e3:8.0f} ms "
             f"(import rvmodel {cold0['import_s'] * 1e3:.0f} ms; whole process {wall0 * 1e3:.0f} ms)"
         )
-    times = warm_time(repeats)
+    from .solver import DEFAULT_METHOD
+
+    methods = [DEFAULT_METHOD] + [m for m in ("ros2", "rodas5p") if m != DEFAULT_METHOD]
+    for m in methods:
+        times = warm_time(repeats, method=m)
+        print(
+            f"warm, one operating point (default, real gas), {m:8s}: median {statistics.median(times) * 1e3:.1f} ms "
+            f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 10 ms"
+        )
+    for m in methods[:2]:
+        times = warm_time(repeats, method=m, slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
+        print(
+            f"warm, 20 µm slot clearance (120 rpm, 2 bar g), {m:8s}: median {statistics.median(times) * 1e3:.1f} ms "
+            f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 30 ms"
+        )
+    cmp = lsoda_against_compiled()
     print(
-        f"warm, one operating point (default, real gas): median {statistics.median(times) * 1e3:.1f} ms "
-        f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 50 ms"
-    )
-    times = warm_time(repeats, slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
-    print(
-        f"warm, 20 µm slot clearance (120 rpm, 2 bar g): median {statistics.median(times) * 1e3:.1f} ms "
-        f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 200 ms"
+        f"one revolution, rtol 1e-5: scipy LSODA on the compiled rhs {cmp['lsoda_s'] * 1e3:.1f} ms "
+        f"({cmp['lsoda_rhs']} rhs), compiled {cmp['method']} {cmp['compiled_s'] * 1e3:.1f} ms "
+        f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
+        f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
     )
     vt = validate_time(rigid_only=True)
     print(
         f"validate, rigid model (six Table-3 cases): median {statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  "
-        f"target <= 1000 ms"
+        f"target <= 100 ms"
     )
     vt = validate_time()
     print(

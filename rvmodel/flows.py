@@ -9,6 +9,7 @@ import numpy as np
 
 from ._jit import jit
 from .fluid import KAPPA_AIR, R_AIR
+from .layout import LEAK
 
 #: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).
 R_LINEAR = 0.9999
@@ -129,15 +130,15 @@ def internal_leakage(kind, p_s, t_s, p_d, t_d, vane_out, length, vane_thickness,
     Paths: the rotor–cylinder tangency gap (gap δ_r, width l, equivalent length
     ``seal_length`` from the gap shape, :func:`tangency_seal_length`) and the two vane
     end-face gaps (gap δ_e, width R_rc − R_r = ``vane_out``, length the vane thickness).
-    Rotor end faces are not modelled separately (their path is long). ``kind``: 0 none,
-    1 Fanno-type channel flow (:func:`channel_flow`), 2 isentropic nozzle through the gap
+    Rotor end faces are not modelled separately (their path is long). ``kind`` (layout.LEAK): NONE,
+    FANNO, Fanno-type channel flow (:func:`channel_flow`), or NOZZLE, an isentropic nozzle through the gap
     areas with flow coefficient ``cd``.
 
     Parameters: pressures in Pa, temperatures in K, lengths in m, ``mu`` in Pa s.
     """
-    if kind == 0:
+    if kind == LEAK.NONE:
         return 0.0
-    if kind == 2:
+    if kind == LEAK.NOZZLE:
         return nozzle_flow(cd * (gap_r * length + 2.0 * gap_e * vane_out), p_s, t_s, p_d, t_d)
     m = channel_flow(p_s, t_s, p_d, t_d, gap_r, length, seal_length, mu)
     return m + 2.0 * channel_flow(p_s, t_s, p_d, t_d, gap_e, vane_out, vane_thickness, mu)

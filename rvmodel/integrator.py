@@ -1,17 +1,37 @@
-"""A compiled, adaptive, linearly implicit (Rosenbrock) integrator for one revolution.
+"""A compiled, adaptive Rosenbrock (linearly implicit) integrator for one revolution.
 
 The chamber equations are stiff where a small volume meets an open port (the newborn
-pocket near θ = 0, the discharge chamber near 2π) and the motor load couples the speed
-stiffly: explicit fixed steps blow up there (PHYSICS.md §9). ROS2 (Verwer, Spee, Blom,
-Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456) is second order and L-stable; its
-Jacobian is taken by finite differences over the few states the right-hand side depends
-on (and reused for a few steps), with the crank angle appended so that the explicit
-θ-dependence (ports, volumes) is treated exactly as in the autonomous form. Linear
-invariants (the mass books) are kept to round-off. The step is controlled by the embedded
-first-order solution and clipped to the output grid so that every output angle is a step
-end (no interpolation).
+pocket near θ = 0, the discharge chamber near 2π), the motor load couples the speed
+stiffly and a vane–slot contact rings at kHz: explicit steps blow up there (PHYSICS.md
+§9). A Rosenbrock method solves one linear system per stage with the matrix
+I/(hγ) − J, factorised once per step, and needs no Newton iteration.
 
-scipy's LSODA on the same right-hand side is the slow reference (tests/test_reference.py).
+Methods (one step loop, the method is a tableau; README, "Why numba", for the comparison):
+
+- **Rodas5P** (Steinebach 2023, BIT 63, 27): order 5, 8 stages, L-stable and stiffly
+  accurate, embedded order-4 solution, a stiff-aware order-4 dense output. The default.
+- **Rodas4** (Hairer & Wanner, Solving ODEs II, §VI.4): order 4, 6 stages, the same
+  properties one order lower.
+- **ROS2** (Verwer, Spee, Blom, Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456): order 2,
+  2 stages, a W-method (its order holds for any matrix in place of J, so the Jacobian is
+  reused for a few steps); cubic Hermite dense output. The integrator before this one.
+
+All are written in the transformed form of Hairer & Wanner (§IV.7, Eq. 7.25):
+
+    (I/(hγ) − J) U_i = f(θ + c_i h, y + Σ_j a_ij U_j) + Σ_j (c_ij/h) U_j + h d_i ∂f/∂θ,
+    y₁ = y + Σ b_i U_i,   error estimate Σ ê_i U_i.
+
+The Jacobian is taken by forward differences over the ``nd`` leading states the
+right-hand side depends on and over θ (∂f/∂θ: the ports and volumes depend on the angle).
+The trailing states (time and the books) are pure integrals: their rows of J are kept,
+so that linear invariants (the mass books) hold to round-off, but they take no part in
+the linear solve or the error norm. The steps are not tied to the 1° output grid: the
+output rows come from the method's dense output; the steps are clipped only at the
+angles where a port schedule has a corner (``breaks``), where the right-hand side is not
+smooth.
+
+scipy's LSODA on the same right-hand side is the slow reference (tests/test_reference.py,
+``python -m rvmodel.bench``).
 """
 
 from __future__ import annotations
@@ -20,235 +40,480 @@ import numpy as np
 
 from ._jit import jit
 from .contact import KNOCK_SPEED_MIN
-from .kernel import N_AUX, N_DYN, N_DYN_RIGID, N_STATE, X_FC, X_LOAD, contact_state, rhs
+from . import fluid
+from .kernel import contact_state, rhs
+from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, STATUS
 
-GAMMA = 1.0 + 1.0 / np.sqrt(2.0)
-ND1 = N_DYN + 1  # dynamic states plus the crank angle
-N_POSITIVE = 5  # m_s, T_s, m_d, T_d and ω must stay positive
-#: Accepted steps a Jacobian is kept for. ROS2 is a W-method (order 2 for any matrix in
-#: place of the Jacobian, Verwer et al. 1999), so reuse costs no order; a rejected step
-#: refreshes it.
-JAC_REUSE = 3
-#: Steps with a fresh Jacobian each after a step that failed with a reused one (where the
-#: Jacobian changes fast, e.g. a port flow through Δp ≈ 0).
-NO_REUSE_AFTER_FAIL = 20
+# --- step-size control (Hairer & Wanner II, §IV.8) ----------------------------------------
+#: Safety factor on the optimal step from the error estimate.
+SAFETY = 0.9
+#: Smallest and largest ratio of the next step to this one.
+MIN_FACTOR = 0.2
+MAX_FACTOR = 6.0
+#: Step ratio after a step that failed because a stage left the physical range (m, T, ω ≤ 0).
+RANGE_FACTOR = 0.25
+#: Smallest step (rad) before the integration gives up (status STEP_UNDERFLOW).
+H_MIN = 1e-12
+#: Relative step of the forward-difference Jacobian.
+JAC_EPS = 1e-7
+
+# --- method tableaus ----------------------------------------------------------------------
+METHOD_ROS2, METHOD_RODAS4, METHOD_RODAS5P = 0, 1, 2
+METHOD_NAMES = {"ros2": METHOD_ROS2, "rodas4": METHOD_RODAS4, "rodas5p": METHOD_RODAS5P}
 
 
+class Tableau:
+    """Coefficients of one Rosenbrock method in the transformed form (see the module docstring).
+
+    ``a``, ``c_mat`` (s, s) strictly lower triangular; ``c``, ``d``, ``b``, ``e`` (s,);
+    ``dense`` (n_dense, s) rows of the stiff-aware interpolant (empty: cubic Hermite);
+    ``order`` of the embedded estimate + 1 sets the step-size exponent; ``jac_reuse``
+    accepted steps a Jacobian is kept for (1 = fresh every step: Rodas needs the exact J).
+    """
+
+    def __init__(self, name, gamma, a, c_mat, c, d, b, e, dense, err_order, jac_reuse):
+        self.name = name
+        self.gamma = float(gamma)
+        s = len(c)
+        self.a = np.zeros((s, s))
+        self.c_mat = np.zeros((s, s))
+        for i, row in enumerate(a):
+            self.a[i, : len(row)] = row
+        for i, row in enumerate(c_mat):
+            self.c_mat[i, : len(row)] = row
+        self.c = np.array(c, dtype=float)
+        self.d = np.array(d, dtype=float)
+        self.b = np.array(b, dtype=float)
+        self.e = np.array(e, dtype=float)
+        self.dense = np.array(dense, dtype=float).reshape(len(dense), s) if len(dense) else np.zeros((0, s))
+        self.err_order = int(err_order)
+        self.jac_reuse = int(jac_reuse)
+
+
+def _ros2():
+    g = 1.0 + 1.0 / np.sqrt(2.0)
+    # ROS2 with U_i = hγ k_i: a21 = 1/γ, c21 = −2/γ, y₁ = y + (3U₁ + U₂)/(2γ), error (U₁ + U₂)/(2γ)
+    return Tableau(
+        "ros2", g, [[], [1.0 / g]], [[], [-2.0 / g]], [0.0, 1.0], [g, -g],
+        [1.5 / g, 0.5 / g], [0.5 / g, 0.5 / g], [], err_order=1, jac_reuse=3,
+    )  # fmt: skip
+
+
+def _rodas4():
+    # Hairer & Wanner II, Table 7.2 ("RODAS"); dense output coefficients of their RODAS code
+    a = [[], [1.544], [0.9466785280815826, 0.2557011698983284],
+         [3.314825187068521, 2.896124015972201, 0.9986419139977817],
+         [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.687886036105895],
+         [1.221224509226641, 6.019134481288629, 12.53708332932087, -0.687886036105895, 1.0]]  # fmt: skip
+    cm = [[], [-5.6688], [-2.430093356833875, -0.2063599157091915],
+          [-0.1073529058151375, -9.594562251023355, -20.47028614809616],
+          [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.7089089320616],
+          [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054]]  # fmt: skip
+    b = a[5][:5] + [1.0]  # stiffly accurate: y₁ is the last stage's argument plus U₆
+    dense = [[10.12623508344586, -7.487995877610167, -34.80091861555747, -7.992771707568823, 1.025137723295662, 0.0],
+             [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386, -6.594389125716872, 0.0]]  # fmt: skip
+    return Tableau("rodas4", 0.25, a, cm, [0.0, 0.386, 0.21, 0.63, 1.0, 1.0],
+                   [0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0], b, [0, 0, 0, 0, 0, 1.0], dense,
+                   err_order=3, jac_reuse=1)  # fmt: skip
+
+
+def _rodas5p():
+    # Steinebach (2023), BIT Numer. Math. 63, 27 (coefficients as published with OrdinaryDiffEq.jl)
+    row6 = [-7.502846399306121, 2.561846144803919, -11.627539656261098, -0.18268767659942256, 0.030198172008377946]
+    a = [[], [3.0], [2.849394379747939, 0.45842242204463923],
+         [-6.954028509809101, 2.489845061869568, -10.358996098473584],
+         [2.8029986275628964, 0.5072464736228206, -0.3988312541770524, -0.04721187230404641],
+         row6, row6 + [1.0], row6 + [1.0, 1.0]]  # fmt: skip
+    cm = [[], [-14.155112264123755], [-17.97296035885952, -2.859693295451294],
+          [147.12150275711716, -1.41221402718213, 71.68940251302358],
+          [165.43517024871676, -0.4592823456491126, 42.90938336958603, -5.961986721573306],
+          [24.854864614690072, -3.0009227002832186, 47.4931110020768, 5.5814197821558125, -0.6610691825249471],
+          [30.91273214028599, -3.1208243349937974, 77.79954646070892, 34.28646028294783, -19.097331116725623,
+           -28.087943162872662],
+          [37.80277123390563, -3.2571969029072276, 112.26918849496327, 66.9347231244047, -40.06618937091002,
+           -54.66780262877968, -9.48861652309627]]  # fmt: skip
+    dense = [[25.948786856663858, -2.5579724845846235, 10.433815404888879, -2.3679251022685204, 0.524948541321073,
+              1.1241088310450404, 0.4272876194431874, -0.17202221070155493],
+             [-9.91568850695171, -0.9689944594115154, 3.0438037242978453, -24.495224566215796, 20.176138334709044,
+              15.98066361424651, -6.789040303419874, -6.710236069923372],
+             [11.419903575922262, 2.8879645146136994, 72.92137995996029, 80.12511834622643, -52.072871366152654,
+              -59.78993625266729, -0.15582684282751913, 4.883087185713722]]  # fmt: skip
+    return Tableau("rodas5p", 0.21193756319429014, a, cm,
+                   [0.0, 0.6358126895828704, 0.4095798393397535, 0.9769306725060716, 0.4288403609558664, 1.0, 1.0, 1.0],
+                   [0.21193756319429014, -0.42387512638858027, -0.3384627126235924, 1.8046452872882734,
+                    2.325825639765069, 0.0, 0.0, 0.0],
+                   row6 + [1.0, 1.0, 1.0], [0, 0, 0, 0, 0, 0, 0, 1.0], dense, err_order=4, jac_reuse=1)  # fmt: skip
+
+
+TABLEAUS = {METHOD_ROS2: _ros2(), METHOD_RODAS4: _rodas4(), METHOD_RODAS5P: _rodas5p()}
+
+
+# --- linear algebra -----------------------------------------------------------------------
 @jit
-def _lu_solve(a, b, n):
-    """Solve a x = b in place (b), Gaussian elimination with partial pivoting; a is overwritten."""
+def _lu_factor(a, piv, n):
+    """LU factorisation of a[:n, :n] in place with partial pivoting (row swaps in ``piv``)."""
     for c in range(n):
-        piv = c
+        p = c
         big = abs(a[c, c])
         for r in range(c + 1, n):
             if abs(a[r, c]) > big:
                 big = abs(a[r, c])
-                piv = r
-        if piv != c:
+                p = r
+        piv[c] = p
+        if p != c:
             for j in range(n):
                 tmp = a[c, j]
-                a[c, j] = a[piv, j]
-                a[piv, j] = tmp
-            tmp = b[c]
-            b[c] = b[piv]
-            b[piv] = tmp
-        d = a[c, c]
+                a[c, j] = a[p, j]
+                a[p, j] = tmp
+        inv = 1.0 / a[c, c]
         for r in range(c + 1, n):
-            f = a[r, c] / d
+            f = a[r, c] * inv
+            a[r, c] = f
             if f != 0.0:
-                for j in range(c, n):
+                for j in range(c + 1, n):
                     a[r, j] -= f * a[c, j]
-                b[r] -= f * b[c]
+
+
+@jit
+def _lu_solve(lu, piv, b, n):
+    """Solve (LU) x = b in place for the factorisation of :func:`_lu_factor`."""
+    for c in range(n):  # the row swaps first (the factors were swapped with their rows)
+        p = piv[c]
+        if p != c:
+            tmp = b[c]
+            b[c] = b[p]
+            b[p] = tmp
+    for c in range(n):
+        for r in range(c + 1, n):
+            b[r] -= lu[r, c] * b[c]
     for r in range(n - 1, -1, -1):
         s = b[r]
         for j in range(r + 1, n):
-            s -= a[r, j] * b[j]
-        b[r] = s / a[r, r]
+            s -= lu[r, j] * b[j]
+        b[r] = s / lu[r, r]
 
 
+# --- pieces of a step ---------------------------------------------------------------------
 @jit
-def _stage(r, jac, gh, k_theta, amat, k_out, nd):
-    """k = (I − γhJ)⁻¹ (r + γh J_θ k_θ) for the dynamic block; accumulators explicitly."""
-    n = r.shape[0]
-    b = np.empty(nd)
-    a = amat[:nd, :nd].copy()
-    for i in range(nd):
-        b[i] = r[i] + gh * jac[i, nd] * k_theta
-    _lu_solve(a, b, nd)
-    for i in range(nd):
-        k_out[i] = b[i]
-    for i in range(nd, n):
-        s = r[i] + gh * jac[i, nd] * k_theta
-        for j in range(nd):
-            s += gh * jac[i, j] * b[j]
-        k_out[i] = s
-
-
-@jit
-def _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux, st_s, st_d):
-    """Forward-difference Jacobian of dy/dθ over the nd dynamic states and θ (last column)."""
+def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, jac, work):
+    """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ."""
+    ytmp, f1, aux, st_s, st_d = work
     n = y.shape[0]
     for c in range(nd + 1):
         ytmp[:] = y
         if c < nd:
-            dlt = 1e-7 * max(abs(y[c]), floor[c])
+            dlt = JAC_EPS * max(abs(y[c]), floor[c])
             ytmp[c] += dlt
-            rhs(theta, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+            rhs(theta, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
         else:
-            dlt = 1e-7 * max(d_theta, 1e-3)
-            rhs(theta + dlt, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
+            dlt = JAC_EPS * max(h_theta, 1e-3)
+            rhs(theta + dlt, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
 
 
 @jit
-def integrate(y0, theta_end, n_out, P, grid, props, transport, rtol, floor, nd, h_init, out_y, out_aux, events):
-    """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 rows.
+def _iteration_matrix(jac, h, gamma, nd, lu, piv):
+    """Factorise I/(hγ) − J over the dynamic block."""
+    inv = 1.0 / (h * gamma)
+    for i in range(nd):
+        for c in range(nd):
+            lu[i, c] = -jac[i, c]
+        lu[i, i] += inv
+    _lu_factor(lu, piv, nd)
+
+
+@jit
+def _physical(y):
+    """Masses, temperatures and the speed strictly positive (and not NaN)."""
+    for i in range(N_POSITIVE):
+        if not (y[i] > 0.0):
+            return False
+    return True
+
+
+@jit
+def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, m, U, ynew, err_vec, work):
+    """One step of the method with coefficients ``m``; U[i] the stage increments.
+
+    Returns False if a stage left the physical range (the step is then rejected).
+    """
+    ytmp, f1, aux, st_s, st_d = work
+    a, cm, c, d, b, e, gamma = m
+    n = y.shape[0]
+    s = c.shape[0]
+    hg = h * gamma
+    inv_h = 1.0 / h
+    for i in range(s):
+        if i == 0:
+            fi = f0
+        else:
+            for k in range(n):
+                acc = y[k]
+                for j in range(i):
+                    acc += a[i, j] * U[j, k]
+                ytmp[k] = acc
+            if not _physical(ytmp):
+                return False
+            rhs(theta + c[i] * h, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
+            fi = f1
+        ui = U[i]
+        for k in range(n):
+            acc = fi[k] + h * d[i] * jac[k, nd]
+            for j in range(i):
+                acc += cm[i, j] * inv_h * U[j, k]
+            ui[k] = acc
+        _lu_solve(lu, piv, ui, nd)
+        for k in range(nd, n):  # integrals: no coupling back, U = hγ (r + J U_dyn)
+            acc = ui[k]
+            for j in range(nd):
+                acc += jac[k, j] * ui[j]
+            ui[k] = hg * acc
+    for k in range(n):
+        acc = y[k]
+        err = 0.0
+        for i in range(s):
+            acc += b[i] * U[i, k]
+            err += e[i] * U[i, k]
+        ynew[k] = acc
+        err_vec[k] = err
+    return _physical(ynew)
+
+
+@jit
+def _error_norm(err_vec, y, ynew, rtol, floor, nd):
+    """RMS of the error estimate over the dynamic states, each on rtol·(|y| + floor)."""
+    acc = 0.0
+    for i in range(nd):
+        sc = rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i])
+        r = err_vec[i] / sc
+        acc += r * r
+    return np.sqrt(acc / nd)
+
+
+@jit
+def _worst_component(err_vec, y, ynew, rtol, floor, nd):
+    """Index of the state with the largest scaled error (for the trace)."""
+    worst = 0
+    big = -1.0
+    for i in range(nd):
+        r = abs(err_vec[i]) / (rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i]))
+        if r > big:
+            big = r
+            worst = i
+    return worst
+
+
+@jit
+def _step_factor(err, err_order, rejected):
+    """Ratio of the next step to this one: SAFETY·err^(−1/(q+1)), clipped; no growth after a rejection."""
+    if not np.isfinite(err):
+        return MIN_FACTOR
+    fac = SAFETY * max(err, 1e-10) ** (-1.0 / (err_order + 1.0))
+    hi = 1.0 if rejected else MAX_FACTOR
+    return min(hi, max(MIN_FACTOR, fac))
+
+
+@jit
+def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
+    """State at the fraction t ∈ [0, 1] of the step: the method's interpolant, or cubic Hermite."""
+    n = y0.shape[0]
+    nh = dense.shape[0]
+    t1 = 1.0 - t
+    for k in range(n):
+        if nh == 0:
+            out[k] = t1 * y0[k] + t * y1[k] + t * (t - 1.0) * (
+                (1.0 - 2.0 * t) * (y1[k] - y0[k]) + (t - 1.0) * h * f0[k] + t * h * f1[k])  # fmt: skip
+        else:
+            poly = 0.0
+            for r in range(nh - 1, -1, -1):
+                kr = 0.0
+                for i in range(U.shape[0]):
+                    kr += dense[r, i] * U[i, k]
+                poly = kr + t * poly
+            out[k] = t1 * y0[k] + t * (y1[k] + t1 * poly)
+
+
+@jit
+def _write_output(j, ystate, aux, out_y, out_aux):
+    out_y[j, :] = ystate
+    out_aux[j, :] = aux
+
+
+#: Points inside a step in contact where the force and torque are sampled (dense output).
+N_INSIDE = 3
+
+
+@jit
+def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense, dy, work):
+    """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
+    aux = work[2]
+    for q in range(1, N_INSIDE + 1):
+        t = q / (N_INSIDE + 1.0)
+        _dense_state(t, y0, y1, f0, f1, h, U, dense, ydense)
+        rhs(theta + t * h, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4])
+        extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
+        extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
+        extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
+
+
+@jit
+def _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact_prev):
+    """Torque extremes and contact force at a step end; a knock where a contact starts fast."""
+    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
+    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
+    if knocks:
+        extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
+        delta, v = contact_state(theta, y, P)
+        if contact_prev[0] <= 0.0 < delta and max(v, contact_prev[1]) > KNOCK_SPEED_MIN:
+            n_ev = counts[COUNT.EVENTS]
+            if n_ev < events.shape[0]:
+                events[n_ev, 0] = theta
+                events[n_ev, 1] = max(v, contact_prev[1])
+            counts[COUNT.EVENTS] = n_ev + 1
+        contact_prev[0] = delta
+        contact_prev[1] = v
+
+
+@jit
+def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, stop,
+              out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
+    """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 equally spaced rows.
 
     Parameters
     ----------
-    y0 : (N_STATE,) initial state        floor : (N_DYN,) magnitude floors of the error scale
-    nd : number of leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
-    rtol : relative tolerance            h_init : first step (rad)
-    out_y : (n_out + 1, N_STATE) output  out_aux : (n_out + 1, N_AUX) output
-    events : (max_events, 2) output: crank angle (rad) and approach speed (m/s) of each
-        vane knock (a contact onset faster than KNOCK_SPEED_MIN; clearance model only)
+    y0 : (N_STATE,) initial state             P : parameter vector (layout.PARAM)
+    tab : (grid, props, transport) of the fluid tables
+    rtol : relative tolerance                 floor : (N_DYN,) magnitude floors of the error scale
+    nd : leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
+    h_init : first step (rad)                 method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse)
+    breaks : sorted angles (rad) where the right-hand side has a corner: steps end there
+    stop : int64 array (1,), checked once per step: non-zero stops the run (status STOPPED)
+    out_y : (n_out + 1, N_STATE), out_aux : (n_out + 1, N_AUX) outputs
+    events : (max_events, 2) output: angle (rad) and approach speed (m/s) of each vane knock
+    counts : int64 (COUNT.N,) output: steps, rejected, Jacobians, right-hand sides, knocks
+    extremes : (EXTREME.N,) output: last step (rad), largest |contact force| (N), largest and
+        smallest load torque (N·m) at any step end or output row
+    trace : (max_tries, 4) output: start angle (rad), step (rad), error norm (inf: a stage
+        left the physical range) and the state with the largest scaled error (-1: none) of
+        every attempted step, as far as it has rows (may have none)
 
-    Returns
-    -------
-    status : 0 ok, 1 a state left its physical range (m, T, ω ≤ 0), 2 step size underflow
-    n_steps, n_rejected, h : accepted and rejected steps, last step size (rad)
-    n_events : knocks found (may exceed the rows of ``events``; the rest are not stored)
-    f_max : largest contact force magnitude at any step end (N)
-    t_max, t_min : largest and smallest output (load) torque at any step end (N·m): with a
-        clearance the torque has spikes between the output angles
+    Returns the status (layout.STATUS): OK, RANGE (a state left its physical range),
+    STEP_UNDERFLOW, STOPPED.
     """
+    a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
+    coeffs = (a, cm, c, d, b, e, gamma)
     n = N_STATE
+    s = c.shape[0]
     y = y0.copy()
-    f0 = np.empty(n)
-    f1 = np.empty(n)
-    k1 = np.empty(n)
-    k2 = np.empty(n)
-    ytmp = np.empty(n)
     ynew = np.empty(n)
+    f0 = np.empty(n)
+    fnew = np.empty(n)
+    err_vec = np.empty(n)
+    ydense = np.empty(n)
+    U = np.empty((s, n))
     aux = np.empty(N_AUX)
-    st_s = np.empty(5)
-    st_d = np.empty(5)
-    jac = np.empty((n, ND1))
-    amat = np.empty((N_DYN, N_DYN))
-    d_theta = theta_end / n_out
-    h = min(h_init, d_theta)
-    theta = 0.0
-    n_steps = 0
-    n_rej = 0
-    n_ev = 0
-    f_max = 0.0
+    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
+    jac = np.empty((n, N_DYN + 1))
+    lu = np.empty((N_DYN, N_DYN))
+    piv = np.empty(N_DYN, dtype=np.int64)
+    contact_prev = np.zeros(2)
+    counts[:] = 0
     knocks = nd > N_DYN_RIGID
-    jac_age = JAC_REUSE
-    no_reuse = 0
-    delta_old, v_old = contact_state(theta, y, P) if knocks else (0.0, 0.0)
+    d_out = theta_end / n_out
 
-    rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
-    t_max = aux[X_LOAD]
-    t_min = aux[X_LOAD]
-    out_y[0, :] = y
-    out_aux[0, :] = aux
-    for j in range(1, n_out + 1):
-        target = j * d_theta
-        while theta < target - 1e-12 * d_theta:
-            if h < 1e-12:
-                return 2, n_steps, n_rej, h, n_ev, f_max, t_max, t_min
-            last = False
-            if theta + h >= target - 1e-9 * d_theta:
-                h = target - theta
-                last = True
-            if jac_age >= JAC_REUSE or no_reuse > 0:
-                _jacobian(
-                    theta,
-                    y,
-                    f0,
-                    nd,
-                    floor,
-                    d_theta,
-                    P,
-                    grid,
-                    props,
-                    transport,
-                    jac,
-                    ytmp,
-                    f1,
-                    aux,
-                    st_s,
-                    st_d,
-                )
-                jac_age = 0
-                no_reuse = max(no_reuse - 1, 0)
-            accepted = False
-            rejected = False
-            while not accepted:
-                gh = GAMMA * h
-                for i in range(nd):
-                    for c in range(nd):
-                        amat[i, c] = -gh * jac[i, c]
-                    amat[i, i] += 1.0
-                _stage(f0, jac, gh, 1.0, amat, k1, nd)
-                for i in range(n):
-                    ytmp[i] = y[i] + h * k1[i]
-                ok = True
-                for i in range(N_POSITIVE):
-                    if not (ytmp[i] > 0.0):
-                        ok = False
-                if ok:
-                    rhs(theta + h, ytmp, P, grid, props, transport, f1, aux, st_s, st_d)
-                    for i in range(n):
-                        f1[i] -= 2.0 * k1[i]
-                    _stage(f1, jac, gh, -1.0, amat, k2, nd)
-                    err = 0.0
-                    for i in range(n):
-                        ynew[i] = y[i] + 1.5 * h * k1[i] + 0.5 * h * k2[i]
-                    for i in range(nd):
-                        if i < N_POSITIVE and not (ynew[i] > 0.0):
-                            ok = False
-                        sc = rtol * (max(abs(y[i]), abs(ynew[i])) + floor[i])
-                        e = 0.5 * h * (k1[i] + k2[i]) / sc  # y_2 − y_1, the embedded estimate
-                        err += e * e
-                    err = np.sqrt(err / nd)
-                    if not np.isfinite(err):
-                        ok = False
-                if ok and err <= 1.0:
-                    accepted = True
-                    jac_age += 1
-                    theta = target if last else theta + h
-                    y[:] = ynew
-                    n_steps += 1
-                    fac = 0.9 / np.sqrt(max(err, 1e-10))
-                    # no growth right after a rejection (Hairer & Wanner II, §IV.8), else ≤ 4×
-                    h_next = h * min(1.0 if rejected else 4.0, max(0.25, fac))
-                else:
-                    n_rej += 1
-                    rejected = True
-                    h = h * (0.25 if not ok else max(0.2, 0.9 / np.sqrt(err)))
-                    last = False
-                    if jac_age > 0:  # a stale Jacobian may be the cause: refresh it, and keep it fresh a while
-                        no_reuse = NO_REUSE_AFTER_FAIL
-                        _jacobian(theta, y, f0, nd, floor, d_theta, P, grid, props, transport, jac, ytmp, f1, aux,
-                                  st_s, st_d)  # fmt: skip
-                        jac_age = 0
-                    if h < 1e-12:
-                        return (1 if not ok else 2), n_steps, n_rej, h, n_ev, f_max, t_max, t_min
-            rhs(theta, y, P, grid, props, transport, f0, aux, st_s, st_d)
-            t_max = max(t_max, aux[X_LOAD])
-            t_min = min(t_min, aux[X_LOAD])
-            if knocks:
-                f_max = max(f_max, abs(aux[X_FC]))
-                delta, v = contact_state(theta, y, P)
-                if delta_old <= 0.0 < delta and max(v, v_old) > KNOCK_SPEED_MIN:
-                    if n_ev < events.shape[0]:
-                        events[n_ev, 0] = theta
-                        events[n_ev, 1] = max(v, v_old)
-                    n_ev += 1
-                delta_old, v_old = delta, v
-            h = min(h_next, d_theta)
-        out_y[j, :] = y
-        out_aux[j, :] = aux
-    return 0, n_steps, n_rej, h, n_ev, f_max, t_max, t_min
+    theta = 0.0
+    rhs(theta, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4])
+    counts[COUNT.RHS] += 1
+    extremes[EXTREME.F_MAX] = 0.0
+    extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
+    extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
+    if knocks:
+        contact_prev[0], contact_prev[1] = contact_state(theta, y, P)
+    _write_output(0, y, aux, out_y, out_aux)
+    j_out = 1
+    i_break = 0
+    while i_break < breaks.shape[0] and breaks[i_break] <= 1e-9 * d_out:
+        i_break += 1
+    h = min(h_init, d_out)
+    jac_age = jac_reuse
+    h_lu = -1.0
+    rejected = False
+    while theta < theta_end:
+        if stop[0] != 0:
+            return STATUS.STOPPED
+        # the step ends at the next corner of the right-hand side, or at the end
+        t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
+        hit = theta + h >= t_next - 1e-9 * d_out
+        if hit:
+            h = t_next - theta
+        elif theta + 1.5 * h > t_next:
+            h = 0.5 * (t_next - theta)  # two even steps rather than a long one and a sliver
+        if jac_age >= jac_reuse:
+            _jacobian(theta, y, f0, nd, floor, d_out, P, tab, jac, work)
+            counts[COUNT.JACOBIANS] += 1
+            counts[COUNT.RHS] += nd + 1
+            jac_age = 0
+            h_lu = -1.0
+        if h != h_lu:
+            _iteration_matrix(jac, h, gamma, nd, lu, piv)
+            h_lu = h
+        ok = _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, coeffs, U, ynew, err_vec, work)
+        counts[COUNT.RHS] += s - 1
+        err = _error_norm(err_vec, y, ynew, rtol, floor, nd) if ok else np.inf
+        n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
+        if n_try < trace.shape[0]:
+            trace[n_try, 0] = theta
+            trace[n_try, 1] = h
+            trace[n_try, 2] = err
+            trace[n_try, 3] = _worst_component(err_vec, y, ynew, rtol, floor, nd) if ok else -1.0
+        if not (ok and err <= 1.0):
+            counts[COUNT.REJECTED] += 1
+            h *= _step_factor(err, err_order, True) if ok else RANGE_FACTOR
+            if jac_age > 0:  # a stale Jacobian may be the cause
+                jac_age = jac_reuse
+            rejected = True
+            if h < H_MIN:
+                return STATUS.RANGE if not ok else STATUS.STEP_UNDERFLOW
+            continue
+        # accepted
+        theta_new = t_next if hit else theta + h
+        rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4])
+        counts[COUNT.RHS] += 1
+        while j_out <= n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
+            t_out = j_out * d_out
+            if abs(t_out - theta_new) <= 1e-12 * d_out:
+                _write_output(j_out, ynew, aux, out_y, out_aux)
+            else:
+                _dense_state((t_out - theta) / h, y, ynew, f0, fnew, h, U, dense, ydense)
+                rhs(t_out, ydense, P, tab[0], tab[1], tab[2], err_vec, out_aux[j_out], work[3], work[4])
+                counts[COUNT.RHS] += 1
+                out_y[j_out, :] = ydense
+                extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
+                extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
+            j_out += 1
+        if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
+            # in contact at either end: the force peaks inside the step; sample the dense output
+            _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, err_vec, work)
+            counts[COUNT.RHS] += N_INSIDE
+        y[:] = ynew
+        f0[:] = fnew
+        theta = theta_new
+        while i_break < breaks.shape[0] and breaks[i_break] <= theta + 1e-9 * d_out:
+            i_break += 1
+        counts[COUNT.STEPS] += 1
+        jac_age += 1
+        _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact_prev)
+        h = h * _step_factor(err, err_order, rejected)
+        rejected = False
+        extremes[EXTREME.H_LAST] = h
+    while j_out <= n_out:  # round-off at the end: the last row is the end state
+        _write_output(j_out, y, aux, out_y, out_aux)
+        j_out += 1
+    return STATUS.OK
+
+
+def method_args(method: int):
+    """The tuple :func:`integrate` takes for ``method`` (METHOD_*)."""
+    t = TABLEAUS[method]
+    return (t.a, t.c_mat, t.c, t.d, t.b, t.e, t.gamma, t.dense, t.err_order, t.jac_reuse)

@@ -10,9 +10,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from . import kernel as K
 from .dynamics import slot_displacement, torque_components
 from .geometry import TWO_PI
+from .layout import AUX, PARAM, STATE
 
 #: Per-angle columns guaranteed in ``Result.frame`` (DESIGN.md), in this order.
 FRAME_COLUMNS = (
@@ -39,35 +39,41 @@ class Result:
     frame : pandas.DataFrame, one row per crank-angle degree 0..360 (see FRAME_COLUMNS;
         torques are referred to the output shaft, pressures absolute)
     summary : dict of scalars (units in the key names)
+    run : rvmodel.run.Run, the last revolution as integrated (state at start, parameter
+        vector, per-angle arrays, step counts)
     """
 
     params: object
     frame: pd.DataFrame
     summary: dict = field(default_factory=dict)
+    #: the record of the last revolution (rvmodel.run.Run), or None for a result built otherwise
+    run: object = field(default=None, repr=False, compare=False)
 
     @classmethod
-    def from_run(cls, s, rev, revolutions, residual, steps, runtime_s, extra):
+    def from_run(cls, run, revolutions, residual, steps, runtime_s, extra):
+        """Build the frame and summary from the last revolution's record (rvmodel.run.Run)."""
+        s, rev = run.setup, run
         p = s.params
         out_y, out_aux = rev.y, rev.aux
         theta = np.linspace(0.0, TWO_PI, out_y.shape[0])
-        w = out_y[:, K.Y_W]
-        k = out_aux[:, K.X_K]
+        w = out_y[:, STATE.W]
+        k = out_aux[:, AUX.K]
         gas, fric, rot, cyl, out = torque_components(
-            out_aux[:, K.X_MG], out_aux[:, K.X_MF], out_aux[:, K.X_ALPHA], out_aux[:, K.X_ALPHA_C], k,
+            out_aux[:, AUX.MG], out_aux[:, AUX.MF], out_aux[:, AUX.ALPHA], out_aux[:, AUX.ALPHA_C], k,
             s.i_rotor, s.i_cyl, p.variant,
         )  # fmt: skip
         frame = pd.DataFrame(
             {
                 "crank_angle_deg": np.degrees(theta),
-                "time_s": out_y[:, K.Y_T],
+                "time_s": out_y[:, STATE.T],
                 "rotor_speed_rpm": w * RPM,
                 # rigid vane: ω_c = k ω exactly; with a clearance the cylinder's own state
-                "cylinder_speed_rpm": (out_y[:, K.Y_WC] if s.clearance else k * w) * RPM,
+                "cylinder_speed_rpm": (out_y[:, STATE.WC] if s.clearance else k * w) * RPM,
                 # the brake motor's rotor: the shaft's speed, or its own behind the coupling
                 "motor_speed_rpm": (
-                    out_y[:, K.Y_WM]
+                    out_y[:, STATE.WM]
                     if s.coupled
-                    else (out_y[:, K.Y_WC] if s.clearance else k * w)
+                    else (out_y[:, STATE.WC] if s.clearance else k * w)
                     if p.variant == "II"
                     else w
                 )
@@ -77,26 +83,26 @@ class Result:
                 "rotor_inertia_torque_Nm": rot,
                 "cylinder_inertia_torque_Nm": cyl,
                 "friction_torque_Nm": fric,
-                "suction_pressure_bar": out_aux[:, K.X_PS] * 1e-5,
-                "discharge_pressure_bar": out_aux[:, K.X_PD] * 1e-5,
-                "suction_volume_cm3": out_aux[:, K.X_VS] * 1e6,
-                "discharge_volume_cm3": out_aux[:, K.X_VD] * 1e6,
-                "suction_temperature_K": out_y[:, K.Y_TS],
-                "discharge_temperature_K": out_y[:, K.Y_TD],
-                "contact_force_N": out_aux[:, K.X_FC],
+                "suction_pressure_bar": out_aux[:, AUX.PS] * 1e-5,
+                "discharge_pressure_bar": out_aux[:, AUX.PD] * 1e-5,
+                "suction_volume_cm3": out_aux[:, AUX.VS] * 1e6,
+                "discharge_volume_cm3": out_aux[:, AUX.VD] * 1e6,
+                "suction_temperature_K": out_y[:, STATE.TS],
+                "discharge_temperature_K": out_y[:, STATE.TD],
+                "contact_force_N": out_aux[:, AUX.FC],
                 # the motor's torque −M_m; output_torque_Nm is the transducer's, −M_m + J_m ω̇_shaft
-                "motor_torque_Nm": out_aux[:, K.X_MOTOR],
-                "vane_slot_offset_um": slot_displacement(theta, out_y[:, K.Y_PHI], out_y[:, K.Y_WC], w, s.r_r, s.r_c)[0]
+                "motor_torque_Nm": out_aux[:, AUX.MOTOR],
+                "vane_slot_offset_um": slot_displacement(theta, out_y[:, STATE.PHI], out_y[:, STATE.WC], w, s.r_r, s.r_c)[0]
                 * 1e6,
                 "kinematic_ratio": k,
                 # flows as the rate of the integrated mass between output angles: the
                 # instantaneous port flow of a chamber held at a few Pa from a reservoir carries
                 # the step noise of that stiff balance, its integral does not
-                "inlet_mass_flow_g_s": np.gradient(out_y[:, K.A_MIN], out_y[:, K.Y_T]) * 1e3,
-                "discharge_mass_flow_g_s": np.gradient(out_y[:, K.A_MOUT], out_y[:, K.Y_T]) * 1e3,
-                "leakage_mass_flow_g_s": np.gradient(out_y[:, K.A_LEAK], out_y[:, K.Y_T]) * 1e3,
-                "suction_heat_W": out_aux[:, K.X_QS],
-                "discharge_heat_W": out_aux[:, K.X_QD],
+                "inlet_mass_flow_g_s": np.gradient(out_y[:, STATE.M_IN], out_y[:, STATE.T]) * 1e3,
+                "discharge_mass_flow_g_s": np.gradient(out_y[:, STATE.M_OUT], out_y[:, STATE.T]) * 1e3,
+                "leakage_mass_flow_g_s": np.gradient(out_y[:, STATE.M_LEAK], out_y[:, STATE.T]) * 1e3,
+                "suction_heat_W": out_aux[:, AUX.QS],
+                "discharge_heat_W": out_aux[:, AUX.QD],
             }
         )
         summary = _books(s, rev, out)
@@ -104,7 +110,9 @@ class Result:
         summary.update(extra)
         summary.update(revolutions=int(revolutions), residual=float(residual), steps=int(steps),
                        runtime_s=float(runtime_s))  # fmt: skip
-        res = cls(p, frame, summary)
+        summary.update(integration_method=run.method, rejected_steps=int(run.counts["rejected"]),
+                       rhs_evaluations=int(run.counts["rhs"]))  # fmt: skip
+        res = cls(p, frame, summary, run)
         res.check()
         return res
 
@@ -199,24 +207,24 @@ def _books(s, rev, output_torque):
     from . import fluid
 
     start, end = out_y[0], out_y[-1]
-    t_rev = end[K.Y_T]
-    m_born = start[K.Y_MS]  # the newborn pocket: inlet gas in the dead volume
-    m_in = end[K.A_MIN] + m_born
-    m_out = end[K.A_MOUT] + end[K.Y_MD]  # the residual in the closing discharge dead volume goes out too
+    t_rev = end[STATE.T]
+    m_born = start[STATE.MS]  # the newborn pocket: inlet gas in the dead volume
+    m_in = end[STATE.M_IN] + m_born
+    m_out = end[STATE.M_OUT] + end[STATE.MD]  # the residual in the closing discharge dead volume goes out too
 
     # first law of the two chambers over the revolution: ΔU + W = H_in − H_out + Q
     def u(m, rho, T):
         return m * fluid.state(s.tab, rho, T)[fluid.IU]
 
-    v_s0, v_d0 = out_aux[0, K.X_VS], out_aux[0, K.X_VD]
-    v_s1, v_d1 = out_aux[-1, K.X_VS], out_aux[-1, K.X_VD]
-    u0 = u(start[K.Y_MS], start[K.Y_MS] / v_s0, start[K.Y_TS]) + u(start[K.Y_MD], start[K.Y_MD] / v_d0, start[K.Y_TD])
-    u1 = u(end[K.Y_MS], end[K.Y_MS] / v_s1, end[K.Y_TS]) + u(end[K.Y_MD], end[K.Y_MD] / v_d1, end[K.Y_TD])
-    h_net = end[K.A_HIN] - end[K.A_HOUT]
-    w_ind = end[K.A_WGAS]
-    q = end[K.A_Q]
+    v_s0, v_d0 = out_aux[0, AUX.VS], out_aux[0, AUX.VD]
+    v_s1, v_d1 = out_aux[-1, AUX.VS], out_aux[-1, AUX.VD]
+    u0 = u(start[STATE.MS], start[STATE.MS] / v_s0, start[STATE.TS]) + u(start[STATE.MD], start[STATE.MD] / v_d0, start[STATE.TD])
+    u1 = u(end[STATE.MS], end[STATE.MS] / v_s1, end[STATE.TS]) + u(end[STATE.MD], end[STATE.MD] / v_d1, end[STATE.TD])
+    h_net = end[STATE.H_IN] - end[STATE.H_OUT]
+    w_ind = end[STATE.W_GAS]
+    q = end[STATE.Q]
     energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
-    w_shaft = end[K.A_LOAD]
+    w_shaft = end[STATE.W_LOAD]
     dh_is = fluid.isentropic_enthalpy_drop(s.tab, s.p_in, s.t_in, s.p_out)  # J/kg, ideal work per kg
     return dict(
         # extremes over every integration step, not only the 1° rows: knocks are shorter (the
@@ -227,15 +235,15 @@ def _books(s, rev, output_torque):
         mean_output_torque_Nm=float(w_shaft / TWO_PI),
         shaft_power_W=float(w_shaft / t_rev),
         mean_speed_rpm=float(60.0 / t_rev),
-        min_rotor_speed_rpm=float(out_y[:, K.Y_W].min() * RPM),
-        max_rotor_speed_rpm=float(out_y[:, K.Y_W].max() * RPM),
+        min_rotor_speed_rpm=float(out_y[:, STATE.W].min() * RPM),
+        max_rotor_speed_rpm=float(out_y[:, STATE.W].max() * RPM),
         mass_flow_g_s=float(m_in / t_rev * 1e3),
         mass_per_rev_g=float(m_in * 1e3),
         mass_balance_error=float((m_in - m_out) / m_in),
-        leakage_per_rev_g=float(end[K.A_LEAK] * 1e3),
+        leakage_per_rev_g=float(end[STATE.M_LEAK] * 1e3),
         indicated_work_J=float(w_ind),
         shaft_work_J=float(w_shaft),
-        friction_work_J=float(end[K.A_FRIC]),
+        friction_work_J=float(end[STATE.W_FRIC]),
         heat_J=float(q),
         energy_balance_error=float(energy_err),
         # work out over the isentropic work of the air through it; 0 where the machine takes
@@ -243,12 +251,12 @@ def _books(s, rev, output_torque):
         isentropic_efficiency=float(w_shaft / (m_in * dh_is)) if dh_is > 0 and w_shaft > 0 else 0.0,
         indicated_efficiency=float(w_ind / (m_in * dh_is)) if dh_is > 0 and w_ind > 0 else 0.0,
         driven=bool(w_shaft <= 0.0),  # the load drives the machine: it gives no work
-        min_gas_temperature_K=float(min(out_y[:, K.Y_TS].min(), out_y[:, K.Y_TD].min())),
-        max_gas_temperature_K=float(max(out_y[:, K.Y_TS].max(), out_y[:, K.Y_TD].max())),
+        min_gas_temperature_K=float(min(out_y[:, STATE.TS].min(), out_y[:, STATE.TD].min())),
+        max_gas_temperature_K=float(max(out_y[:, STATE.TS].max(), out_y[:, STATE.TD].max())),
         max_gas_density_kg_m3=float(
-            max((out_y[:, K.Y_MS] / out_aux[:, K.X_VS]).max(), (out_y[:, K.Y_MD] / out_aux[:, K.X_VD]).max())
+            max((out_y[:, STATE.MS] / out_aux[:, AUX.VS]).max(), (out_y[:, STATE.MD] / out_aux[:, AUX.VD]).max())
         ),  # fmt: skip
-        motor_zero_torque_speed_rpm=float(s.P[K.P_W0] * RPM),
+        motor_zero_torque_speed_rpm=float(rev.P[PARAM.W0] * RPM),
     )
 
 
@@ -257,7 +265,7 @@ def _knocks(rev):
     ev = rev.events
     return dict(
         knocks_per_rev=float(rev.n_events),
-        max_contact_force_N=float(max(rev.f_max, np.abs(rev.aux[:, K.X_FC]).max())),
+        max_contact_force_N=float(max(rev.f_max, np.abs(rev.aux[:, AUX.FC]).max())),
         max_impact_speed_m_s=float(ev[:, 1].max()) if len(ev) else 0.0,
         knock_angles_deg=[round(float(a), 2) for a in np.degrees(ev[:, 0])],
     )

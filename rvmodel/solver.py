@@ -5,8 +5,9 @@ tangency line: the suction pocket becomes the discharge chamber of the next revo
 and a new pocket is born with inlet gas in the dead volume V₀ (PHYSICS.md §2). The run
 stops when the change still to come (estimated from the cycle-to-cycle changes of the
 revolution's books, mean speed, end speed and output-torque extremes, and with a clearance
-of the knock pattern; see :meth:`Revolution.marks` and :func:`_distance_to_periodic`) is
-below ``steady_tol``; the number of revolutions and that residual are reported.
+of the knock pattern; see :func:`marks` and :func:`_distance_to_periodic`) is below
+``steady_tol``; the number of revolutions and that residual are reported. The last
+revolution is handed to :class:`rvmodel.Result` as a public record, :class:`rvmodel.run.Run`.
 """
 
 from __future__ import annotations
@@ -16,16 +17,23 @@ import time
 import numpy as np
 
 from . import fluid
-from . import kernel as K
+from . import integrator as I
 from .contact import damping_ratio
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
-from .integrator import integrate
+from .layout import (
+    COUNT, EXTREME, FRICTION, LEAK, LOAD, N_AUX, N_DYN_CLEARANCE, N_DYN_RIGID, N_STATE, PARAM, PARAM_TABLE,
+    STATE, STATE_TABLE, STATUS, SWITCH, VARIANT, pack,
+)  # fmt: skip
 from .parameters import P_ATM_BAR, Parameters
 from .result import PhysicsError, Result
+from .run import Run
 
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
+#: The integration method (integrator.METHOD_NAMES): Rodas4, chosen on the measurements in
+#: the README ("Why numba"); "ros2" is the method before it, kept for the benchmark.
+DEFAULT_METHOD = "rodas4"
 
 
 class ConvergenceError(RuntimeError):
@@ -39,6 +47,10 @@ class ConvergenceError(RuntimeError):
         super().__init__(message)
         self.residual = residual
         self.revolutions = revolutions
+
+
+class RunStopped(RuntimeError):
+    """The integration was stopped from outside (its ``stop`` flag was set)."""
 
 
 class Setup:
@@ -74,141 +86,159 @@ class Setup:
         self.coupled = p.slot_clearance_mm > 0.0 and j_m > 0.0 and p.load == "motor"
         self.p_back = (p.outlet_pressure_bar if p.slot_back_pressure_bar is None else p.slot_back_pressure_bar) * 1e5
 
-        P = np.zeros(K.N_PARAM)
-        P[K.P_RR], P[K.P_RC], P[K.P_L], P[K.P_TV], P[K.P_V0] = (
-            self.r_r, self.r_c, self.length, self.t_vane, self.v0)  # fmt: skip
         deg = np.pi / 180.0
-        P[K.P_AIN] = p.inlet_area_mm2 * 1e-6
-        P[K.P_THIO] = p.inlet_open_deg * deg
-        P[K.P_THIC] = p.inlet_cutoff_deg * deg
-        P[K.P_AD] = p.discharge_area_mm2 * 1e-6
-        P[K.P_RAMP] = p.port_ramp_deg * deg
-        P[K.P_PIN], P[K.P_TIN], P[K.P_HIN] = self.p_in, self.t_in, self.h_in
-        P[K.P_POUT], P[K.P_TOUT], P[K.P_HOUT] = self.p_out, self.t_out, self.h_out
-        P[K.P_LEAK] = {"none": K.LEAK_NONE, "fanno": K.LEAK_FANNO, "nozzle": K.LEAK_NOZZLE}[p.leakage_model]
-        P[K.P_GAPR] = p.radial_gap_um * 1e-6
-        P[K.P_GAPE] = p.end_gap_um * 1e-6
-        P[K.P_CDLEAK] = p.leak_flow_coefficient
-        P[K.P_LTAN] = tangency_seal_length(P[K.P_GAPR], self.r_r, self.r_c)
-        P[K.P_HT] = 1.0 if p.heat_transfer else 0.0
-        P[K.P_TWALL] = p.wall_temperature_K
-        P[K.P_XI], P[K.P_ZETA] = p.friction_xi, p.friction_zeta_Nms
-        P[K.P_FSIGNED] = 1.0 if p.friction_form == "paper" else 0.0
-        P[K.P_LOADKIND] = K.LOAD_MOTOR if p.load == "motor" else K.LOAD_CONSTANT_SPEED
-        P[K.P_W0] = self.omega_set
+        gap_r = p.radial_gap_um * 1e-6
+        a = (p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6)
         rigid_jm = 0.0 if self.coupled else j_m
-        P[K.P_IR] = self.i_rotor + (rigid_jm if p.variant == "I" else 0.0)
-        P[K.P_IC] = self.i_cyl + (rigid_jm if p.variant == "II" else 0.0)
-        P[K.P_JM] = j_m
-        if self.coupled:
-            shaft = self.i_rotor if p.variant == "I" else self.i_cyl
-            j_eff = j_m * shaft / (j_m + shaft)
-            P[K.P_COUPLED] = 1.0
-            P[K.P_KT] = p.coupling_stiffness_Nm_rad
-            P[K.P_CT] = 2.0 * p.coupling_damping_ratio * np.sqrt(p.coupling_stiffness_Nm_rad * j_eff)
-        P[K.P_PBACK] = self.p_back
-        P[K.P_VARIANT] = 1.0 if p.variant == "I" else 2.0
-        P[K.P_A1 : K.P_A1 + 6] = [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
-        P[K.P_CLEAR] = 0.5 * p.slot_clearance_mm * mm  # c: the gap on each side
-        P[K.P_KC] = p.contact_stiffness_N_m
-        P[K.P_ZETAC] = damping_ratio(p.contact_restitution)
+        shaft = self.i_rotor if p.variant == "I" else self.i_cyl
+        j_eff = j_m * shaft / (j_m + shaft) if self.coupled else 0.0
+        k_t = p.coupling_stiffness_Nm_rad if self.coupled else 0.0
+        values = dict(
+            RR=self.r_r, RC=self.r_c, L=self.length, TV=self.t_vane, V0=self.v0,
+            AIN=p.inlet_area_mm2 * 1e-6, THIO=p.inlet_open_deg * deg, THIC=p.inlet_cutoff_deg * deg,
+            AD=p.discharge_area_mm2 * 1e-6, RAMP=p.port_ramp_deg * deg,
+            PIN=self.p_in, TIN=self.t_in, HIN=self.h_in, POUT=self.p_out, TOUT=self.t_out, HOUT=self.h_out,
+            LEAK=getattr(LEAK, p.leakage_model.upper()), GAPR=gap_r, GAPE=p.end_gap_um * 1e-6,
+            CDLEAK=p.leak_flow_coefficient, LTAN=tangency_seal_length(gap_r, self.r_r, self.r_c),
+            HT=SWITCH.ON if p.heat_transfer else SWITCH.OFF, TWALL=p.wall_temperature_K,
+            XI=p.friction_xi, ZETA=p.friction_zeta_Nms, FRICTION=getattr(FRICTION, p.friction_form.upper()),
+            LOAD=getattr(LOAD, p.load.upper()), W0=self.omega_set,
+            IR=self.i_rotor + (rigid_jm if p.variant == "I" else 0.0),
+            IC=self.i_cyl + (rigid_jm if p.variant == "II" else 0.0),
+            VARIANT=getattr(VARIANT, p.variant), CLEAR=0.5 * p.slot_clearance_mm * mm,  # c: the gap on each side
+            KC=p.contact_stiffness_N_m, ZETAC=damping_ratio(p.contact_restitution), JM=j_m, PBACK=self.p_back,
+            COUPLED=SWITCH.ON if self.coupled else SWITCH.OFF, KT=k_t,
+            CT=2.0 * p.coupling_damping_ratio * np.sqrt(k_t * j_eff) if self.coupled else 0.0,
+            **{f"A{i + 1}": ai for i, ai in enumerate(a)},
+        )  # fmt: skip
+        #: the parameter vector (layout.PARAM); PARAM.W0 holds the set speed, the motor's
+        #: zero-torque speed of each revolution is the controller's (see simulate)
+        P = pack(PARAM_TABLE, values)
         self.P = P
         self.clearance = p.slot_clearance_mm > 0.0
         # error-scale floors: newborn pocket mass, inlet temperature, set speed
         self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
         m0 = self.rho_in * self.v0
-        self.floor = np.array([m0, self.t_in, m0, self.t_in, self.omega_set, 1e-6, self.omega_set, 1e-4,
-                               self.omega_set])  # fmt: skip
-        self.n_dyn = K.N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else K.N_DYN_RIGID
+        floors = dict(MS=m0, TS=self.t_in, MD=m0, TD=self.t_in, W=self.omega_set, PHI=1e-6, WC=self.omega_set,
+                      PSI=1e-4, WM=self.omega_set)  # fmt: skip
+        self.floor = np.array([floors[row[0]] for row in STATE_TABLE[:N_DYN_CLEARANCE]])
+        self.n_dyn = N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else N_DYN_RIGID
         # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
         self.omega_start = (
             self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
         )
+
+    def breaks(self):
+        """Angles (rad) in (0, 2π) where a port schedule has a corner: the steps end there."""
+        th_o, th_c, r = self.P[PARAM.THIO], self.P[PARAM.THIC], self.P[PARAM.RAMP]
+        corners = {th_o, th_o + r, th_c - r, th_c, r, TWO_PI - r}
+        return np.array(sorted(x for x in corners if 0.0 < x < TWO_PI))
 
     def volumes_at_zero(self):
         v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
         return v_s, v_d
 
 
+
 def _initial_state(s: Setup):
     v_s, v_d = s.volumes_at_zero()
-    y = np.zeros(K.N_STATE)
-    y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
-    y[K.Y_MD], y[K.Y_TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
-    y[K.Y_W] = s.omega_start
-    y[K.Y_WC] = s.omega_start * s.k0
-    y[K.Y_WM] = y[K.Y_WC] if s.params.variant == "II" else y[K.Y_W]  # the motor turns with the shaft
+    y = np.zeros(N_STATE)
+    y[STATE.MS], y[STATE.TS] = s.rho_in * v_s, s.t_in
+    y[STATE.MD], y[STATE.TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
+    y[STATE.W] = s.omega_start
+    y[STATE.WC] = s.omega_start * s.k0
+    y[STATE.WM] = y[STATE.WC] if s.params.variant == "II" else y[STATE.W]  # the motor turns with the shaft
     return y
 
 
 def _next_state(s: Setup, y_end):
     """Start of the next revolution: the suction pocket becomes the discharge chamber."""
     v_s, _ = s.volumes_at_zero()
-    y = np.zeros(K.N_STATE)
-    y[K.Y_MS], y[K.Y_TS] = s.rho_in * v_s, s.t_in
-    y[K.Y_MD], y[K.Y_TD] = y_end[K.Y_MS], y_end[K.Y_TS]
-    y[K.Y_W] = y_end[K.Y_W]
-    y[K.Y_PHI], y[K.Y_WC] = y_end[K.Y_PHI], y_end[K.Y_WC]
-    y[K.Y_PSI], y[K.Y_WM] = y_end[K.Y_PSI], y_end[K.Y_WM]
+    y = np.zeros(N_STATE)
+    y[STATE.MS], y[STATE.TS] = s.rho_in * v_s, s.t_in
+    y[STATE.MD], y[STATE.TD] = y_end[STATE.MS], y_end[STATE.TS]
+    y[STATE.W] = y_end[STATE.W]
+    y[STATE.PHI], y[STATE.WC] = y_end[STATE.PHI], y_end[STATE.WC]
+    y[STATE.PSI], y[STATE.WM] = y_end[STATE.PSI], y_end[STATE.WM]
     return y
 
 
 #: Most knocks stored per revolution (more are counted, not stored).
 MAX_EVENTS = 256
+#: Attempted steps recorded per revolution in ``Run.trace`` (angle, step, error, worst state).
+MAX_TRACE = 20000
 
 
-class Revolution:
-    """Output of one integrated revolution (internal)."""
+def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rtol=None, method=None,
+                   stop=None) -> Run:  # fmt: skip
+    """Integrate one revolution from ``y0`` (state at θ = 0) and return its record.
 
-    def __init__(self, out_y, out_aux, n_steps, h, events, n_events, f_max, t_max, t_min):
-        self.y, self.aux, self.n_steps, self.h = out_y, out_aux, n_steps, h
-        self.events, self.n_events, self.f_max = events, n_events, f_max
-        self.t_max, self.t_min = t_max, t_min  # output torque extremes at every step end (N·m)
-
-    def marks(self, s: Setup):
-        """Quantities whose repetition defines the periodic state, with their scales.
-
-        ``books``: integrals over the revolution (inlet mass, indicated and shaft work, time)
-        and the end speed. Not the end state of the pocket: it carries the step-size noise of
-        the stiff, nearly empty discharge chamber (~5e-4 relative at rtol 1e-5), the
-        integrals do not (~1e-6). For the rigid vane also the output-torque extremes, on the
-        scale of the torque swing. ``knocks`` (clearance only, a separate verdict): the knock
-        count, the end position of the vane in its slot (on the scale of the gap) and the end
-        cylinder speed. Not the torque extremes: with knocking they are spikes whose sampled
-        height jitters with the steps.
-        """
-        end = self.y[-1]
-        swing = max(self.t_max - self.t_min, 1e-6)
-        books = [end[K.A_MIN], end[K.A_WGAS], end[K.A_LOAD], end[K.Y_W], end[K.Y_T]]
-        books_scale = [abs(end[K.A_MIN]), abs(end[K.A_WGAS]) + 1e-3, abs(end[K.A_WGAS]) + 1e-3, abs(end[K.Y_W]),
-                       end[K.Y_T]]  # fmt: skip
-        torque, torque_scale = [self.t_max, self.t_min], [swing, swing]
-        if not s.clearance:
-            return (np.array(books + torque), np.array(books_scale + torque_scale)), None
-        gap_angle = s.P[K.P_CLEAR] / s.r_c
-        knocks = [float(self.n_events), end[K.Y_PHI], end[K.Y_WC]]
-        knocks_scale = [0.5, gap_angle, abs(end[K.Y_W])]
-        return (np.array(books), np.array(books_scale)), (np.array(knocks), np.array(knocks_scale))
-
-
-def run_revolution(s: Setup, y0, h_init=1e-3, revolution=0) -> Revolution:
-    """Integrate one revolution from ``y0``."""
-    out_y = np.empty((N_OUT + 1, K.N_STATE))
-    out_aux = np.empty((N_OUT + 1, K.N_AUX))
+    ``omega_zero``: the motor's zero-torque speed for this revolution (rad/s; default the set
+    speed); ``rtol`` and ``method`` default to the parameters' and DEFAULT_METHOD; ``stop``:
+    an int64 array (1,) checked once per step, non-zero stops the integration (RunStopped).
+    """
+    P = s.P.copy()
+    P[PARAM.W0] = s.omega_set if omega_zero is None else omega_zero
+    rtol = s.params.rtol if rtol is None else rtol
+    name = method or DEFAULT_METHOD
+    out_y = np.empty((N_OUT + 1, N_STATE))
+    out_aux = np.empty((N_OUT + 1, N_AUX))
     events = np.zeros((MAX_EVENTS, 2))
-    status, n_steps, n_rej, h, n_ev, f_max, t_max, t_min = integrate(
-        y0, TWO_PI, N_OUT, s.P, s.tab.grid, s.tab.props, s.tab.transport,
-        s.params.rtol, s.floor, s.n_dyn, h_init, out_y, out_aux, events,
+    counts = np.zeros(COUNT.N, dtype=np.int64)
+    extremes = np.zeros(EXTREME.N)
+    trace = np.full((MAX_TRACE, 4), np.nan)
+    stop = np.zeros(1, dtype=np.int64) if stop is None else stop
+    y0 = np.array(y0, dtype=float)
+    status = I.integrate(
+        y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
+        I.method_args(I.METHOD_NAMES[name]), s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
     )  # fmt: skip
-    if status != 0:
-        what = "a chamber state or the speed left its physical range" if status == 1 else "the step size underflowed"
+    if status == STATUS.STOPPED:
+        raise RunStopped(f"stopped in revolution {revolution}")
+    if status != STATUS.OK:
+        what = ("a chamber state or the speed left its physical range" if status == STATUS.RANGE
+                else "the step size underflowed")  # fmt: skip
         raise ConvergenceError(
             f"integration failed in revolution {revolution}: {what} (if the speed fell to zero the expander "
             "stalls: the gas torque cannot drive this load and inertia)",
             revolutions=revolution,
         )
-    ev = events[: min(n_ev, MAX_EVENTS)].copy()
-    return Revolution(out_y, out_aux, n_steps, h, ev, n_ev, f_max, t_max, t_min)
+    n_ev = int(counts[COUNT.EVENTS])
+    n_try = int(counts[COUNT.STEPS] + counts[COUNT.REJECTED])
+    return Run(
+        setup=s, y0=y0, P=P, theta=np.linspace(0.0, TWO_PI, N_OUT + 1), y=out_y, aux=out_aux,
+        events=events[: min(n_ev, MAX_EVENTS)].copy(), n_events=n_ev,
+        counts={name.lower(): int(counts[i]) for i, name in enumerate(COUNT._fields[:-1])},
+        f_max=float(extremes[EXTREME.F_MAX]), t_max=float(extremes[EXTREME.T_MAX]),
+        t_min=float(extremes[EXTREME.T_MIN]), h_last=float(extremes[EXTREME.H_LAST]),
+        method=name, rtol=float(rtol), trace=trace[: min(n_try, MAX_TRACE)].copy(),
+    )  # fmt: skip
+
+
+def marks(run: Run):
+    """Quantities whose repetition defines the periodic state, with their scales.
+
+    ``books``: integrals over the revolution (inlet mass, indicated and shaft work, time)
+    and the end speed. Not the end state of the pocket: it carries the step-size noise of
+    the stiff, nearly empty discharge chamber (~5e-4 relative at rtol 1e-5), the integrals
+    do not (~1e-6). For the rigid vane also the output-torque extremes, on the scale of the
+    torque swing. ``knocks`` (clearance only, a separate verdict): the knock count, the end
+    position of the vane in its slot (on the scale of the gap) and the end cylinder speed.
+    Not the torque extremes: with knocking they are spikes whose sampled height jitters with
+    the steps.
+    """
+    end = run.y[-1]
+    swing = max(run.t_max - run.t_min, 1e-6)
+    w_gas = end[STATE.W_GAS]
+    books = [end[STATE.M_IN], w_gas, end[STATE.W_LOAD], end[STATE.W], end[STATE.T]]
+    books_scale = [abs(end[STATE.M_IN]), abs(w_gas) + 1e-3, abs(w_gas) + 1e-3, abs(end[STATE.W]), end[STATE.T]]
+    if not run.setup.clearance:
+        torque, torque_scale = [run.t_max, run.t_min], [swing, swing]
+        return (np.array(books + torque), np.array(books_scale + torque_scale)), None
+    gap_angle = run.P[PARAM.CLEAR] / run.setup.r_c
+    knocks = [float(run.n_events), end[STATE.PHI], end[STATE.WC]]
+    knocks_scale = [0.5, gap_angle, abs(end[STATE.W])]
+    return (np.array(books), np.array(books_scale)), (np.array(knocks), np.array(knocks_scale))
 
 
 #: With a clearance, a run whose books have settled to this multiple of ``steady_tol`` but
@@ -243,13 +273,19 @@ RTOL_FLOOR = 1e-8
 RTOL_RETRIES = 6
 
 
-def simulate(params: Parameters | None = None) -> Result:
+def simulate(params: Parameters | None = None, *, method: str | None = None, stop=None) -> Result:
     """Periodic steady state of one operating point (see :func:`simulate_at_rtol`).
 
     Where the result's books do not close at ``params.rtol`` (a :class:`PhysicsError` from
     :meth:`Result.check` about the mass or energy books), the run is repeated with a tighter
     tolerance (``rtol / 10`` each time, down to 1e-8) before it is refused; ``summary["rtol_used"]``
     and ``summary["accuracy_retries"]`` say what was needed. Other errors are not retried.
+
+    ``method``: the integration method (``"rodas4"``, the default; ``"rodas5p"``; ``"ros2"``,
+    the method before, for comparisons). ``stop``: an int64 array (1,) the integrator
+    checks once per step; setting it non-zero from another thread stops the run
+    (:class:`RunStopped`). The result's ``run`` attribute is the record of the last
+    revolution (:class:`rvmodel.run.Run`).
     """
     p = params if params is not None else Parameters()
     if not isinstance(p, Parameters):
@@ -258,19 +294,19 @@ def simulate(params: Parameters | None = None) -> Result:
     rtol = p.rtol
     for retry in range(RTOL_RETRIES + 1):
         try:
-            res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol))
+            res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol), method=method, stop=stop)
         except PhysicsError as exc:
             if "books do not close" not in str(exc) or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
                 raise PhysicsError(f"{exc} (after tightening rtol to {rtol:g})" if retry else str(exc)) from None
             rtol /= RTOL_TIGHTEN
             continue
         res.params = p
-        res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, runtime_s=time.perf_counter() - t0)
+        res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, retries=retry, runtime_s=time.perf_counter() - t0)
         return res
     raise AssertionError("unreachable")
 
 
-def simulate_at_rtol(params: Parameters | None = None) -> Result:
+def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = None, stop=None) -> Result:
     """Periodic steady state of one operating point.
 
     Parameters
@@ -301,6 +337,7 @@ def simulate_at_rtol(params: Parameters | None = None) -> Result:
     s = Setup(p)
     y0 = _initial_state(s)
     motor = p.load == "motor"
+    omega_zero = s.omega_set  # the frequency controller's setting: the motor's zero-torque speed
     prev = None
     res_books = res_knocks = np.inf
     last_change = None
@@ -309,14 +346,14 @@ def simulate_at_rtol(params: Parameters | None = None) -> Result:
     peaks = []
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         try:
-            r = run_revolution(s, y0, h, rev)
+            run = run_revolution(s, y0, omega_zero, h, rev, method=method, stop=stop)
         except ConvergenceError as exc:
             exc.residual = res_books  # the last cycle-to-cycle change before the failure
             raise
-        h = r.h
-        steps += r.n_steps
-        books, knocks = r.marks(s)
-        peaks.append(r.t_max)
+        h = run.h_last
+        steps += run.counts["steps"]
+        books, knocks = marks(run)
+        peaks.append(run.t_max)
         omega_mean = TWO_PI / books[0][4]
         speed_error = abs(omega_mean - s.omega_set) / s.omega_set if motor else 0.0
         if prev is not None:
@@ -324,19 +361,18 @@ def simulate_at_rtol(params: Parameters | None = None) -> Result:
             res_books = _distance_to_periodic(change, last_change)
             last_change = change
             res_knocks = _change(knocks, prev[1]) if knocks is not None else 0.0
-        if motor:
-            # the frequency controller: shift the zero-torque speed until the mean speed is the set one
-            s.P[K.P_W0] += s.omega_set - omega_mean
         if max(res_books, res_knocks) < p.steady_tol:
             break
         prev = (books, knocks)
-        y0 = _next_state(s, r.y[-1])
+        y0 = _next_state(s, run.y[-1])
         if motor:
-            # start the next revolution on the corrected speed level too, so that the speed
-            # profile does not have to drift there through the shaft inertia (a flywheel)
-            y0[K.Y_W] *= s.omega_set / omega_mean
-            y0[K.Y_WC] *= s.omega_set / omega_mean
-            y0[K.Y_WM] *= s.omega_set / omega_mean
+            # the frequency controller: shift the zero-torque speed until the mean speed is
+            # the set one, and start the next revolution on the corrected speed level too, so
+            # that the speed profile does not have to drift there through the shaft inertia
+            omega_zero += s.omega_set - omega_mean
+            y0[STATE.W] *= s.omega_set / omega_mean
+            y0[STATE.WC] *= s.omega_set / omega_mean
+            y0[STATE.WM] *= s.omega_set / omega_mean
     periodic = max(res_books, res_knocks) < p.steady_tol
     if not periodic and not (s.clearance and res_books < NOT_PERIODIC_BOOKS_FACTOR * p.steady_tol):
         raise ConvergenceError(
@@ -344,12 +380,10 @@ def simulate_at_rtol(params: Parameters | None = None) -> Result:
             f"(residual {res_books:.3g} > steady_tol {p.steady_tol:g})",
             residual=res_books, revolutions=p.max_revolutions,
         )  # fmt: skip
-    if motor:
-        s.P[K.P_W0] -= s.omega_set - omega_mean  # report the zero-torque speed actually used
     tail = peaks[-5:]
     extra = dict(
         periodic=bool(periodic),
         peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
     )
     residual = max(res_books, res_knocks)
-    return Result.from_run(s, r, rev, residual, steps, time.perf_counter() - t0, extra)
+    return Result.from_run(run, rev, residual, steps, time.perf_counter() - t0, extra)

@@ -7,8 +7,9 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import rvmodel
-from rvmodel import fluid, geometry, solver
+from rvmodel import fluid, geometry
 from rvmodel import kernel as K
+from rvmodel.layout import N_AUX, N_DYN_RIGID, N_STATE, STATE
 from rvmodel.parameters import P_ATM_BAR
 
 
@@ -40,29 +41,16 @@ def ideal_cycle_work(p: rvmodel.Parameters, cutoff_deg: float | None = None):
     return w, v1, v2, p2
 
 
-def fast_last_revolution(p: rvmodel.Parameters, monkeypatch):
-    """Run simulate(p) and capture the last revolution of the fast path.
+def fast_last_revolution(p: rvmodel.Parameters):
+    """Run simulate(p) and return its last revolution from the public record ``res.run``.
 
-    Returns (result, setup, y0, P, out_y, out_aux): y0 and P are copies of the start state and
-    parameter vector that the last revolution was integrated with (the motor's zero-torque speed
-    changes between revolutions).
+    Returns (result, setup, y0, P, out_y, out_aux): the state at the start of the last
+    revolution, the parameter vector it was integrated with (including the motor's
+    zero-torque speed the controller chose) and its 1° rows.
     """
-    calls = []
-    orig = solver.run_revolution
-
-    def spy(s, y0, *a, **kw):
-        y0c, pc = np.array(y0, dtype=float), s.P.copy()
-        rev = orig(s, y0, *a, **kw)
-        # run_revolution returns a Revolution (.y, .aux); earlier versions a tuple (out_y, out_aux, stats)
-        out_y, out_aux = (rev[0], rev[1]) if isinstance(rev, tuple) else (rev.y, rev.aux)
-        calls.append((s, y0c, pc, out_y.copy(), out_aux.copy()))
-        return rev
-
-    monkeypatch.setattr(solver, "run_revolution", spy)
     res = rvmodel.simulate(p)
-    monkeypatch.setattr(solver, "run_revolution", orig)
-    s, y0, P, out_y, out_aux = calls[-1]
-    return res, s, y0, P, out_y, out_aux
+    run = res.run
+    return res, run.setup, run.y0.copy(), run.P.copy(), run.y, run.aux
 
 
 def reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, n_out=360, scale=None):
@@ -71,8 +59,8 @@ def reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, n_out=360, scale=N
     Returns (theta, Y (n_out+1, N_STATE), AUX (n_out+1, N_AUX), nfev).
     """
     grid, props, transport = s.tab.grid, s.tab.props, s.tab.transport
-    dy = np.empty(K.N_STATE)
-    aux = np.empty(K.N_AUX)
+    dy = np.empty(N_STATE)
+    aux = np.empty(N_AUX)
     st_s = np.empty(fluid.NQ)
     st_d = np.empty(fluid.NQ)
 
@@ -85,13 +73,13 @@ def reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, n_out=360, scale=N
         scale = np.abs(y0)
     scale = np.maximum(np.abs(scale), 1e-30)
     atol = 1e-3 * rtol * scale
-    atol[K.N_DYN_RIGID : K.Y_T] = 1e-12  # unused states in the rigid model (φ, ω_c are accumulators here)
+    atol[N_DYN_RIGID : STATE.T] = 1e-12  # unused states in the rigid model (φ, ω_c are accumulators here)
     sol = solve_ivp(f, (0.0, 2.0 * np.pi), y0, method=method, rtol=rtol, atol=atol, t_eval=theta,
                     first_step=1e-6)  # fmt: skip
     if not sol.success:
         raise RuntimeError(f"reference integration failed: {sol.message}")
     Y = sol.y.T
-    AUX = np.empty((theta.size, K.N_AUX))
+    AUX = np.empty((theta.size, N_AUX))
     for i, (th, y) in enumerate(zip(theta, Y, strict=True)):
         f(th, y)
         AUX[i] = aux

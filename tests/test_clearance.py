@@ -5,7 +5,7 @@ import pytest
 
 import rvmodel
 from rvmodel import contact, fluid, solver
-from rvmodel import kernel as K
+from rvmodel.layout import AUX, N_MOTOR, PARAM, STATE
 from rvmodel.geometry import kinematic_ratio, vane_length
 
 BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
@@ -100,22 +100,22 @@ def _mechanical_energy(s, y, aux):
     gas energy less the work the slot's back space (at p_back) does on the vane, p_back t l R_rc."""
     tab = s.tab
     theta = np.linspace(0, 2 * np.pi, y.shape[0])
-    ke = 0.5 * s.P[K.P_IR] * y[:, K.Y_W] ** 2 + 0.5 * s.P[K.P_IC] * y[:, K.Y_WC] ** 2
+    ke = 0.5 * s.P[PARAM.IR] * y[:, STATE.W] ** 2 + 0.5 * s.P[PARAM.IC] * y[:, STATE.WC] ** 2
     # the motor rotor behind the coupling spring (with a clearance and J_m > 0)
-    ke = ke + 0.5 * s.P[K.P_JM] * y[:, K.Y_WM] ** 2 * s.coupled
-    coupling_pe = 0.5 * s.P[K.P_KT] * y[:, K.Y_PSI] ** 2
+    ke = ke + 0.5 * s.P[PARAM.JM] * y[:, STATE.WM] ** 2 * s.coupled
+    coupling_pe = 0.5 * s.P[PARAM.KT] * y[:, STATE.PSI] ** 2
     lever = np.sqrt(s.r_c**2 - ((s.r_c - s.r_r) * np.sin(theta)) ** 2)
-    delta = np.maximum(np.abs(lever * y[:, K.Y_PHI]) - s.P[K.P_CLEAR], 0.0)
-    pe = 0.5 * s.P[K.P_KC] * delta**2 + coupling_pe
+    delta = np.maximum(np.abs(lever * y[:, STATE.PHI]) - s.P[PARAM.CLEAR], 0.0)
+    pe = 0.5 * s.P[PARAM.KC] * delta**2 + coupling_pe
     u = np.array(
         [
             m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
             for m_s, t_s, m_d, t_d, v_s, v_d in zip(
-                y[:, K.Y_MS], y[:, K.Y_TS], y[:, K.Y_MD], y[:, K.Y_TD], aux[:, K.X_VS], aux[:, K.X_VD], strict=True
+                y[:, STATE.MS], y[:, STATE.TS], y[:, STATE.MD], y[:, STATE.TD], aux[:, AUX.VS], aux[:, AUX.VD], strict=True
             )
         ]
     )
-    u = u - s.P[K.P_PBACK] * s.P[K.P_TV] * s.P[K.P_L] * vane_length(theta, s.r_r, s.r_c)
+    u = u - s.P[PARAM.PBACK] * s.P[PARAM.TV] * s.P[PARAM.L] * vane_length(theta, s.r_r, s.r_c)
     return ke, pe, u
 
 
@@ -131,12 +131,12 @@ def test_energy_conserved_without_losses(variant):
     )  # fmt: skip
     s = solver.Setup(p)
     assert s.coupled  # the motor rotor behind the elastic coupling takes part in the energy
-    s.P[K.P_AIN] = 0.0  # sealed chambers
-    s.P[K.P_AD] = 0.0
-    s.P[K.P_A1 : K.P_A1 + 6] = 0.0  # no load
+    s.P[PARAM.AIN] = 0.0  # sealed chambers
+    s.P[PARAM.AD] = 0.0
+    s.P[PARAM.A1 : PARAM.A1 + N_MOTOR] = 0.0  # no load
     y0 = solver._initial_state(s)
-    y0[K.Y_WC] = y0[K.Y_W] * kinematic_ratio(0.0, s.r_r, s.r_c)
-    y0[K.Y_WM] = y0[K.Y_WC] if variant == "II" else y0[K.Y_W]
+    y0[STATE.WC] = y0[STATE.W] * kinematic_ratio(0.0, s.r_r, s.r_c)
+    y0[STATE.WM] = y0[STATE.WC] if variant == "II" else y0[STATE.W]
     rev = solver.run_revolution(s, y0)
     ke, pe, u = _mechanical_energy(s, rev.y, rev.aux)
     total = ke + pe + u
@@ -145,7 +145,7 @@ def test_energy_conserved_without_losses(variant):
     assert rev.n_events > 0  # the test exercised impacts (the cylinder must follow k(θ))
     # stronger: 0.5 % of the energy the contact moved in and out of the cylinder (a 2 % error
     # in the lever ratio Q_r/Q_c fails this, not the criterion above)
-    exchanged = np.ptp(0.5 * s.i_cyl * rev.y[:, K.Y_WC] ** 2)
+    exchanged = np.ptp(0.5 * s.i_cyl * rev.y[:, STATE.WC] ** 2)
     assert drift < 0.005 * exchanged
 
 

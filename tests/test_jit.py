@@ -8,18 +8,18 @@ import sys
 import numpy as np
 import pytest
 
-from rvmodel import kernel as K
+from rvmodel.layout import STATE
 from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 
 _ONE_REV = """
 import json
-from rvmodel import kernel as K
+from rvmodel.layout import STATE
 from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 s = Setup(Parameters())
 r = run_revolution(s, _initial_state(s))
-print(json.dumps({"work": r.y[-1, K.A_WGAS], "mass": r.y[-1, K.A_MIN], "steps": r.n_steps}))
+print(json.dumps({"work": r.y[-1, STATE.W_GAS], "mass": r.y[-1, STATE.M_IN], "steps": r.counts["steps"]}))
 """
 
 
@@ -32,6 +32,6 @@ def test_plain_python_path_matches_compiled():
     r = run_revolution(s, _initial_state(s))
     # not bit-identical (LLVM contracts multiply-adds, libm differs), so the step control
     # takes other steps; the answers agree to the integration tolerance
-    assert abs(plain["steps"] - r.n_steps) < 0.1 * r.n_steps
-    assert np.isclose(plain["work"], r.y[-1, K.A_WGAS], rtol=1e-4)
-    assert np.isclose(plain["mass"], r.y[-1, K.A_MIN], rtol=1e-3)
+    assert abs(plain["steps"] - r.counts["steps"]) < 0.1 * r.counts["steps"]
+    assert np.isclose(plain["work"], r.y[-1, STATE.W_GAS], rtol=1e-4)
+    assert np.isclose(plain["mass"], r.y[-1, STATE.M_IN], rtol=1e-3)

@@ -22,7 +22,7 @@ from _reference import fast_last_revolution, ideal_cycle_work, reference_revolut
 
 import rvmodel
 from rvmodel import Parameters, geometry
-from rvmodel import kernel as K
+from rvmodel import layout as L
 from rvmodel.parameters import P_ATM_BAR
 
 IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
@@ -109,6 +109,12 @@ def test_physics_md_magnitudes_for_12_cm3_intake(ideal_runs, p_gauge, torque):
 
 # --- the slow reference: scipy on the same right-hand side ------------------------------------------
 
+#: Fast path (rtol 1e-5) against LSODA (rtol 1e-8): the bounds the ROS2 integrator met before
+#: Rodas4 replaced it (issue 8); measured with Rodas4 in the module docstring.
+PRESSURE_RMS_TOL = 1.5e-4  # of p_in
+WORK_TOL = 6e-5  # indicated work per revolution, relative
+MASS_TOL = 4e-4  # mass per revolution, relative
+
 REF_CASES = {
     "prototype": dict(),  # real gas, heat transfer, Fanno leakage, motor load, 3 bar(g), 240 rpm
     "type2_2bar": dict(variant="II", inlet_pressure_bar_g=2.0, speed_rpm=120.0),
@@ -118,45 +124,60 @@ REF_CASES = {
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(REF_CASES), ids=list(REF_CASES))
-def test_fast_path_against_lsoda(case, monkeypatch):
-    res, s, y0, P, out_y, out_aux = fast_last_revolution(Parameters(**REF_CASES[case]), monkeypatch)
+def test_fast_path_against_lsoda(case):
+    res, s, y0, P, out_y, out_aux = fast_last_revolution(Parameters(**REF_CASES[case]))
     _, Y, AUX, nfev = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=np.abs(out_y).max(axis=0))
-    p_in = P[K.P_PIN]
-    for x in (K.X_PS, K.X_PD):
-        rms = np.sqrt(np.mean((AUX[:, x] - out_aux[:, x]) ** 2)) / p_in
-        assert rms < 5e-3, (x, rms)
-    assert out_y[-1, K.A_WGAS] == pytest.approx(Y[-1, K.A_WGAS], rel=2e-3)
-    m_fast = out_y[-1, K.A_MIN] + y0[K.Y_MS]
-    m_ref = Y[-1, K.A_MIN] + y0[K.Y_MS]
-    assert m_fast == pytest.approx(m_ref, rel=2e-3)
+    p_in = P[L.PARAM.PIN]
+    rms = max(np.sqrt(np.mean((AUX[:, x] - out_aux[:, x]) ** 2)) / p_in for x in (L.AUX.PS, L.AUX.PD))
+    w_err = abs(out_y[-1, L.STATE.W_GAS] / Y[-1, L.STATE.W_GAS] - 1)
+    m_fast = out_y[-1, L.STATE.M_IN] + y0[L.STATE.MS]
+    m_ref = Y[-1, L.STATE.M_IN] + y0[L.STATE.MS]
+    m_err = abs(m_fast / m_ref - 1)
+    print(f"{case}: pressure RMS {rms:.2e} p_in, indicated work {w_err:.2e}, mass per revolution {m_err:.2e}")
+    # no worse than the ROS2 integrator before (issue 8): 1.5e-4, 6e-5, 4e-4
+    assert rms < PRESSURE_RMS_TOL
+    assert w_err < WORK_TOL
+    assert m_err < MASS_TOL
     # the frame the user sees is the fast path's last revolution
-    assert res.summary["indicated_work_J"] == pytest.approx(out_y[-1, K.A_WGAS], rel=1e-12)
+    assert res.summary["indicated_work_J"] == pytest.approx(out_y[-1, L.STATE.W_GAS], rel=1e-12)
     assert res.summary["mass_per_rev_g"] == pytest.approx(m_fast * 1e3, rel=1e-12)
     # the end states agree too (speed, pocket mass and temperature)
-    for i in (K.Y_MS, K.Y_TS, K.Y_W, K.Y_T):
+    for i in (L.STATE.MS, L.STATE.TS, L.STATE.W, L.STATE.T):
         assert out_y[-1, i] == pytest.approx(Y[-1, i], rel=2e-3), i
 
 
 @pytest.mark.slow
-def test_lsoda_and_radau_agree(monkeypatch):
+def test_lsoda_and_radau_agree():
     """The reference itself: two different stiff scipy integrators give the same revolution."""
-    _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"]), monkeypatch)
+    _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"]))
     scale = np.abs(out_y).max(axis=0)
     _, y_l, a_l, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=scale)
     with np.errstate(all="ignore"):
         _, y_r, a_r, _ = reference_revolution(s, y0, P, method="Radau", rtol=1e-8, scale=scale)
-    assert y_l[-1, K.A_WGAS] == pytest.approx(y_r[-1, K.A_WGAS], rel=1e-6)
-    assert y_l[-1, K.A_MIN] == pytest.approx(y_r[-1, K.A_MIN], rel=1e-6)
-    np.testing.assert_allclose(a_l[:, K.X_PS], a_r[:, K.X_PS], rtol=1e-5)
+    assert y_l[-1, L.STATE.W_GAS] == pytest.approx(y_r[-1, L.STATE.W_GAS], rel=1e-6)
+    assert y_l[-1, L.STATE.M_IN] == pytest.approx(y_r[-1, L.STATE.M_IN], rel=1e-6)
+    np.testing.assert_allclose(a_l[:, L.AUX.PS], a_r[:, L.AUX.PS], rtol=1e-5)
 
 
 @pytest.mark.slow
-def test_fast_path_converges_with_rtol(monkeypatch):
+def test_fast_path_converges_with_rtol():
     """Tightening the fast path's rtol moves it towards the reference (the error is the integrator's)."""
     errs = []
     for rtol in (1e-4, 1e-6):
-        _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"], rtol=rtol), monkeypatch)
+        _, s, y0, P, out_y, _ = fast_last_revolution(Parameters(**REF_CASES["ideal_clean"], rtol=rtol))
         _, Y, _, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-9, scale=np.abs(out_y).max(axis=0))
-        errs.append(abs(out_y[-1, K.A_MIN] / Y[-1, K.A_MIN] - 1))
+        errs.append(abs(out_y[-1, L.STATE.M_IN] / Y[-1, L.STATE.M_IN] - 1))
     assert errs[1] < errs[0]
     assert errs[1] < 1e-4  # measured 4.4e-5 at l = 10 mm (1.5e-5 at 25 mm)
+
+
+@pytest.mark.slow
+def test_knocking_statistics_against_tight_run():
+    """With a clearance the knock count and the largest contact force are within 2 % of a run
+    at rtol 1e-7 (the steps resolve each impact; the 1° rows do not have to)."""
+    p = Parameters(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
+    fast = rvmodel.simulate(p).summary
+    tight = rvmodel.simulate(p.replace(rtol=1e-7)).summary
+    print({k: (fast[k], tight[k]) for k in ("knocks_per_rev", "max_contact_force_N")})
+    assert fast["knocks_per_rev"] == pytest.approx(tight["knocks_per_rev"], rel=0.02)
+    assert fast["max_contact_force_N"] == pytest.approx(tight["max_contact_force_N"], rel=0.02)

@@ -1,0 +1,183 @@
+"""The one declared layout of the compiled code's vectors: state, parameters, auxiliary outputs.
+
+The compiled kernel and integrator take plain float arrays (numba). Every slot of those
+arrays is declared once here, in a table of name, unit and meaning; the index constants,
+the packing of the parameter vector from :class:`rvmodel.Parameters` (``pack``) and the
+unpacking of the output arrays for :class:`rvmodel.Result` (``unpack``) are generated from
+the tables. Nothing else writes a slot number.
+
+Each index namespace is a namedtuple of consecutive ints (``STATE.MS == 0``, …) with the
+count as ``N``; numba freezes a global namedtuple as a constant, so ``y[STATE.MS]`` compiles
+to a literal index and ``np.empty(STATE.N)`` works. Choices travel as named integer codes
+(``LEAK.FANNO``, ``VARIANT.II``), never as floats compared with 1.5.
+"""
+
+from __future__ import annotations
+
+from collections import namedtuple
+
+import numpy as np
+
+
+def slots(name: str, table):
+    """Index namespace for ``table`` (rows whose first item is the slot name): a namedtuple
+    instance of consecutive ints, plus ``N`` (the number of slots)."""
+    names = [row if isinstance(row, str) else row[0] for row in table]
+    if len(set(names)) != len(names):
+        raise ValueError(f"{name}: duplicate slot names")
+    return namedtuple(name, [*names, "N"])(*range(len(names)), len(names))
+
+
+def codes(name: str, choices):
+    """Named integer codes for a choice (``codes("LEAK", ["NONE", "FANNO"]).FANNO == 1``)."""
+    return namedtuple(name, list(choices))(*range(len(choices)))
+
+
+# --- the state vector y (dy/dθ integrated over a revolution) --------------------------------
+STATE_TABLE = (
+    # name, unit, meaning
+    ("MS", "kg", "suction (expansion) chamber gas mass"),
+    ("TS", "K", "suction chamber gas temperature"),
+    ("MD", "kg", "discharge chamber gas mass"),
+    ("TD", "K", "discharge chamber gas temperature"),
+    ("W", "rad/s", "rotor speed ω"),
+    ("PHI", "rad", "cylinder lead over the rigid-vane position φ = θ_c − (θ − γ) (clearance model)"),
+    ("WC", "rad/s", "cylinder speed ω_c (clearance model; rigid vane: integrates k'ω² + kθ̈)"),
+    ("PSI", "rad", "twist ψ of the transducer coupling (clearance model with a motor inertia)"),
+    ("WM", "rad/s", "motor rotor speed ω_m behind the coupling (clearance model with a motor inertia)"),
+    ("T", "s", "time since the revolution began"),
+    # the books: integrals over the revolution
+    ("M_IN", "kg", "mass in through the inlet port"),
+    ("M_OUT", "kg", "mass out through the discharge port"),
+    ("H_IN", "J", "enthalpy in through the inlet port"),
+    ("H_OUT", "J", "enthalpy out through the discharge port"),
+    ("W_GAS", "J", "indicated work of the two chambers, ∮(p_s dV_s + p_d dV_d)"),
+    ("Q", "J", "heat into the gas"),
+    ("W_FRIC", "J", "friction work"),
+    ("W_LOAD", "J", "work delivered to the load"),
+    ("M_LEAK", "kg", "internal leakage suction → discharge"),
+)
+STATE = slots("STATE", STATE_TABLE)
+#: The right-hand side depends on the first N_DYN_RIGID states (rigid vane) or the first
+#: N_DYN_CLEARANCE (with a slot clearance); the others are pure integrals.
+N_DYN_RIGID = STATE.W + 1
+N_DYN_CLEARANCE = STATE.WM + 1
+N_DYN = N_DYN_CLEARANCE
+#: Masses, temperatures and the rotor speed must stay positive: the first N_POSITIVE states.
+N_POSITIVE = STATE.W + 1
+
+# --- choices --------------------------------------------------------------------------------
+LEAK = codes("LEAK", ["NONE", "FANNO", "NOZZLE"])  # as flows.internal_leakage's kind
+LOAD = codes("LOAD", ["MOTOR", "CONSTANT_SPEED"])
+VARIANT = codes("VARIANT", ["I", "II"])
+FRICTION = codes("FRICTION", ["ABS", "PAPER"])
+SWITCH = codes("SWITCH", ["OFF", "ON"])
+
+# --- the parameter vector P (SI, built once per run by the solver) ---------------------------
+PARAM_TABLE = (
+    # name, unit, meaning
+    ("RR", "m", "rotor radius R_r"),
+    ("RC", "m", "cylinder radius R_c"),
+    ("L", "m", "chamber length l"),
+    ("TV", "m", "vane thickness t"),
+    ("V0", "m^3", "dead volume V₀ of each chamber"),
+    ("AIN", "m^2", "largest inlet port area"),
+    ("THIO", "rad", "inlet opening angle"),
+    ("THIC", "rad", "inlet cut-off angle"),
+    ("AD", "m^2", "largest discharge port area"),
+    ("RAMP", "rad", "port ramp Δ"),
+    ("PIN", "Pa", "inlet reservoir pressure"),
+    ("TIN", "K", "inlet reservoir temperature"),
+    ("HIN", "J/kg", "inlet reservoir enthalpy"),
+    ("POUT", "Pa", "outlet reservoir pressure"),
+    ("TOUT", "K", "outlet reservoir temperature (for backflow)"),
+    ("HOUT", "J/kg", "outlet reservoir enthalpy"),
+    ("LEAK", "code", "leakage model (LEAK)"),
+    ("GAPR", "m", "radial gap at the tangency line"),
+    ("GAPE", "m", "vane end-face gap"),
+    ("CDLEAK", "-", "flow coefficient of the nozzle leakage model"),
+    ("LTAN", "m", "equivalent channel length of the tangency gap"),
+    ("HT", "code", "heat transfer (SWITCH)"),
+    ("TWALL", "K", "wall temperature"),
+    ("XI", "-", "friction ξ"),
+    ("ZETA", "N m s/rad", "friction ζ"),
+    ("FRICTION", "code", "friction form (FRICTION)"),
+    ("LOAD", "code", "load model (LOAD)"),
+    ("W0", "rad/s", "motor zero-torque speed ω₀ (set by the solver's controller each revolution)"),
+    ("IR", "kg m^2", "rotor-side inertia in the equation of motion (flywheel, and a rigidly coupled J_m, for Type-I)"),
+    ("IC", "kg m^2", "cylinder-side inertia in the equation of motion (flywheel, and a rigidly coupled J_m, for Type-II)"),
+    ("VARIANT", "code", "shaft on the rotor or the cylinder (VARIANT)"),
+    ("CLEAR", "m", "vane-slot gap c on each side (0: rigid vane)"),
+    ("KC", "N/m", "contact stiffness"),
+    ("ZETAC", "-", "contact damping ratio"),
+    ("JM", "kg m^2", "motor rotor inertia J_m beyond the torque transducer"),
+    ("PBACK", "Pa", "slot back-space pressure"),
+    ("COUPLED", "code", "motor rotor behind the compliant coupling (SWITCH; slot clearance and J_m > 0)"),
+    ("KT", "N m/rad", "coupling stiffness"),
+    ("CT", "N m s/rad", "coupling damping"),
+    ("A1", "N m/(rad/s)", "motor coefficient a₁ (Eq. 23)"),
+    ("A2", "N m/(rad/s)^2", "motor coefficient a₂"),
+    ("A3", "N m/(rad/s)^3", "motor coefficient a₃"),
+    ("A4", "N m/(rad/s)^4", "motor coefficient a₄"),
+    ("A5", "N m/(rad/s)^5", "motor coefficient a₅"),
+    ("A6", "N m/(rad/s)^6", "motor coefficient a₆"),
+)
+PARAM = slots("PARAM", PARAM_TABLE)
+#: The motor polynomial's coefficients a₁…a₆ are the slice P[PARAM.A1 : PARAM.A1 + N_MOTOR].
+N_MOTOR = PARAM.A6 - PARAM.A1 + 1
+
+# --- auxiliary outputs of the right-hand side ------------------------------------------------
+AUX_TABLE = (
+    ("PS", "Pa", "suction chamber pressure"),
+    ("PD", "Pa", "discharge chamber pressure"),
+    ("VS", "m^3", "suction chamber volume"),
+    ("VD", "m^3", "discharge chamber volume"),
+    ("MG", "N m", "gas torque M_g (with the slot back-space term)"),
+    ("MF", "N m", "friction torque M_f"),
+    ("LOAD", "N m", "torque in the transducer shaft, J_m ω̇_shaft − M_m (the output torque)"),
+    ("ALPHA", "rad/s^2", "rotor angular acceleration"),
+    ("K", "-", "kinematic ratio k"),
+    ("KP", "1/rad", "dk/dθ"),
+    ("MIN", "kg/s", "inlet port flow"),
+    ("MOUT", "kg/s", "discharge port flow"),
+    ("MLEAK", "kg/s", "internal leakage suction → discharge"),
+    ("QS", "W", "heat into the suction chamber gas"),
+    ("QD", "W", "heat into the discharge chamber gas"),
+    ("ALPHA_C", "rad/s^2", "cylinder angular acceleration"),
+    ("FC", "N", "contact force, signed by the slot wall"),
+    ("MOTOR", "N m", "the motor's torque −M_m"),
+)
+AUX = slots("AUX", AUX_TABLE)
+
+# --- integrator outputs ------------------------------------------------------------------------
+COUNT = slots("COUNT", ["STEPS", "REJECTED", "JACOBIANS", "RHS", "EVENTS"])
+EXTREME = slots("EXTREME", ["H_LAST", "F_MAX", "T_MAX", "T_MIN"])
+STATUS = codes("STATUS", ["OK", "RANGE", "STEP_UNDERFLOW", "STOPPED"])
+
+N_STATE = STATE.N
+N_AUX = AUX.N
+N_PARAM = PARAM.N
+
+
+def pack(table, values: dict) -> np.ndarray:
+    """A float vector in the order of ``table`` from ``values`` (slot name → value).
+
+    Every slot must be given, and nothing else: a missing or unknown name raises KeyError.
+    """
+    names = [row[0] for row in table]
+    missing = [n for n in names if n not in values]
+    extra = [n for n in values if n not in names]
+    if missing or extra:
+        raise KeyError(f"pack: missing {missing}, unknown {extra}")
+    return np.array([float(values[n]) for n in names])
+
+
+def unpack(table, arr) -> dict:
+    """Slot name → column (``arr[..., i]``) for an array whose last axis follows ``table``."""
+    arr = np.asarray(arr)
+    return {row[0]: arr[..., i] for i, row in enumerate(table)}
+
+
+def describe(table) -> list[tuple[int, str, str, str]]:
+    """(index, name, unit, meaning) rows, for documentation and tests."""
+    return [(i, *row) for i, row in enumerate(table)]
