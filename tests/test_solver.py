@@ -100,7 +100,13 @@ def test_mass_balance_from_frame(base):
 
 
 def test_energy_balance_summary(base):
-    assert abs(base.summary["energy_balance_error"]) < 5e-3
+    """The first law closes to a few times what the integrator leaves at rtol 1e-5.
+
+    Measured with Rodas4 (issue 8): 5.6e-4 at the defaults, 2.0e-4 Type-II, 3.9e-4 with a
+    20 µm clearance; a 1 % error put into the energy equation's flow-work term
+    T(∂p/∂T)(dV/dt − v dm/dt) (chambers.temperature_rate) gives 1.0-1.1 % and fails here.
+    """
+    assert abs(base.summary["energy_balance_error"]) < 2e-3
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
