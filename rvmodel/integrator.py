@@ -8,10 +8,11 @@ I/(hγ) − J, factorised once per step, and needs no Newton iteration.
 
 Methods (one step loop, the method is a tableau; README, "Why numba", for the comparison):
 
-- **Rodas5P** (Steinebach 2023, BIT 63, 27): order 5, 8 stages, L-stable and stiffly
-  accurate, embedded order-4 solution, a stiff-aware order-4 dense output. The default.
-- **Rodas4** (Hairer & Wanner, Solving ODEs II, §VI.4): order 4, 6 stages, the same
-  properties one order lower.
+- **Rodas4** (Hairer & Wanner, Solving ODEs II, §VI.4): order 4, 6 stages, L-stable and
+  stiffly accurate, embedded order-3 solution, a stiff-aware order-3 dense output. The
+  default: on this model the fastest of the three at rtol 1e-5 (README, "Why numba").
+- **Rodas5P** (Steinebach 2023, BIT 63, 27): order 5, 8 stages, the same properties one
+  order higher; more accurate per step, but slower here.
 - **ROS2** (Verwer, Spee, Blom, Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456): order 2,
   2 stages, a W-method (its order holds for any matrix in place of J, so the Jacobian is
   reused for a few steps); cubic Hermite dense output. The integrator before this one.
