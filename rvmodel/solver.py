@@ -271,6 +271,11 @@ def _distance_to_periodic(change, last_change):
 RTOL_TIGHTEN = 10.0
 RTOL_FLOOR = 1e-8
 RTOL_RETRIES = 6
+#: A run that does not reach the periodic state at an rtol above RTOL_NOISE_FACTOR ×
+#: steady_tol, with a residual below rtol (its step noise exceeds the cycle-to-cycle change
+#: it is judged by), is also retried tighter; at the defaults (rtol 1e-5, steady_tol 1e-4)
+#: it is refused as before.
+RTOL_NOISE_FACTOR = 0.1
 
 
 def simulate(params: Parameters | None = None, *, method: str | None = None, stop=None) -> Result:
@@ -279,7 +284,9 @@ def simulate(params: Parameters | None = None, *, method: str | None = None, sto
     Where the result's books do not close at ``params.rtol`` (a :class:`PhysicsError` from
     :meth:`Result.check` about the mass or energy books), the run is repeated with a tighter
     tolerance (``rtol / 10`` each time, down to 1e-8) before it is refused; ``summary["rtol_used"]``
-    and ``summary["accuracy_retries"]`` say what was needed. Other errors are not retried.
+    and ``summary["accuracy_retries"]`` (also ``"retries"``) say what was needed. So is a run
+    whose revolutions do not repeat at an ``rtol`` too coarse for ``steady_tol`` (above
+    RTOL_NOISE_FACTOR × steady_tol). Other errors are not retried.
 
     ``method``: the integration method (``"rodas4"``, the default; ``"rodas5p"``; ``"ros2"``,
     the method before, for comparisons). ``stop``: an int64 array (1,) the integrator
@@ -300,8 +307,18 @@ def simulate(params: Parameters | None = None, *, method: str | None = None, sto
                 raise PhysicsError(f"{exc} (after tightening rtol to {rtol:g})" if retry else str(exc)) from None
             rtol /= RTOL_TIGHTEN
             continue
+        except ConvergenceError as exc:
+            # revolutions that do not repeat, at a tolerance coarser than steady_tol allows and
+            # with a residual at the level of that tolerance: the integration noise, not the
+            # machine, keeps them apart; tighten and retry
+            noisy = rtol > RTOL_NOISE_FACTOR * p.steady_tol and exc.residual < rtol
+            if not noisy or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
+                raise
+            rtol /= RTOL_TIGHTEN
+            continue
         res.params = p
-        res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, retries=retry, runtime_s=time.perf_counter() - t0)
+        res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, retries=retry,
+                           runtime_s=time.perf_counter() - t0)  # fmt: skip
         return res
     raise AssertionError("unreachable")
 
