@@ -110,8 +110,7 @@ class Result:
         summary.update(extra)
         summary.update(revolutions=int(revolutions), residual=float(residual), steps=int(steps),
                        runtime_s=float(runtime_s))  # fmt: skip
-        summary.update(integration_method=run.method, rejected_steps=int(run.counts["rejected"]),
-                       rhs_evaluations=int(run.counts["rhs"]))  # fmt: skip
+        summary.update(integration_method=run.method)
         res = cls(p, frame, summary, run)
         res.check()
         return res

@@ -359,7 +359,7 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     res_books = res_knocks = np.inf
     last_change = None
     h = 1e-3
-    steps = 0
+    steps = rejected = rhs_calls = 0
     peaks = []
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         try:
@@ -369,6 +369,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
             raise
         h = run.h_last
         steps += run.counts["steps"]
+        rejected += run.counts["rejected"]
+        rhs_calls += run.counts["rhs"]
         books, knocks = marks(run)
         peaks.append(run.t_max)
         omega_mean = TWO_PI / books[0][4]
@@ -401,6 +403,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     extra = dict(
         periodic=bool(periodic),
         peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
+        rejected_steps=int(rejected),  # over all revolutions, as "steps"
+        rhs_evaluations=int(rhs_calls),
     )
     residual = max(res_books, res_knocks)
     return Result.from_run(run, rev, residual, steps, time.perf_counter() - t0, extra)

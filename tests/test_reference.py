@@ -11,9 +11,10 @@ degrees of discharge) and the integration tolerance. Measured at 120 rpm (rtol 1
 ramp width (−0.15 % at 2°, 240 rpm) and with speed, as throttling does, and always has the sign
 of a loss. The test tolerance is 0.3 %.
 
-Slow reference. The compiled Rosenbrock path (rtol 1e-5) against scipy LSODA (rtol 1e-8)
-on rvmodel.kernel.rhs from the same start state: measured pressure-trace RMS ≈ 2e-5 p_in,
-indicated work ≈ 3e-5, mass per revolution ≈ 1e-4 (default prototype).
+Slow reference. The compiled Rodas4 path (rtol 1e-5) against scipy LSODA (rtol 1e-8) on
+rvmodel.kernel.rhs from the same start state (res.run): measured pressure-trace RMS
+0.6-1.3e-5 p_in, indicated work 0.8-1.1e-5, mass per revolution 0.6-1.1e-4 (the three
+REF_CASES); the bounds are those the ROS2 integrator met before (issue 8).
 """
 
 import numpy as np
