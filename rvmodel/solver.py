@@ -250,18 +250,27 @@ def _change(new, old):
     return float(np.max(np.abs(new[0] - old[0]) / new[1]))
 
 
+#: Smallest contraction ratio q trusted by :func:`_distance_to_periodic`. Measured against
+#: runs at rtol 1e-8 and steady_tol 1e-6 (defaults, Type-II, flywheel 0.01 kg·m², 120 rpm
+#: 2 bar(g), 360 rpm, 20 µm clearance, constant speed): 0.2 needs 4/5/6/4/4/5/2 revolutions,
+#: 0.1 4/4/5/4/4/5/2, both within 9e-5 of the tight runs (peak torque, indicated work, mass
+#: per revolution, mean speed; the integration error at rtol 1e-5 is most of it); 0.05 stops
+#: one case early (1.5e-4).
+Q_FLOOR = 0.1
+
+
 def _distance_to_periodic(change, last_change):
     """Estimated remaining change to the periodic state, from two cycle-to-cycle changes.
 
     Where the changes shrink geometrically by q = change/last_change < 0.5, the rest of the
     series sums to change·q/(1 − q) (Aitken), less than the last change; otherwise (slow or
-    noisy convergence) the last change itself. q is taken as at least 0.2: the ratio
+    noisy convergence) the last change itself. q is taken as at least Q_FLOOR: the ratio
     wanders from one revolution to the next (0.02-0.13 measured at the defaults), and a
-    lucky small one must not stop the run early. Saves a revolution in most runs (≈ 20 %).
+    lucky small one must not stop the run early.
     """
     if last_change is None or last_change <= 0.0:
         return change
-    q = max(change / last_change, 0.2)
+    q = max(change / last_change, Q_FLOOR)
     return change * q / (1.0 - q) if q < 0.5 else change
 
 
