@@ -39,9 +39,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import fluid
 from ._jit import jit
 from .contact import KNOCK_SPEED_MIN
-from . import fluid
 from .kernel import contact_state, rhs
 from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, STATUS
 
@@ -109,10 +109,12 @@ def _rodas4():
     cm = [[], [-5.6688], [-2.430093356833875, -0.2063599157091915],
           [-0.1073529058151375, -9.594562251023355, -20.47028614809616],
           [7.496443313967647, -10.24680431464352, -33.99990352819905, 11.7089089320616],
-          [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136, -6.058818238834054]]  # fmt: skip
+          [8.083246795921522, -7.981132988064893, -31.52159432874371, 16.31930543123136,
+           -6.058818238834054]]  # fmt: skip
     b = a[5][:5] + [1.0]  # stiffly accurate: y₁ is the last stage's argument plus U₆
     dense = [[10.12623508344586, -7.487995877610167, -34.80091861555747, -7.992771707568823, 1.025137723295662, 0.0],
-             [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386, -6.594389125716872, 0.0]]  # fmt: skip
+             [-0.6762803392801253, 6.087714651680015, 16.43084320892478, 24.76722511418386, -6.594389125716872,
+              0.0]]  # fmt: skip
     return Tableau("rodas4", 0.25, a, cm, [0.0, 0.386, 0.21, 0.63, 1.0, 1.0],
                    [0.25, -0.1043, 0.1035, -0.0362, 0.0, 0.0], b, [0, 0, 0, 0, 0, 1.0], dense,
                    err_order=3, jac_reuse=1)  # fmt: skip
@@ -341,6 +343,29 @@ def _write_output(j, ystate, aux, out_y, out_aux):
     out_aux[j, :] = aux
 
 
+@jit
+def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, dense, aux_end, P, tab, out_y,
+                  out_aux, extremes, counts, ydense, dy, work):  # fmt: skip
+    """Write the output rows j_out, … that fall in the step (θ, θ_new]; returns the next row.
+
+    A row at the step end takes the end state and its outputs ``aux_end``; a row inside the
+    step the method's dense output, with its outputs from one right-hand side there.
+    """
+    while j_out <= n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
+        t_out = j_out * d_out
+        if abs(t_out - theta_new) <= 1e-12 * d_out:
+            _write_output(j_out, y1, aux_end, out_y, out_aux)
+        else:
+            _dense_state((t_out - theta) / h, y0, y1, f0, f1, h, U, dense, ydense)
+            rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4])
+            counts[COUNT.RHS] += 1
+            out_y[j_out, :] = ydense
+            extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
+            extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
+        j_out += 1
+    return j_out
+
+
 #: Points inside a step in contact where the force and torque are sampled (dense output).
 N_INSIDE = 3
 
@@ -481,18 +506,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
         theta_new = t_next if hit else theta + h
         rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4])
         counts[COUNT.RHS] += 1
-        while j_out <= n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
-            t_out = j_out * d_out
-            if abs(t_out - theta_new) <= 1e-12 * d_out:
-                _write_output(j_out, ynew, aux, out_y, out_aux)
-            else:
-                _dense_state((t_out - theta) / h, y, ynew, f0, fnew, h, U, dense, ydense)
-                rhs(t_out, ydense, P, tab[0], tab[1], tab[2], err_vec, out_aux[j_out], work[3], work[4])
-                counts[COUNT.RHS] += 1
-                out_y[j_out, :] = ydense
-                extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
-                extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
-            j_out += 1
+        j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
+                              out_y, out_aux, extremes, counts, ydense, err_vec, work)  # fmt: skip
         if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
             # in contact at either end: the force peaks inside the step; sample the dense output
             _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, err_vec, work)

@@ -28,6 +28,7 @@ from .loads import friction_torque, motor_torque
 
 # Every slot of y (state), P (parameters) and aux (outputs) is declared in rvmodel.layout.
 
+
 @jit
 def contact_state(theta, y, P):
     """Penetration δ = |s| − c (m) and approach speed dδ/dt (m/s) of the vane in its slot."""

@@ -105,7 +105,11 @@ PARAM_TABLE = (
     ("LOAD", "code", "load model (LOAD)"),
     ("W0", "rad/s", "motor zero-torque speed ω₀ (set by the solver's controller each revolution)"),
     ("IR", "kg m^2", "rotor-side inertia in the equation of motion (flywheel, and a rigidly coupled J_m, for Type-I)"),
-    ("IC", "kg m^2", "cylinder-side inertia in the equation of motion (flywheel, and a rigidly coupled J_m, for Type-II)"),
+    (
+        "IC",
+        "kg m^2",
+        "cylinder-side inertia in the equation of motion (flywheel, and a rigidly coupled J_m, for Type-II)",
+    ),
     ("VARIANT", "code", "shaft on the rotor or the cylinder (VARIANT)"),
     ("CLEAR", "m", "vane-slot gap c on each side (0: rigid vane)"),
     ("KC", "N/m", "contact stiffness"),

@@ -92,7 +92,9 @@ class Result:
                 "contact_force_N": out_aux[:, AUX.FC],
                 # the motor's torque −M_m; output_torque_Nm is the transducer's, −M_m + J_m ω̇_shaft
                 "motor_torque_Nm": out_aux[:, AUX.MOTOR],
-                "vane_slot_offset_um": slot_displacement(theta, out_y[:, STATE.PHI], out_y[:, STATE.WC], w, s.r_r, s.r_c)[0]
+                "vane_slot_offset_um": slot_displacement(
+                    theta, out_y[:, STATE.PHI], out_y[:, STATE.WC], w, s.r_r, s.r_c
+                )[0]
                 * 1e6,
                 "kinematic_ratio": k,
                 # flows as the rate of the integrated mass between output angles: the
@@ -217,7 +219,9 @@ def _books(s, rev, output_torque):
 
     v_s0, v_d0 = out_aux[0, AUX.VS], out_aux[0, AUX.VD]
     v_s1, v_d1 = out_aux[-1, AUX.VS], out_aux[-1, AUX.VD]
-    u0 = u(start[STATE.MS], start[STATE.MS] / v_s0, start[STATE.TS]) + u(start[STATE.MD], start[STATE.MD] / v_d0, start[STATE.TD])
+    u0 = u(start[STATE.MS], start[STATE.MS] / v_s0, start[STATE.TS]) + u(
+        start[STATE.MD], start[STATE.MD] / v_d0, start[STATE.TD]
+    )
     u1 = u(end[STATE.MS], end[STATE.MS] / v_s1, end[STATE.TS]) + u(end[STATE.MD], end[STATE.MD] / v_d1, end[STATE.TD])
     h_net = end[STATE.H_IN] - end[STATE.H_OUT]
     w_ind = end[STATE.W_GAS]

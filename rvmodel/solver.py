@@ -22,8 +22,23 @@ from .contact import damping_ratio
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .layout import (
-    COUNT, EXTREME, FRICTION, LEAK, LOAD, N_AUX, N_DYN_CLEARANCE, N_DYN_RIGID, N_STATE, PARAM, PARAM_TABLE,
-    STATE, STATE_TABLE, STATUS, SWITCH, VARIANT, pack,
+    COUNT,
+    EXTREME,
+    FRICTION,
+    LEAK,
+    LOAD,
+    N_AUX,
+    N_DYN_CLEARANCE,
+    N_DYN_RIGID,
+    N_STATE,
+    PARAM,
+    PARAM_TABLE,
+    STATE,
+    STATE_TABLE,
+    STATUS,
+    SWITCH,
+    VARIANT,
+    pack,
 )  # fmt: skip
 from .parameters import P_ATM_BAR, Parameters
 from .result import PhysicsError, Result
@@ -137,7 +152,6 @@ class Setup:
     def volumes_at_zero(self):
         v_s, _, v_d, _ = chamber_volumes(0.0, self.r_r, self.r_c, self.length, self.t_vane, self.v0)
         return v_s, v_d
-
 
 
 def _initial_state(s: Setup):

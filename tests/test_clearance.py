@@ -5,8 +5,8 @@ import pytest
 
 import rvmodel
 from rvmodel import contact, fluid, solver
-from rvmodel.layout import AUX, N_MOTOR, PARAM, STATE
 from rvmodel.geometry import kinematic_ratio, vane_length
+from rvmodel.layout import AUX, N_MOTOR, PARAM, STATE
 
 BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
 
@@ -111,7 +111,13 @@ def _mechanical_energy(s, y, aux):
         [
             m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
             for m_s, t_s, m_d, t_d, v_s, v_d in zip(
-                y[:, STATE.MS], y[:, STATE.TS], y[:, STATE.MD], y[:, STATE.TD], aux[:, AUX.VS], aux[:, AUX.VD], strict=True
+                y[:, STATE.MS],
+                y[:, STATE.TS],
+                y[:, STATE.MD],
+                y[:, STATE.TD],
+                aux[:, AUX.VS],
+                aux[:, AUX.VD],
+                strict=True,
             )
         ]
     )

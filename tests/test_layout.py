@@ -36,8 +36,9 @@ def test_setup_packs_the_parameters_by_name():
     assert P[L.PARAM.LOAD] == L.LOAD.CONSTANT_SPEED
     assert P[L.PARAM.PIN] == pytest.approx((rvmodel.P_ATM_BAR + 2.0) * 1e5)
     assert P[L.PARAM.RR] == pytest.approx(p.rotor_radius_mm * 1e-3)
-    np.testing.assert_array_equal(P[L.PARAM.A1 : L.PARAM.A1 + L.N_MOTOR], [p.motor_a1, p.motor_a2, p.motor_a3,
-                                                                           p.motor_a4, p.motor_a5, p.motor_a6])
+    np.testing.assert_array_equal(
+        P[L.PARAM.A1 : L.PARAM.A1 + L.N_MOTOR], [p.motor_a1, p.motor_a2, p.motor_a3, p.motor_a4, p.motor_a5, p.motor_a6]
+    )
 
 
 @pytest.fixture(scope="module")
