@@ -1,8 +1,8 @@
 """Cancelling a model run: a flag the compiled integrator reads between steps.
 
 :class:`CancelToken` wraps a numpy ``int64`` array of length 1 (``flag``). The integrator
-receives that array and returns early with :data:`STATUS_CANCELLED` when ``flag[0]`` is not
-zero; :func:`rvmodel.simulate` also looks at it between revolutions. A deadline
+receives that array as its ``stop`` flag and returns early (``STATUS.STOPPED``) when
+``flag[0]`` is not zero. A deadline
 (``simulate(p, timeout_s=...)``) is a timer that cancels the token with the reason
 ``"timeout"``. Any thread may call :meth:`CancelToken.cancel`.
 """
@@ -15,7 +15,7 @@ import numpy as np
 
 __all__ = ["CancelToken", "RunCancelled", "RunTimeout", "STATUS_CANCELLED"]
 
-#: Status the integrator returns when it stopped on the cancel flag.
+#: Status the integrator returns when it stopped on the flag (layout.STATUS.STOPPED).
 STATUS_CANCELLED = 3
 
 

@@ -5,8 +5,8 @@ import pytest
 
 import rvmodel
 from rvmodel import contact, fluid, solver
-from rvmodel import kernel as K
-from rvmodel.geometry import kinematic_ratio
+from rvmodel.geometry import kinematic_ratio, vane_length
+from rvmodel.layout import AUX, N_MOTOR, PARAM, STATE
 
 BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
 
@@ -30,8 +30,11 @@ def test_small_clearance_tends_to_rigid(runs, variant):
     peak_r = rigid.summary["peak_output_torque_Nm"]
     peak_c = tiny.summary["peak_output_torque_Nm"]
     assert abs(peak_c - peak_r) / abs(peak_r) < 0.02
-    # the whole trace, not only the peak, and the cylinder now follows k(θ) through the contact
+    # the whole trace, not only the peak, and the cylinder now follows k(θ) through the contact.
+    # the transducer torque: with the clearance the motor rotor sits behind the compliant
+    # coupling (a degree of freedom of its own), the rigid vane couples it rigidly; the two agree
     assert np.allclose(tiny.frame.output_torque_Nm, rigid.frame.output_torque_Nm, atol=0.02 * abs(peak_r))
+    assert np.allclose(tiny.frame.motor_speed_rpm, rigid.frame.motor_speed_rpm, rtol=0.01)
     assert np.allclose(tiny.frame.cylinder_speed_rpm, rigid.frame.cylinder_speed_rpm, rtol=0.01)
 
 
@@ -92,21 +95,33 @@ def test_torque_components_close_with_clearance(runs, variant):
 
 
 def _mechanical_energy(s, y, aux):
-    """Kinetic + contact + gas internal energy (J) along a revolution's output rows."""
+    """Kinetic + contact + gas internal energy (J) along a revolution's output rows; the kinetic
+    energy with the equation-of-motion inertias (the motor rotor J_m on the shaft member), the
+    gas energy less the work the slot's back space (at p_back) does on the vane, p_back t l R_rc."""
     tab = s.tab
     theta = np.linspace(0, 2 * np.pi, y.shape[0])
-    ke = 0.5 * s.i_rotor * y[:, K.Y_W] ** 2 + 0.5 * s.i_cyl * y[:, K.Y_WC] ** 2
+    ke = 0.5 * s.P[PARAM.IR] * y[:, STATE.W] ** 2 + 0.5 * s.P[PARAM.IC] * y[:, STATE.WC] ** 2
+    # the motor rotor behind the coupling spring (with a clearance and J_m > 0)
+    ke = ke + 0.5 * s.P[PARAM.JM] * y[:, STATE.WM] ** 2 * s.coupled
+    coupling_pe = 0.5 * s.P[PARAM.KT] * y[:, STATE.PSI] ** 2
     lever = np.sqrt(s.r_c**2 - ((s.r_c - s.r_r) * np.sin(theta)) ** 2)
-    delta = np.maximum(np.abs(lever * y[:, K.Y_PHI]) - s.P[K.P_CLEAR], 0.0)
-    pe = 0.5 * s.P[K.P_KC] * delta**2
+    delta = np.maximum(np.abs(lever * y[:, STATE.PHI]) - s.P[PARAM.CLEAR], 0.0)
+    pe = 0.5 * s.P[PARAM.KC] * delta**2 + coupling_pe
     u = np.array(
         [
             m_s * fluid.state(tab, m_s / v_s, t_s)[fluid.IU] + m_d * fluid.state(tab, m_d / v_d, t_d)[fluid.IU]
             for m_s, t_s, m_d, t_d, v_s, v_d in zip(
-                y[:, K.Y_MS], y[:, K.Y_TS], y[:, K.Y_MD], y[:, K.Y_TD], aux[:, K.X_VS], aux[:, K.X_VD], strict=True
+                y[:, STATE.MS],
+                y[:, STATE.TS],
+                y[:, STATE.MD],
+                y[:, STATE.TD],
+                aux[:, AUX.VS],
+                aux[:, AUX.VD],
+                strict=True,
             )
         ]
     )
+    u = u - s.P[PARAM.PBACK] * s.P[PARAM.TV] * s.P[PARAM.L] * vane_length(theta, s.r_r, s.r_c)
     return ke, pe, u
 
 
@@ -118,14 +133,16 @@ def test_energy_conserved_without_losses(variant):
         variant=variant, speed_rpm=240.0, slot_clearance_mm=0.02, contact_restitution=1.0,
         gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
         chamber_length_mm=1.0, dead_volume_cm3=10.0, outlet_pressure_bar=0.1, inlet_pressure_bar_g=0.01,
-        rtol=1e-7,
+        rtol=1e-7, coupling_damping_ratio=0.0,
     )  # fmt: skip
     s = solver.Setup(p)
-    s.P[K.P_AIN] = 0.0  # sealed chambers
-    s.P[K.P_AD] = 0.0
-    s.P[K.P_A1 : K.P_A1 + 6] = 0.0  # no load
+    assert s.coupled  # the motor rotor behind the elastic coupling takes part in the energy
+    s.P[PARAM.AIN] = 0.0  # sealed chambers
+    s.P[PARAM.AD] = 0.0
+    s.P[PARAM.A1 : PARAM.A1 + N_MOTOR] = 0.0  # no load
     y0 = solver._initial_state(s)
-    y0[K.Y_WC] = y0[K.Y_W] * kinematic_ratio(0.0, s.r_r, s.r_c)
+    y0[STATE.WC] = y0[STATE.W] * kinematic_ratio(0.0, s.r_r, s.r_c)
+    y0[STATE.WM] = y0[STATE.WC] if variant == "II" else y0[STATE.W]
     rev = solver.run_revolution(s, y0)
     ke, pe, u = _mechanical_energy(s, rev.y, rev.aux)
     total = ke + pe + u
@@ -134,19 +151,19 @@ def test_energy_conserved_without_losses(variant):
     assert rev.n_events > 0  # the test exercised impacts (the cylinder must follow k(θ))
     # stronger: 0.5 % of the energy the contact moved in and out of the cylinder (a 2 % error
     # in the lever ratio Q_r/Q_c fails this, not the criterion above)
-    exchanged = np.ptp(0.5 * s.i_cyl * rev.y[:, K.Y_WC] ** 2)
+    exchanged = np.ptp(0.5 * s.i_cyl * rev.y[:, STATE.WC] ** 2)
     assert drift < 0.005 * exchanged
 
 
 def test_knocking_effect_versus_speed(runs):
     """The paper (§4.4) observes that knocking distorts the torque peak most at low speed.
 
-    What this model finds with a 20 µm clearance (peaks over every integration step): at
-    2 bar(g) the peak rises by ≈ 3 % at 120 rpm and by ≈ 0.1 % at 360 rpm, as the paper
-    observes; at 3 bar(g) it rises by ≈ 2.7 % at 120 rpm and ≈ 5 % at 360 rpm, the other
-    way round. In every case the effect is a few per cent: the output torque is the braking
-    motor's (Eq. 23), a function of the rotor speed, which the impacts change only through
-    the rotor's inertia. This test pins both findings so that a change to them is seen.
+    What this model finds with a 20 µm clearance at the calibrated defaults (transducer torque,
+    peaks over every integration step; the motor rotor behind the compliant coupling): the
+    peak rises by ≈ 2 % (2 bar g) and ≈ 0.5 % (3 bar g) at 120 rpm but by ≈ 17 % and ≈ 13.5 % at
+    360 rpm — the other way round from the paper: the impacts grow with speed (largest contact
+    force ≈ 13-15 N at 120 rpm, ≈ 20 N at 360 rpm) and ring in the drive train. This test pins
+    the finding so that a change to it is seen.
     """
 
     def effect(speed, bar):
@@ -157,9 +174,9 @@ def test_knocking_effect_versus_speed(runs):
 
     e2 = {n: effect(n, 2.0) for n in (120.0, 360.0)}
     e3 = {n: effect(n, 3.0) for n in (120.0, 360.0)}
-    assert all(0.0 <= e < 0.1 for e in (*e2.values(), *e3.values()))
-    assert e2[360.0] < 0.5 * e2[120.0]  # 2 bar(g): as the paper observes
-    assert e3[360.0] > e3[120.0]  # 3 bar(g): the model disagrees with the paper here
+    assert all(0.0 <= e < 0.25 for e in (*e2.values(), *e3.values()))
+    assert e2[120.0] < 0.05 and e3[120.0] < 0.05  # small at low speed
+    assert e2[360.0] > 2 * e2[120.0] and e3[360.0] > 2 * e3[120.0]  # grows with speed: unlike the paper
     f120 = runs["I", 120.0, 0.02].summary["max_contact_force_N"]
     f360 = runs["I", 360.0, 0.02].summary["max_contact_force_N"]
     assert 0.2 < f120 / f360 < 5.0  # the impacts are of similar strength at both speeds
@@ -205,3 +222,21 @@ def test_clearance_with_flywheel(variant):
     # knocking changes the books only by the contact's own losses: shaft work within 2 %
     assert r.summary["shaft_work_J"] == pytest.approx(rigid.summary["shaft_work_J"], rel=0.02)
     assert abs(r.summary["mass_balance_error"]) < 1e-3 and abs(r.summary["energy_balance_error"]) < 5e-3
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_transducer_torque_is_motor_torque_plus_motor_inertia_behind_the_coupling(runs, variant):
+    """With a clearance the motor rotor is its own degree of freedom behind the coupling:
+    transducer torque = J_m dω_m/dt − M_m(ω_m) (ω̇_m from the motor-speed column, central
+    differences), and the motor rotor turns with the shaft on the average."""
+    r = runs[variant, 120.0, 0.02]
+    f, p = r.frame, r.params
+    t = f.time_s.to_numpy()
+    alpha_m = np.gradient(f.motor_speed_rpm.to_numpy() * 2 * np.pi / 60, t)
+    expected = f.motor_torque_Nm.to_numpy() + p.motor_inertia_kgm2 * alpha_m
+    inner = slice(3, -3)
+    scale = f.output_torque_Nm.abs().max()
+    err = np.abs(f.output_torque_Nm.to_numpy() - expected)[inner]
+    assert np.quantile(err, 0.9) < 0.03 * scale  # differences of 1° rows resolve the ≈ 290 Hz mode roughly
+    shaft = f.cylinder_speed_rpm if variant == "II" else f.rotor_speed_rpm
+    assert f.motor_speed_rpm.mean() == pytest.approx(shaft.mean(), rel=1e-3)

@@ -100,7 +100,13 @@ def test_mass_balance_from_frame(base):
 
 
 def test_energy_balance_summary(base):
-    assert abs(base.summary["energy_balance_error"]) < 5e-3
+    """The first law closes to a few times what the integrator leaves at rtol 1e-5.
+
+    Measured with Rodas4 (issue 8): 5.6e-4 at the defaults, 2.0e-4 Type-II, 3.9e-4 with a
+    20 µm clearance; a 1 % error put into the energy equation's flow-work term
+    T(∂p/∂T)(dV/dt − v dm/dt) (chambers.temperature_rate) gives 1.0-1.1 % and fails here.
+    """
+    assert abs(base.summary["energy_balance_error"]) < 2e-3
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
@@ -130,7 +136,7 @@ def test_shaft_work_is_indicated_minus_friction(runs, kw):
 
 def test_closed_pocket_isentropic_ideal(runs):
     """First law of the closed pocket (inlet shut after 163°, adiabatic, leak-free): p V^κ = const."""
-    r = runs(gas="ideal", **CLEAN)
+    r = runs(gas="ideal", inlet_cutoff_deg=163.0, **CLEAN)
     f = r.frame[r.frame.crank_angle_deg >= r.params.inlet_cutoff_deg + 1.0]
     pvk = f.suction_pressure_bar * f.suction_volume_cm3**fluid.KAPPA_AIR
     assert pvk.max() / pvk.min() - 1.0 < 1e-4
@@ -182,14 +188,93 @@ def test_torque_components_close(runs, kw):
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
-def test_output_torque_is_the_motor_load(runs, kw):
-    """Independent of the torque bookkeeping: M_out = −M_m(ω_shaft) = −a₁(ω_shaft − ω₀) (Eq. 23, linear)."""
+def test_motor_torque_is_the_motor_curve(runs, kw):
+    """Independent of the torque bookkeeping: −M_m(ω_shaft) = −a₁(ω_shaft − ω₀) (Eq. 23, linear)."""
     r = runs(**kw)
     f, s, p = r.frame, r.summary, r.params
     shaft = f.cylinder_speed_rpm if p.variant == "II" else f.rotor_speed_rpm
     expected = -p.motor_a1 * (shaft - s["motor_zero_torque_speed_rpm"]) / RPM
     # cylinder_speed_rpm is an integrated state (drifts ~1e-6 from k ω within the step tolerance)
-    np.testing.assert_allclose(f.output_torque_Nm, expected, atol=1e-3 * f.output_torque_Nm.abs().max())
+    np.testing.assert_allclose(f.motor_torque_Nm, expected, atol=1e-3 * f.motor_torque_Nm.abs().max())
+
+
+# --- the rig's drive train: transducer torque T = J_m ω̇_shaft − M_m (PHYSICS.md §5) --------------
+
+
+def _shaft_acceleration(r):
+    """ω̇ of the shaft member (rad/s²) from the inertia-torque columns and the expander-side inertias."""
+    f, p = r.frame, r.params
+    fw = p.flywheel_inertia_kgm2
+    if p.variant == "I":
+        return f.rotor_inertia_torque_Nm.to_numpy() / (p.rotor_inertia_kgm2 + fw)
+    return f.cylinder_inertia_torque_Nm.to_numpy() / (p.cylinder_inertia_kgm2 + fw)
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_transducer_torque_is_motor_plus_motor_inertia(runs, kw):
+    """Row by row: output (transducer) = −M_m + J_m ω̇_shaft, with ω̇ from the columns."""
+    r = runs(**kw)
+    f, p = r.frame, r.params
+    assert p.motor_inertia_kgm2 > 0
+    expected = f.motor_torque_Nm.to_numpy() + p.motor_inertia_kgm2 * _shaft_acceleration(r)
+    np.testing.assert_allclose(f.output_torque_Nm, expected, rtol=0, atol=1e-9)
+    # and J_m matters: the two columns differ by more than round-off
+    assert np.abs(f.output_torque_Nm - f.motor_torque_Nm).max() > 1e-3
+
+
+@pytest.mark.parametrize("kw", [dict(), dict(variant="II")], ids=["I", "II"])
+def test_zero_motor_inertia_output_is_minus_motor_torque(runs, kw):
+    f = runs(motor_inertia_kgm2=0.0, **kw).frame
+    np.testing.assert_allclose(f.output_torque_Nm, f.motor_torque_Nm, rtol=0, atol=1e-12)
+
+
+def test_motor_inertia_slows_the_shaft_ripple(runs):
+    """J_m adds to the shaft member: the rotor-speed swing shrinks as J_m grows."""
+    swing = [runs(motor_inertia_kgm2=j).frame.rotor_speed_rpm.pipe(lambda s: s.max() - s.min())
+             for j in (0.0, 8.5e-4, 3.3e-3)]  # fmt: skip
+    assert swing[0] > swing[1] > swing[2]
+
+
+@pytest.mark.parametrize("variant", ["I", "II"])
+def test_motor_inertia_changes_nothing_at_constant_speed(runs, variant):
+    a = runs(load="constant_speed", variant=variant, motor_inertia_kgm2=0.0)
+    b = runs(load="constant_speed", variant=variant, motor_inertia_kgm2=3e-3)
+    np.testing.assert_allclose(a.frame.output_torque_Nm, b.frame.output_torque_Nm, rtol=0, atol=1e-9)
+    assert a.summary["peak_output_torque_Nm"] == pytest.approx(b.summary["peak_output_torque_Nm"], abs=1e-9)
+
+
+# --- the vane slot's back space (PHYSICS.md §5) --------------------------------------------------
+
+
+def test_back_space_pressure_adds_its_vane_term_to_the_gas_torque(runs):
+    """At constant speed the chambers do not feel the back space: the gas torques differ by
+    exactly p_back t l dR_rc/dθ, row by row."""
+    a = runs(load="constant_speed", slot_back_pressure_bar=0.0)
+    b = runs(load="constant_speed", slot_back_pressure_bar=2.5)
+    p = b.params
+    theta = np.radians(b.frame.crank_angle_deg.to_numpy())
+    drrc = geometry.vane_length_derivative(theta, p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3)
+    expected = 2.5e5 * p.vane_thickness_mm * 1e-3 * p.chamber_length_mm * 1e-3 * drrc
+    np.testing.assert_allclose(b.frame.gas_torque_Nm - a.frame.gas_torque_Nm, expected, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(b.frame.suction_pressure_bar, a.frame.suction_pressure_bar, rtol=1e-12)
+
+
+@pytest.mark.parametrize("p_back", [None, 0.0, 3.0])
+def test_energy_books_close_with_any_back_space_pressure(runs, p_back):
+    r = runs(slot_back_pressure_bar=p_back)
+    s = r.summary
+    assert abs(s["energy_balance_error"]) < 2e-3
+    assert abs(s["mass_balance_error"]) < 1e-3
+    # the back space does no work over a revolution: the gas torque's work is the indicated work
+    f = r.frame
+    w_gas = np.trapezoid(f.gas_torque_Nm, np.radians(f.crank_angle_deg))
+    assert w_gas == pytest.approx(s["indicated_work_J"], rel=5e-3)
+
+
+def test_back_space_default_is_the_outlet_pressure(runs):
+    a = runs()
+    b = runs(slot_back_pressure_bar=Parameters().outlet_pressure_bar)
+    np.testing.assert_allclose(a.frame.output_torque_Nm, b.frame.output_torque_Nm, rtol=0, atol=1e-12)
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
@@ -382,3 +467,26 @@ def test_to_csv_round_trip(base, tmp_path):
     assert any("indicated_work_J" in line for line in header)
     # also from a text buffer without a path
     assert pd.read_csv(io.StringIO(base.to_csv()), comment="#").shape == back.shape
+
+
+# --- accuracy control: no false refusals --------------------------------------------------------
+
+
+def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
+    """A coarse rtol whose energy books do not close is run again tighter, not refused; the summary says so."""
+    from rvmodel import solver
+    from rvmodel.result import PhysicsError
+
+    p = Parameters(rtol=1e-2)
+    # the single-tolerance run is refused (Rodas4 at rtol 1e-2: its revolutions do not repeat
+    # to steady_tol; ROS2 repeated but its books did not close) ...
+    with pytest.raises((PhysicsError, solver.ConvergenceError), match="books do not close|no periodic"):
+        solver.simulate_at_rtol(p)
+    r = rvmodel.simulate(p)  # ... the public one tightens and retries
+    assert r.summary["accuracy_retries"] >= 1 and r.summary["rtol_used"] < 1e-2
+    assert abs(r.summary["energy_balance_error"]) < 0.01
+    assert r.params == p  # the result reports the parameters asked for
+
+
+def test_a_run_that_closes_is_not_retried(base):
+    assert base.summary["accuracy_retries"] == 0 and base.summary["rtol_used"] == Parameters().rtol
