@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import subprocess
 import sys
 from pathlib import Path
 
@@ -12,13 +14,15 @@ pytestmark = pytest.mark.server
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_load_bench_quick(monkeypatch):
-    sys.path.insert(0, str(ROOT / "scripts"))
-    try:
-        import load_bench
-    finally:
-        sys.path.remove(str(ROOT / "scripts"))
-    out = load_bench.main(["--quick", "--budget", "5"])
+def test_load_bench_quick(tmp_path):
+    # in a process of its own: bokeh.client runs event loops, and so does pytest-playwright here
+    out_path = tmp_path / "load.json"
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "load_bench.py"), "--quick", "--budget", "5", "--json", str(out_path)],
+        capture_output=True, text=True, timeout=600, cwd=ROOT,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(out_path.read_text())
     for key in ("1_clients", "2_clients", "1_clients_with_slow", "2_clients_with_slow"):
         assert out[key]["timeouts"] == 0, out
         # generous bounds (a shared, loaded machine): a session with an over-budget case in

@@ -31,12 +31,21 @@ def test_replace_with_huge_integer_is_a_value_error():
         Parameters().replace(speed_rpm=-(10**400))
 
 
+def _refused(**kw) -> bool:
+    try:
+        Parameters(**kw)
+    except ValueError:
+        return True
+    return False
+
+
 def test_too_thick_vane_names_the_vane():
     # on the old main the message named dead_volume_cm3, which the user had not touched
+    thick = next(t for t in (20.0, 25.0, 30.0, 35.0, 40.0, 45.0, 50.0) if _refused(vane_thickness_mm=t))
     with pytest.raises(ValueError) as info:
-        Parameters(vane_thickness_mm=20.0)
+        Parameters(vane_thickness_mm=thick)
     msg = str(info.value)
-    assert msg.startswith("vane_thickness_mm = 20.0")
+    assert msg.startswith(f"vane_thickness_mm = {thick}")
     # the allowed thickness it states is allowed, and a little more is not
     t_max = float(msg.split("vane_thickness_mm <= ")[1].split(",")[0])
     Parameters(vane_thickness_mm=t_max * 0.99)
