@@ -50,7 +50,7 @@ def test_injection_uploads_show_text_and_run_nothing(app_server, new_page, tmp_p
     page, errors = new_page()
     dialogs = _dialogs(page)
     open_dashboard(page, app_server.url)
-    file_input = page.locator("input[type=file]")
+    file_input = page.locator("input[type=file][accept*='.csv']")
 
     file_input.set_input_files(str(FUZZ / "inject_header.csv"))
     message = page.get_by_text("inject_header.csv was not loaded")
@@ -80,11 +80,11 @@ def test_the_same_file_can_be_uploaded_again(app_server, new_page):
     open_dashboard(page, app_server.url)
     good = str(ROOT / "measured" / "example_trace.csv")
     has_trace = "() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length > 0"
-    page.locator("input[type=file]").set_input_files(good)
+    page.locator("input[type=file][accept*='.csv']").set_input_files(good)
     page.wait_for_function(has_trace)
     page.get_by_role("button", name="Remove trace").click()
     page.wait_for_function("() => Bokeh.documents[0].get_model_by_name('torque_trace').data.torque_Nm.length === 0")
-    page.locator("input[type=file]").set_input_files(good)
+    page.locator("input[type=file][accept*='.csv']").set_input_files(good)
     page.wait_for_function(has_trace, timeout=10_000)
     assert errors == [], errors
 
@@ -95,7 +95,7 @@ def test_oversized_upload_gets_a_message_and_the_session_lives(app_server, new_p
     open_dashboard(page, app_server.url)
     big = tmp_path / "big.csv"
     big.write_bytes(b"crank_angle_deg,torque_Nm\n" + b"0,1\n" * (20 * 2**20 // 4))
-    page.locator("input[type=file]").set_input_files(str(big))
+    page.locator("input[type=file][accept*='.csv']").set_input_files(str(big))
     page.get_by_text("larger than the 5 MB limit").wait_for(timeout=60_000)
     # still alive: a slider still updates the plot
     before = data(page, "torque")["output_torque_Nm"]
