@@ -8,6 +8,7 @@
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 from .solver import ConvergenceError, simulate
+from .sweeps import sweep
 
-__all__ = ["Parameters", "Result", "simulate", "ConvergenceError", "P_ATM_BAR"]
+__all__ = ["Parameters", "Result", "simulate", "sweep", "ConvergenceError", "P_ATM_BAR"]
 __version__ = "0.1.0"

@@ -1,4 +1,4 @@
-"""Command line: ``rvmodel simulate | validate | params`` (also ``python -m rvmodel``).
+"""Command line: ``rvmodel simulate | validate | params | sweep | paper`` (also ``python -m rvmodel``).
 
 ::
 
@@ -6,6 +6,9 @@
                      --clearance-mm 0 [--set FIELD=VALUE ...] [--csv FILE] [--json FILE]
     rvmodel validate [--json FILE]     # the paper's Table 3: measured, paper, this model, errors
     rvmodel params [--json FILE]       # every parameter: name, default, unit, provenance, range
+    rvmodel sweep FIELD=START:STOP:N FIELD=V1,V2 ... [--points FILE.csv] [--set F=V ...]
+                  [--params FILE] [--dask tcp://HOST:PORT] [--per-angle DIR] --out TABLE.csv
+    rvmodel paper --out DIR            # data + index.html behind Table 3 and Figs. 6-8, 10-12
 
 Units are those of the :class:`~rvmodel.Parameters` field names (bar gauge, rev/min, kg m^2,
 mm). ``--set`` takes any field by its Python name; the value is parsed by the field's type
@@ -79,7 +82,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="rvmodel",
         description="Revolving vane air expander model (rigid vane, Type-I and Type-II).",
     )
-    sub = ap.add_subparsers(dest="command", metavar="{simulate,validate,params,calibrate}", parser_class=_Parser)
+    sub = ap.add_subparsers(
+        dest="command", metavar="{simulate,validate,params,calibrate,sweep,paper}", parser_class=_Parser
+    )
 
     sim = sub.add_parser("simulate", help="one operating point at periodic steady state")
     sim.add_argument(
@@ -152,6 +157,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
     par.add_argument("--json", metavar="FILE", help="write the list as JSON")
+    _add_study_parsers(sub)
     return ap
 
 
@@ -350,6 +356,170 @@ def _cmd_calibrate(args) -> int:
 
 _COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cmd_params,
              "calibrate": _cmd_calibrate}  # fmt: skip
+
+
+# --- studies: sweep and paper ------------------------------------------------------------
+def _add_study_parsers(sub) -> None:
+    sw = sub.add_parser(
+        "sweep",
+        help="many operating points: a grid of ranges and lists, or a CSV of points, into one table",
+        description="One row per point: the parameters that vary, status/error, every summary scalar.",
+    )
+    sw.add_argument(
+        "axes",
+        nargs="*",
+        metavar="FIELD=SPEC",
+        help="a Parameters field and its values: START:STOP:N (N evenly spaced, ends included) or V1,V2,...",
+    )
+    sw.add_argument(
+        "--points", metavar="FILE.csv", help="points from a CSV file: a header of field names, one row each"
+    )
+    sw.add_argument(
+        "--set", action="append", default=[], metavar="FIELD=VALUE", help="a fixed parameter for every point"
+    )
+    _add_params_option(sw)
+    sw.add_argument("--out", required=True, metavar="TABLE", help="the table: CSV, or Parquet if it ends in .parquet")
+    sw.add_argument("--per-angle", metavar="DIR", help="also write each point's per-angle frame as DIR/point_NNNNN.csv")
+    sw.add_argument("--dask", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler")
+    sw.add_argument(
+        "--workers", type=int, metavar="N", help="local processes (default: all cores; 1 = in this process)"
+    )
+    sw.add_argument("--batch-size", type=int, metavar="N", help="points per task (default: automatic)")
+    sw.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+    pa = sub.add_parser("paper", help="the data and figures behind the paper's Table 3 and Figs. 6-8, 10-12")
+    pa.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files, README.md and index.html")
+    pa.add_argument("--dask", metavar="tcp://HOST:PORT", help="run the points on this Dask distributed scheduler")
+    pa.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
+
+
+def parse_axis(item: str) -> tuple[str, list]:
+    """``FIELD=START:STOP:N`` (N evenly spaced values, both ends included) or ``FIELD=V1,V2,...``."""
+    import numpy as np
+
+    if "=" not in item:
+        raise CliError(f"{item!r}: expected FIELD=START:STOP:N or FIELD=V1,V2,... (e.g. speed_rpm=120:360:5)")
+    name, _, spec = item.partition("=")
+    name, spec = name.strip(), spec.strip()
+    if ":" not in spec:
+        return name, [parse_set(f"{name}={v}")[1] for v in spec.split(",")]
+    parts = spec.split(":")
+    if len(parts) != 3:
+        raise CliError(f"{item!r}: a range is START:STOP:N, e.g. {name}=1:6:11")
+    try:
+        ftype = Parameters.field_type(name)
+    except ValueError as exc:
+        raise CliError(f"{item!r}: {exc}") from None
+    if ftype not in (int, float):
+        raise CliError(f"{item!r}: {name} is not a number; give its values as a list V1,V2,...")
+    start, stop = (parse_set(f"{name}={v}")[1] for v in parts[:2])
+    try:
+        n = int(parts[2])
+    except ValueError:
+        n = 0
+    if n < 1 or str(n) != parts[2].strip():
+        raise CliError(f"{item!r}: N must be a whole number of points >= 1")
+    values = np.linspace(start, stop, n) if n > 1 else np.array([start])
+    if ftype is int:
+        if not np.all(values == np.round(values)):
+            raise CliError(f"{item!r}: {name} takes whole numbers; {n} points from {start} to {stop} are not")
+        return name, [int(v) for v in values]
+    return name, [float(v) for v in values]
+
+
+def _sweep_client(address: str | None):
+    if not address:
+        return None
+    from distributed import Client
+
+    try:
+        return Client(address, timeout="10s")
+    except (OSError, TimeoutError) as exc:
+        raise CliError(f"--dask {address}: cannot reach the scheduler ({_one_line(exc)})") from None
+
+
+def _cmd_sweep(args) -> int:
+    import time
+
+    from . import sweeps as sw
+
+    if bool(args.axes) == bool(args.points):
+        raise CliError("give the grid as FIELD=SPEC arguments or as --points FILE.csv (one of the two)")
+    grid: dict | object
+    if args.points:
+        grid = sw.read_points(args.points)
+        names = list(grid.columns)
+    else:
+        grid = {}
+        for item in args.axes:
+            name, values = parse_axis(item)
+            if name in grid:
+                raise CliError(f"{item!r}: {name} is given twice")
+            grid[name] = values
+        names = list(grid)
+    fixed = {}
+    for item in args.set:
+        name, value = parse_set(item)
+        if name in fixed or name in names:
+            raise CliError(f"--set {item!r}: {name} is given twice")
+        fixed[name] = value
+    base = _base_parameters(args).replace(**fixed)
+    if args.workers is not None and args.workers < 1:
+        raise CliError("--workers must be at least 1")
+    if args.batch_size is not None and args.batch_size < 1:
+        raise CliError("--batch-size must be at least 1")
+    _check_writable(args.out)
+    if args.out.endswith(".parquet") and not sw.parquet_available():
+        raise CliError(f"cannot write {args.out!r}: Parquet needs pyarrow (pip install pyarrow), or use .csv")
+    client = _sweep_client(args.dask)
+    t0 = time.perf_counter()
+    try:
+        table = sw.sweep(
+            grid,
+            base,
+            client=client,
+            workers=args.workers,
+            batch_size=args.batch_size,
+            per_angle=args.per_angle,
+            progress=not args.no_progress,
+        )
+    finally:
+        if client is not None:
+            client.close()
+    elapsed = time.perf_counter() - t0
+    try:
+        sw.write_table(table, args.out)
+    except OSError as exc:
+        raise CliError(f"cannot write {args.out!r}: {exc.strerror or exc}") from None
+    n, status = len(table), table["status"]
+    where = f"Dask {args.dask}" if args.dask else f"{args.workers or os.cpu_count()} local process(es)"
+    print(
+        f"rvmodel sweep: {n} points, {int((status == 'error').sum())} failed, "
+        f"{int((status == 'cancelled').sum())} not run, {elapsed:.1f} s ({n / elapsed:.2f} points/s, {where}) "
+        f"-> {args.out}"
+    )
+    if table.attrs.get("cancelled"):
+        print("rvmodel: sweep interrupted; the table holds the points run so far", file=sys.stderr)
+        return 130
+    return 0
+
+
+def _cmd_paper(args) -> int:
+    from .paper import write_paper
+
+    if os.path.exists(args.out) and not os.path.isdir(args.out):
+        raise CliError(f"--out {args.out!r}: not a folder")
+    client = _sweep_client(args.dask)
+    try:
+        written, elapsed = write_paper(args.out, client=client, workers=args.workers)
+    finally:
+        if client is not None:
+            client.close()
+    print(f"rvmodel paper: {len(written)} files in {args.out} ({elapsed:.1f} s); open {args.out}/index.html")
+    return 0
+
+
+_COMMANDS.update(sweep=_cmd_sweep, paper=_cmd_paper)
 
 
 def _one_line(exc: BaseException) -> str:

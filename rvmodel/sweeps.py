@@ -1,0 +1,497 @@
+"""Sweeps: many operating points, one table, on this process, the local cores or a Dask cluster.
+
+(The module is ``sweeps`` so that ``rvmodel.sweep`` can be the function.)
+
+::
+
+    import rvmodel
+    table = rvmodel.sweep({"inlet_pressure_bar_g": [2, 3, 4], "speed_rpm": [120, 240]})
+
+One row per point, in the order of the grid (the last field varies fastest): ``point``
+(its number), the parameters that vary, ``status`` (``ok``, ``error`` or ``cancelled``),
+``error`` (the one-line message of a failed point, empty otherwise) and every scalar of
+:attr:`rvmodel.Result.summary`. A point that fails (a refused parameter set, no periodic
+steady state, a physics check) is recorded with its message and the sweep goes on; its
+summary columns are empty (NaN).
+
+Where the points run (the table is the same, point by point; only ``runtime_s`` differs):
+
+- ``workers=1``: one after the other in this process.
+- default: a process pool over all local cores (``os.cpu_count()``). Each worker process
+  loads the compiled model and the property tables from the disk cache of
+  :mod:`rvmodel._jit` (``~/.cache/rvmodel``), so it does not recompile: its first point
+  takes ≈ 0.4 s instead of ≈ 0.05 s, not the ≈ 10-30 s of a compilation.
+- ``executor=``: any :class:`concurrent.futures.Executor` of the caller (kept open).
+- ``client=``: a :class:`distributed.Client` (or a scheduler address ``tcp://HOST:PORT``):
+  the points go to a Dask cluster as tasks of ``batch_size`` points each and the rows come
+  back as the tasks finish (``distributed.as_completed``). The workers need rvmodel
+  installed, the same version.
+
+A sweep is cancelled by setting ``cancel`` (a :class:`threading.Event`): points not yet
+started are not run (pending tasks are cancelled on the pool or the cluster) and are
+recorded with status ``cancelled``; a task already running finishes its batch.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import multiprocessing
+import os
+import threading
+from collections.abc import Callable, Iterable, Mapping
+from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import as_completed as futures_as_completed
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .parameters import Parameters
+
+__all__ = [
+    "sweep",
+    "grid_points",
+    "read_points",
+    "run_batch",
+    "SweepProgress",
+    "STATUS_OK",
+    "STATUS_ERROR",
+    "STATUS_CANCELLED",
+]
+
+STATUS_OK, STATUS_ERROR, STATUS_CANCELLED = "ok", "error", "cancelled"
+
+#: Summary entries that are not one number per point (left out of the table).
+_NOT_SCALAR = ("knock_angles_deg",)
+
+
+# --- the points ---------------------------------------------------------------------------
+def grid_points(grid: Mapping[str, Iterable] | Iterable[Mapping] | pd.DataFrame) -> tuple[list[str], list[dict]]:
+    """The points of a grid: (names of the varying fields, list of {field: value}).
+
+    ``grid`` is a mapping {field: values} (the full factorial, the last field varying
+    fastest), a list of {field: value} dicts, or a DataFrame with one point per row.
+    Raises ValueError for an unknown field name or an empty axis.
+    """
+    if isinstance(grid, pd.DataFrame):
+        names = list(grid.columns)
+        points = [{k: _plain(v) for k, v in row.items()} for row in grid.to_dict(orient="records")]
+    elif isinstance(grid, Mapping):
+        names = list(grid)
+        axes = []
+        for name in names:
+            values = grid[name]
+            values = [values] if isinstance(values, (str, bytes, int, float, bool)) else list(values)
+            if not values:
+                raise ValueError(f"{name}: no values to sweep")
+            axes.append([_plain(v) for v in values])
+        points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
+    else:
+        points = [{k: _plain(v) for k, v in dict(p).items()} for p in grid]
+        names = list(dict.fromkeys(k for p in points for k in p))
+    for name in names:
+        Parameters.field_type(name)  # ValueError: unknown parameter
+    return names, points
+
+
+def read_points(path: str | os.PathLike) -> pd.DataFrame:
+    """Points from a CSV file: a header of ``Parameters`` field names, one point per row.
+
+    ``#`` lines are comments. Switches are ``true``/``false``, choices their words
+    (``variant`` ``I``/``II``). Raises ValueError naming the file for an unknown column,
+    an empty file or a value of the wrong kind.
+    """
+    try:
+        df = pd.read_csv(path, comment="#", skipinitialspace=True, dtype=str, keep_default_na=False)
+    except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{os.fspath(path)}: not a CSV table of points ({' '.join(str(exc).split())})") from None
+    if df.empty:
+        raise ValueError(f"{os.fspath(path)}: no points (a header of parameter names, then one row per point)")
+    out = {}
+    for col in df.columns:
+        name = col.strip()
+        try:
+            ftype = Parameters.field_type(name)
+        except ValueError as exc:
+            raise ValueError(f"{os.fspath(path)}: column {name!r}: {exc}") from None
+        out[name] = [_parse(ftype, name, text.strip(), path, i + 2) for i, text in enumerate(df[col])]
+    return pd.DataFrame(out)
+
+
+def _parse(ftype, name, text, path, line):
+    where = f"{os.fspath(path)}:{line}: {name}"
+    if ftype is bool:
+        if text.lower() not in ("true", "false"):
+            raise ValueError(f"{where}: {text!r} must be true or false")
+        return text.lower() == "true"
+    if ftype in (int, float):
+        try:
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"{where}: {text!r} is not a number") from None
+        return int(value) if ftype is int and value.is_integer() else value
+    return text
+
+
+def _plain(v):
+    """numpy scalars as plain Python values (pickled small, printed plainly)."""
+    return v.item() if isinstance(v, np.generic) else v
+
+
+# --- one batch of points (runs in a worker) -----------------------------------------------
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def run_batch(base: dict, batch: list[tuple[int, dict]], per_angle: bool = False) -> list[tuple[int, dict, str | None]]:
+    """Run ``batch`` [(point number, {field: value})] over the parameters ``base`` (a dict).
+
+    Returns [(point number, row, per-angle CSV text or None)]. Never raises for a point:
+    a failure becomes a row with status ``error`` and the exception's one-line message.
+    A module-level function so that process pools and Dask workers import it by name.
+    """
+    from .solver import simulate
+
+    out = []
+    for index, changes in batch:
+        try:
+            res = simulate(Parameters(**{**base, **changes}))
+        except Exception as exc:  # noqa: BLE001 - every failure is recorded, the sweep goes on
+            out.append((index, {"status": STATUS_ERROR, "error": _one_line(exc)}, None))
+            continue
+        row = {"status": STATUS_OK, "error": ""}
+        row.update({k: v for k, v in res.summary.items() if k not in _NOT_SCALAR})
+        out.append((index, row, res.to_csv(None) if per_angle else None))
+    return out
+
+
+def _safe_run_batch(base, batch, per_angle):
+    """run_batch, but a failure of the batch itself (not of a point) fails its points."""
+    try:
+        return run_batch(base, batch, per_angle)
+    except Exception as exc:  # noqa: BLE001
+        msg = _one_line(exc)
+        return [(i, {"status": STATUS_ERROR, "error": msg}, None) for i, _ in batch]
+
+
+def _worker_init(niceness: int = 0) -> None:
+    """Process-pool worker start: lower the priority if asked (the dashboard's pool)."""
+    if niceness:
+        try:
+            os.nice(niceness)
+        except OSError:
+            pass
+
+
+def process_pool(workers: int | None = None, niceness: int = 0) -> ProcessPoolExecutor:
+    """A process pool for sweeps: ``workers`` processes (default: all cores), started fresh.
+
+    Started with "spawn": a forked child of a process with threads (a server) can
+    deadlock; a spawned one imports rvmodel and loads the compiled model from the disk cache.
+    """
+    return ProcessPoolExecutor(
+        max_workers=workers or os.cpu_count() or 1,
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_worker_init,
+        initargs=(niceness,),
+    )
+
+
+# --- progress -----------------------------------------------------------------------------
+@dataclass
+class SweepProgress:
+    """Counts of a running sweep, passed to ``on_progress`` after every finished batch."""
+
+    total: int
+    done: int = 0
+    failed: int = 0
+    rows: list = field(default_factory=list, repr=False)  # [(point number, row)] finished so far
+
+
+class _Bar:
+    """The tqdm bar of a sweep: points done, failures and the rate (points/s)."""
+
+    def __init__(self, total: int, enabled: bool):
+        self.bar = None
+        if enabled:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=total, unit="pt", desc="sweep", dynamic_ncols=True, mininterval=0.5)
+            self.bar.set_postfix(failed=0)
+
+    def update(self, n: int, failed: int):
+        if self.bar is not None:
+            self.bar.set_postfix(failed=failed, refresh=False)
+            self.bar.update(n)
+
+    def close(self):
+        if self.bar is not None:
+            self.bar.close()
+
+
+# --- engines ------------------------------------------------------------------------------
+def _batches(points: list[dict], size: int) -> list[list[tuple[int, dict]]]:
+    numbered = list(enumerate(points))
+    return [numbered[i : i + size] for i in range(0, len(numbered), size)]
+
+
+def _auto_batch_size(n_points: int, n_workers: int) -> int:
+    """Points per task: about 8 tasks per worker (balance), at most 16 points (progress)."""
+    return max(1, min(16, math.ceil(n_points / (8 * max(1, n_workers)))))
+
+
+def _run_local(base, batches, per_angle, cancel):
+    for batch in batches:
+        if cancel.is_set():
+            return
+        yield run_batch(base, batch, per_angle)
+
+
+def _run_executor(executor: Executor, base, batches, per_angle, cancel):
+    futures = [executor.submit(_safe_run_batch, base, batch, per_angle) for batch in batches]
+    try:
+        pending = set(futures)
+        while pending:
+            if cancel.is_set():
+                return
+            # wake up now and then to see a cancel while every worker is busy
+            try:
+                for f in futures_as_completed(pending, timeout=0.2):
+                    pending.discard(f)
+                    yield f.result()
+                    if cancel.is_set():
+                        return
+            except TimeoutError:
+                continue
+    finally:
+        for f in futures:
+            f.cancel()
+
+
+def _run_dask(client, base, batches, per_angle, cancel):
+    from distributed import as_completed
+
+    # pure=False: every submission runs (a re-run after a model change must not reuse a result)
+    futures = client.map(_safe_run_batch, [base] * len(batches), batches, [per_angle] * len(batches), pure=False)
+    try:
+        stream = as_completed(futures, with_results=False)
+        while not cancel.is_set():
+            batch = stream.next_batch(block=False)
+            if not batch:
+                if stream.is_empty():
+                    return
+                cancel.wait(0.05)
+                continue
+            for f in batch:
+                yield f.result()
+    finally:
+        pending = [f for f in futures if not f.done()]
+        if pending:
+            client.cancel(pending)  # the scheduler drops them; a running task finishes its batch
+        for f in futures:
+            f.release()  # the results are here: let the cluster forget them
+
+
+def _dask_workers(client) -> int:
+    try:
+        return max(1, sum(client.nthreads().values()))
+    except Exception:  # noqa: BLE001 - only a hint for the batch size
+        return 1
+
+
+# --- the sweep ----------------------------------------------------------------------------
+def sweep(
+    grid,
+    base: Parameters | None = None,
+    client=None,
+    *,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    batch_size: int | None = None,
+    per_angle: str | os.PathLike | None = None,
+    progress: bool = False,
+    on_progress: Callable[[SweepProgress], None] | None = None,
+    cancel: threading.Event | None = None,
+) -> pd.DataFrame:
+    """Simulate every point of ``grid`` over ``base``; one row per point (module docstring).
+
+    Parameters
+    ----------
+    grid : {field: values} (full factorial), a list of {field: value}, or a DataFrame of points
+    base : Parameters for the fields the grid does not set (default ``Parameters()``)
+    client : distributed.Client or scheduler address "tcp://HOST:PORT", optional
+        Run on that Dask cluster (an address is connected to and closed afterwards).
+    workers : int, optional
+        Local processes when neither ``client`` nor ``executor`` is given: default all
+        cores, 1 = in this process.
+    executor : concurrent.futures.Executor, optional (left open)
+    batch_size : points per task (default: about 8 tasks per worker, at most 16 points)
+    per_angle : folder, optional
+        Also write each good point's per-angle frame there as ``point_NNNNN.csv``
+        (:meth:`Result.to_csv`, parameter header included); the table gets a
+        ``per_angle_file`` column.
+    progress : show a tqdm progress bar (points done, failures, rate) on stderr
+    on_progress : called with a :class:`SweepProgress` after every finished batch
+    cancel : threading.Event; set it to stop the sweep (points not run: status ``cancelled``)
+
+    Returns
+    -------
+    pandas.DataFrame, one row per point in grid order; ``attrs`` holds ``base`` (a dict),
+    ``varying`` (the field names) and ``cancelled`` (bool).
+
+    Raises
+    ------
+    ValueError for an unknown field name or an invalid ``base`` (before anything runs).
+    """
+    base = base if base is not None else Parameters()
+    if not isinstance(base, Parameters):
+        raise TypeError("sweep(base=...) takes an rvmodel.Parameters")
+    names, points = grid_points(grid)
+    base_dict = base.to_dict()
+    cancel = cancel if cancel is not None else threading.Event()
+    folder = None
+    if per_angle is not None:
+        folder = Path(per_angle)
+        folder.mkdir(parents=True, exist_ok=True)
+    keep_text = folder is not None
+
+    own_client = None
+    if isinstance(client, str):
+        from distributed import Client
+
+        client = own_client = Client(client)
+    try:
+        if client is not None:
+            size = batch_size or _auto_batch_size(len(points), _dask_workers(client))
+            runs = _run_dask(client, base_dict, _batches(points, size), keep_text, cancel)
+        elif executor is not None:
+            n = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
+            size = batch_size or _auto_batch_size(len(points), n)
+            runs = _run_executor(executor, base_dict, _batches(points, size), keep_text, cancel)
+        elif (workers or os.cpu_count() or 1) <= 1 or len(points) <= 1:
+            runs = _run_local(base_dict, _batches(points, batch_size or 1), keep_text, cancel)
+        else:
+            n = workers or os.cpu_count() or 1
+            size = batch_size or _auto_batch_size(len(points), n)
+            runs = _collect_pool(n, base_dict, _batches(points, size), keep_text, cancel)
+        rows, written = _gather(runs, len(points), folder, progress, on_progress, cancel)
+    finally:
+        if own_client is not None:
+            own_client.close()
+    return _table(names, points, rows, written, folder, base_dict, cancel.is_set())
+
+
+def _collect_pool(n, base, batches, per_angle, cancel):
+    pool = process_pool(n)
+    try:
+        yield from _run_executor(pool, base, batches, per_angle, cancel)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _gather(runs, total, folder, progress, on_progress, cancel):
+    rows: dict[int, dict] = {}
+    written: set[int] = set()
+    state = SweepProgress(total=total)
+    bar = _Bar(total, progress)
+    try:
+        for results in runs:
+            failed = 0
+            for index, row, text in results:
+                rows[index] = row
+                failed += row["status"] != STATUS_OK
+                if text is not None and folder is not None:
+                    _write_text(folder / _per_angle_name(index), text)
+                    written.add(index)
+                state.rows.append((index, row))
+            state.done += len(results)
+            state.failed += failed
+            bar.update(len(results), state.failed)
+            if on_progress is not None:
+                on_progress(state)
+    except KeyboardInterrupt:
+        cancel.set()
+    finally:
+        close = getattr(runs, "close", None)
+        if close is not None:
+            close()  # cancels what is still pending (the engines' finally blocks)
+        bar.close()
+    return rows, written
+
+
+def _per_angle_name(index: int) -> str:
+    return f"point_{index:05d}.csv"
+
+
+def _write_text(path: Path, text: str) -> None:
+    from .result import write_atomic
+
+    write_atomic(path, text)
+
+
+def _table(names, points, rows, written, folder, base, cancelled) -> pd.DataFrame:
+    records = []
+    for i, point in enumerate(points):
+        row = rows.get(i, {"status": STATUS_CANCELLED, "error": "not run: the sweep was cancelled"})
+        rec = {"point": i, **{n: point.get(n, base[n]) for n in names}, **row}
+        if folder is not None:
+            rec["per_angle_file"] = _per_angle_name(i) if i in written else ""
+        records.append(rec)
+    df = pd.DataFrame.from_records(records)
+    # a fixed column order: point, varying fields, status, error, [per_angle_file], summary
+    lead = ["point", *names, "status", "error"] + (["per_angle_file"] if folder is not None else [])
+    df = df[lead + [c for c in df.columns if c not in lead]]
+    df.attrs.update(base=base, varying=list(names), cancelled=bool(cancelled))
+    return df
+
+
+def header_lines(table: pd.DataFrame) -> list[str]:
+    """``# name = value`` lines for a sweep table's CSV: counts and the base parameters."""
+    n = len(table)
+    failed = int((table["status"] == STATUS_ERROR).sum()) if n else 0
+    cancelled = int((table["status"] == STATUS_CANCELLED).sum()) if n else 0
+    lines = [
+        "# rvmodel sweep: one row per operating point (status ok | error | cancelled)",
+        f"# points = {n}",
+        f"# failed = {failed}",
+        f"# cancelled = {cancelled}",
+        f"# varying = {', '.join(table.attrs.get('varying', []))}",
+    ]
+    varying = set(table.attrs.get("varying", []))
+    lines += [f"# {k} = {v}" for k, v in table.attrs.get("base", {}).items() if k not in varying]
+    return lines
+
+
+def to_csv_text(table: pd.DataFrame) -> str:
+    """The sweep table as CSV text with a ``#`` header (read back with ``comment='#'``)."""
+    body = table.to_csv(index=False, float_format="%.10g", lineterminator="\n")
+    return "\n".join(header_lines(table)) + "\n" + body
+
+
+def write_table(table: pd.DataFrame, path: str | os.PathLike) -> None:
+    """Write a sweep table: Parquet if ``path`` ends in ``.parquet`` (needs pyarrow), else CSV.
+
+    Written to a temporary name and moved into place (never half-written).
+    """
+    path = os.fspath(path)
+    if path.endswith(".parquet"):
+        tmp = f"{path}.tmp{os.getpid()}"
+        try:
+            table.to_parquet(tmp, index=False)  # pandas keeps ``attrs`` (base parameters) in the metadata
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+    else:
+        _write_text(Path(path), to_csv_text(table))
+
+
+def parquet_available() -> bool:
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return False
+    return True

@@ -1,0 +1,296 @@
+"""rvmodel.sweep and ``rvmodel sweep``: the same table in-process, on a process pool, on an
+in-process Dask LocalCluster and on a real ``dask scheduler`` with two ``dask worker``
+processes on 127.0.0.1; failures recorded; cancellation; the command line."""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import rvmodel
+from rvmodel import sweeps
+from rvmodel.cli import main
+
+# 2 x 2 points of the Table-3 range: the four tables must agree point by point
+GRID = {"inlet_pressure_bar_g": [2.0, 3.0], "speed_rpm": [120.0, 240.0]}
+# a refused parameter set (rotor as large as the cylinder) and one that does not converge
+FAILING = [
+    {"speed_rpm": 240.0, "rotor_radius_mm": 29.0},
+    {"speed_rpm": 240.0, "rotor_radius_mm": 36.0},
+    {"speed_rpm": 240.0, "max_revolutions": 2},
+]
+
+
+def _comparable(df: pd.DataFrame) -> pd.DataFrame:
+    """The table without the one column that may differ between runs (wall time)."""
+    return df.drop(columns=["runtime_s"])
+
+
+def _scheduler_tasks(client) -> int:
+    return client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks))
+
+
+def _scheduler_forgets(client, timeout=10.0) -> bool:
+    """True once the scheduler holds no task of ours (released or cancelled) any more."""
+    deadline = time.time() + timeout
+    while _scheduler_tasks(client) and time.time() < deadline:
+        time.sleep(0.05)
+    return _scheduler_tasks(client) == 0
+
+
+@pytest.fixture(scope="module")
+def local_table():
+    rvmodel.simulate()  # warm the compile cache, so that the pools' workers only load it
+    return rvmodel.sweep(GRID, workers=1)
+
+
+def test_local_table_layout(local_table):
+    df = local_table
+    assert list(df.columns[:5]) == ["point", "inlet_pressure_bar_g", "speed_rpm", "status", "error"]
+    assert df["point"].tolist() == [0, 1, 2, 3]
+    # grid order: the last field varies fastest
+    assert df[["inlet_pressure_bar_g", "speed_rpm"]].values.tolist() == [[2, 120], [2, 240], [3, 120], [3, 240]]
+    assert (df["status"] == "ok").all() and (df["error"] == "").all()
+    summary = rvmodel.simulate(rvmodel.Parameters(inlet_pressure_bar_g=3.0, speed_rpm=120.0)).summary
+    scalars = [k for k, v in summary.items() if not isinstance(v, list)]
+    assert set(scalars) <= set(df.columns)
+    assert "knock_angles_deg" not in df.columns
+    for k in scalars:
+        if k != "runtime_s":
+            assert df.loc[2, k] == summary[k], k
+    assert df.attrs["varying"] == ["inlet_pressure_bar_g", "speed_rpm"]
+
+
+def test_process_pool_gives_the_same_table_without_recompiling(local_table):
+    t0 = time.perf_counter()
+    pooled = rvmodel.sweep(GRID, workers=2, batch_size=1)
+    wall = time.perf_counter() - t0
+    pd.testing.assert_frame_equal(_comparable(pooled), _comparable(local_table))
+    # every point's own run time: a worker's first point loads the compiled model from the
+    # disk cache (about 0.4 s); compiling it would take 10-40 s
+    first = pooled["runtime_s"].max()
+    print(f"process pool: wall {wall:.2f} s for 4 points, slowest point (a worker's first) {first:.2f} s")
+    assert first < 6.0
+
+
+def test_local_cluster_gives_the_same_table(local_table):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster, distributed.Client(cluster) as client:
+        table = rvmodel.sweep(GRID, client=client, batch_size=1)
+        assert _scheduler_forgets(client)
+    pd.testing.assert_frame_equal(_comparable(table), _comparable(local_table))
+
+
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1 (own process groups)."""
+    pytest.importorskip("distributed")
+    tmp = tmp_path_factory.mktemp("dask")
+    scheduler_file = tmp / "scheduler.json"
+    dask = Path(sys.executable).with_name("dask")
+    cmd = [str(dask)] if dask.exists() else [sys.executable, "-m", "dask"]
+    procs = []
+    logs = []
+
+    def start(args, name):
+        log = open(tmp / f"{name}.log", "w")
+        logs.append(log)
+        procs.append(subprocess.Popen([*cmd, *args], cwd=tmp, stdout=log, stderr=subprocess.STDOUT,
+                                      start_new_session=True))  # fmt: skip
+
+    try:
+        start(["scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+               "--scheduler-file", str(scheduler_file)], "scheduler")  # fmt: skip
+        deadline = time.time() + 60
+        while not scheduler_file.exists() and time.time() < deadline:
+            time.sleep(0.1)
+        assert scheduler_file.exists(), (tmp / "scheduler.log").read_text()
+        for i in range(2):
+            start(["worker", "--scheduler-file", str(scheduler_file), "--nthreads", "1", "--no-dashboard",
+                   "--host", "127.0.0.1", "--local-directory", str(tmp / f"w{i}")], f"worker{i}")  # fmt: skip
+        from distributed import Client
+
+        client = Client(scheduler_file=str(scheduler_file), timeout="30s")
+        client.wait_for_workers(2, timeout=90)
+        yield client
+        client.close()
+    finally:
+        for p in procs:
+            try:
+                os.killpg(p.pid, signal.SIGTERM)
+            except ProcessLookupError:
+                pass
+        for p in procs:
+            try:
+                p.wait(timeout=15)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+        for log in logs:
+            log.close()
+
+
+def test_real_dask_cluster_gives_the_same_table(local_table, dask_cluster):
+    client = dask_cluster
+    assert len(client.scheduler_info()["workers"]) == 2
+    assert client.scheduler.address.startswith("tcp://127.0.0.1:")
+    table = rvmodel.sweep(GRID, client=client, batch_size=1)
+    pd.testing.assert_frame_equal(_comparable(table), _comparable(local_table))
+    assert _scheduler_forgets(client)
+    # the points really ran in the two worker processes, not here
+    hosts = client.run(os.getpid)
+    assert len(set(hosts.values())) == 2 and os.getpid() not in hosts.values()
+
+
+def test_cli_on_real_dask_cluster(local_table, dask_cluster, tmp_path, capsys):
+    out = tmp_path / "sweep.csv"
+    address = dask_cluster.scheduler.address
+    argv = ["sweep", "inlet_pressure_bar_g=2:3:2", "speed_rpm=120,240", "--dask", address, "--out", str(out)]
+    assert main([*argv, "--no-progress"]) == 0
+    assert f"Dask {address}" in capsys.readouterr().out
+    table = pd.read_csv(out, comment="#")
+    expected = local_table.drop(columns=["runtime_s"])
+    got = table[expected.columns]
+    assert got["status"].tolist() == ["ok"] * 4
+    for c in expected.columns:
+        if c in ("status", "error"):
+            continue
+        assert got[c].to_numpy(float) == pytest.approx(expected[c].to_numpy(float), rel=1e-9, abs=1e-12), c
+
+
+@pytest.fixture(scope="module")
+def pool():
+    """A process pool shared by the tests below (``executor=``: the dashboard's way)."""
+    with sweeps.process_pool(2) as executor:
+        yield executor
+
+
+def test_failing_points_are_recorded_and_the_sweep_goes_on(pool):
+    for engine in ({"workers": 1}, {"executor": pool}):
+        df = rvmodel.sweep(FAILING, batch_size=1, **engine)
+        assert df["status"].tolist() == ["ok", "error", "error"], engine
+        assert "ValueError: rotor_radius_mm = 36.0 must be smaller than cylinder_radius_mm" in df.loc[1, "error"]
+        assert df.loc[2, "error"].startswith("ConvergenceError: no periodic steady state after 2 revolutions")
+        assert "\n" not in "".join(df["error"])
+        assert np.isnan(df.loc[1, "peak_output_torque_Nm"]) and df.loc[0, "peak_output_torque_Nm"] > 0
+        # a failing point does not stop its batch either
+        df2 = rvmodel.sweep(list(reversed(FAILING)), batch_size=3, **engine)
+        assert df2["status"].tolist() == ["error", "error", "ok"]
+
+
+def test_unknown_field_is_refused_before_running():
+    with pytest.raises(ValueError, match="unknown parameter 'speed'"):
+        rvmodel.sweep({"speed": [1, 2]}, workers=1)
+
+
+def test_cancel_stops_the_remaining_points(pool):
+    cancel = threading.Event()
+    seen = []
+
+    def on_progress(state):
+        seen.append(state.done)
+        if state.done >= 2:
+            cancel.set()
+
+    grid = {"speed_rpm": np.linspace(120, 360, 40)}
+    t0 = time.perf_counter()
+    df = rvmodel.sweep(grid, executor=pool, batch_size=1, on_progress=on_progress, cancel=cancel)
+    assert time.perf_counter() - t0 < 20
+    assert df.attrs["cancelled"]
+    n_ok = int((df["status"] == "ok").sum())
+    assert 2 <= n_ok < 10
+    assert (df["status"] == "cancelled").sum() == 40 - n_ok
+    assert len(df) == 40
+    # the pool's queue was emptied: a new sweep on it starts at once
+    t1 = time.perf_counter()
+    assert rvmodel.sweep({"speed_rpm": [200.0]}, executor=pool)["status"].tolist() == ["ok"]
+    assert time.perf_counter() - t1 < 5
+
+
+def test_per_angle_frames_and_progress_bar(tmp_path, capsys):
+    df = rvmodel.sweep(FAILING[:2], workers=1, per_angle=tmp_path / "frames", progress=True)
+    assert df["per_angle_file"].tolist() == ["point_00000.csv", ""]
+    frame = pd.read_csv(tmp_path / "frames" / "point_00000.csv", comment="#")
+    assert len(frame) == 361 and "output_torque_Nm" in frame
+    assert sorted(p.name for p in (tmp_path / "frames").iterdir()) == ["point_00000.csv"]
+    err = capsys.readouterr().err
+    assert re.search(r"sweep: 100%.*2/2.*failed=1", err), err
+
+
+# --- the command line -------------------------------------------------------------------
+def test_cli_grid_with_ranges_lists_and_set(tmp_path, capsys):
+    out = tmp_path / "t.csv"
+    argv = ["sweep", "inlet_pressure_bar_g=2:3:3", "variant=I,II", "--set", "speed_rpm=200", "--out", str(out)]
+    assert main([*argv, "--workers", "1", "--no-progress"]) == 0
+    text = out.read_text()
+    assert "# speed_rpm = 200.0" in text and "# varying = inlet_pressure_bar_g, variant" in text
+    df = pd.read_csv(io.StringIO(text), comment="#")
+    assert df["inlet_pressure_bar_g"].tolist() == [2.0, 2.0, 2.5, 2.5, 3.0, 3.0]
+    assert df["variant"].tolist() == ["I", "II"] * 3
+    assert df["mean_speed_rpm"].tolist() == pytest.approx([200.0] * 6, rel=1e-4)
+    assert "6 points, 0 failed" in capsys.readouterr().out
+
+
+def test_cli_points_file_parquet_and_per_angle(tmp_path):
+    pytest.importorskip("pyarrow")
+    pts = tmp_path / "points.csv"
+    pts.write_text("# my points\nspeed_rpm,heat_transfer,variant\n150,true,I\n300,false,II\n")
+    out = tmp_path / "t.parquet"
+    assert main(["sweep", "--points", str(pts), "--out", str(out), "--per-angle", str(tmp_path / "pa"),
+                 "--workers", "2", "--no-progress"]) == 0  # fmt: skip
+    df = pd.read_parquet(out)
+    assert df["speed_rpm"].tolist() == [150.0, 300.0]
+    assert df["heat_transfer"].tolist() == [True, False]
+    assert df["status"].tolist() == ["ok", "ok"]
+    assert (tmp_path / "pa" / "point_00001.csv").read_text().count("\n") > 361
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["speed_rpm=1:2"], "a range is START:STOP:N"),
+        (["speed_rpm=1:2:x"], "N must be a whole number"),
+        (["variant=I:II:2"], "variant is not a number"),
+        (["speeed=1,2"], "unknown parameter 'speeed'"),
+        (["speed_rpm=1,2", "speed_rpm=3"], "speed_rpm is given twice"),
+        (["speed_rpm=1,2", "--set", "speed_rpm=3"], "speed_rpm is given twice"),
+        (["max_revolutions=2:5:3"], "takes whole numbers"),
+        ([], "one of the two"),
+    ],
+)
+def test_cli_bad_arguments_exit_2_with_one_line(args, message, tmp_path, capsys):
+    out = tmp_path / "never.csv"
+    assert main(["sweep", *args, "--out", str(out), "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rvmodel: error: ") and message in err and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+def test_cli_bad_points_file(tmp_path, capsys):
+    pts = tmp_path / "p.csv"
+    pts.write_text("speed_rpm\n120\nfast\n")
+    assert main(["sweep", "--points", str(pts), "--out", str(tmp_path / "o.csv")]) == 2
+    assert f"{pts}:3: speed_rpm: 'fast' is not a number" in capsys.readouterr().err
+
+
+def test_console_script_sweep_with_progress(tmp_path):
+    out = tmp_path / "t.csv"
+    script = Path(sys.executable).with_name("rvmodel")
+    proc = subprocess.run([str(script), "sweep", "speed_rpm=120:240:3", "--out", str(out)],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    assert "3/3" in proc.stderr and "failed=0" in proc.stderr  # tqdm: points done, failures, rate
+    assert re.search(r"pt/s|s/pt", proc.stderr)
+    assert len(pd.read_csv(out, comment="#")) == 3
