@@ -207,7 +207,8 @@ def _panel_csv(panel: Panel, base: Parameters, frame: pd.DataFrame, errors: list
             lines.append(f"# model_peak_output_torque_Nm = {res.attrs['peak_output_torque_Nm']:.6g}")
     for e in errors:
         lines.append(f"# error = {e}")
-    varying = {k for run in panel.runs for k in run.params} if len(panel.runs) > 1 else set()
+    values = [base.replace(**run.params).to_dict() for run in panel.runs]
+    varying = {k for k in values[0] if len({v[k] for v in values}) > 1}  # named in the `# run_...` lines
     first = base.replace(**panel.runs[0].params)
     lines += [f"# {k} = {v}" for k, v in first.to_dict().items() if k not in varying]
     body = frame.to_csv(index=False, float_format="%.6g", lineterminator="\n") if len(frame.columns) else ""

@@ -86,9 +86,10 @@ def test_process_pool_gives_the_same_table_without_recompiling(local_table):
 
 def test_local_cluster_gives_the_same_table(local_table):
     distributed = pytest.importorskip("distributed")
-    with distributed.LocalCluster(
-        n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None
-    ) as cluster, distributed.Client(cluster) as client:
+    with (
+        distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
         table = rvmodel.sweep(GRID, client=client, batch_size=1)
         assert _scheduler_forgets(client)
     pd.testing.assert_frame_equal(_comparable(table), _comparable(local_table))
