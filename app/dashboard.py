@@ -15,6 +15,7 @@ from bokeh.models import Range1d
 
 from .compute import SessionRunner, cached_simulate
 from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
+from .studies import StudiesView
 from .views import (
     ComponentsPlot,
     PressurePlot,
@@ -327,6 +328,18 @@ class Dashboard(pn.viewable.Viewer):
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
         s.param.watch(self._notify, "error_count")
+        self.studies = StudiesView(s, on_open=self.open_point)
+        self.tabs = pn.Tabs(
+            ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
+            ("Studies", self.studies.panel()),
+            dynamic=False,
+            sizing_mode="stretch_width",
+        )
+
+    def open_point(self, values: dict) -> None:
+        """Show one operating point of a study in the single-run view (a click on a study plot)."""
+        self.state.param.update(**values)
+        self.tabs.active = 0
 
     @property
     def plots(self):
@@ -345,6 +358,8 @@ class Dashboard(pn.viewable.Viewer):
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
             self.state.runner = SessionRunner(doc)
+            self.studies.serve(doc)
+            pn.state.on_session_destroyed(lambda ctx: self.studies.state.cancel())
         return self
 
     def _notify(self, event) -> None:
@@ -374,7 +389,7 @@ class Dashboard(pn.viewable.Viewer):
         return pn.template.FastListTemplate(
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
-            main=self.main_area(),
+            main=[self.tabs],
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",
@@ -382,4 +397,4 @@ class Dashboard(pn.viewable.Viewer):
         )
 
     def __panel__(self):
-        return pn.Row(pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width"))
+        return pn.Row(pn.Column(self.controls, width=340), self.tabs)
