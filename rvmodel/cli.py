@@ -492,11 +492,11 @@ def _cmd_sweep(args) -> int:
     except OSError as exc:
         raise CliError(f"cannot write {args.out!r}: {exc.strerror or exc}") from None
     n, status = len(table), table["status"]
+    ran = int((status != "cancelled").sum())
     where = f"Dask {args.dask}" if args.dask else f"{args.workers or os.cpu_count()} local process(es)"
     print(
-        f"rvmodel sweep: {n} points, {int((status == 'error').sum())} failed, "
-        f"{int((status == 'cancelled').sum())} not run, {elapsed:.1f} s ({n / elapsed:.2f} points/s, {where}) "
-        f"-> {args.out}"
+        f"rvmodel sweep: {n} points, {int((status == 'error').sum())} failed, {n - ran} not run, "
+        f"{elapsed:.1f} s ({ran / elapsed:.2f} points/s, {where}) -> {args.out}"
     )
     if table.attrs.get("cancelled"):
         print("rvmodel: sweep interrupted; the table holds the points run so far", file=sys.stderr)

@@ -331,10 +331,10 @@ def _table3_div(table: pd.DataFrame | None, error: str | None):
 
 
 def _page(panels, frames, table3, table3_error, base_note: str) -> str:
-    from bokeh.embed import file_html
+    from bokeh.embed import components
     from bokeh.layouts import column, gridplot
     from bokeh.models import Div
-    from bokeh.resources import INLINE
+    from bokeh.resources import Resources
 
     def heading(text, sub=""):
         return Div(text=f"<h2 style='margin:14px 0 2px'>{html.escape(text)}</h2>"
@@ -363,7 +363,18 @@ def _page(panels, frames, table3, table3_error, base_note: str) -> str:
         items.append(heading(f"Figure {fig}", subtitles.get(fig, "")))
         figs = [_figure(p, *frames[p.name]) for p in ps]
         items.append(gridplot(figs, ncols=3, toolbar_location="right"))
-    return file_html(column(*items), INLINE, title="rvmodel: the paper's figures")
+    # BokehJS itself inlined (``js_raw``), not ``file_html``'s resources: those also list the
+    # ``__javascript__`` of every model class imported in this process (Panel's, in a server),
+    # as relative URLs a standalone file cannot load
+    script, div = components(column(*items))
+    inline = Resources(mode="inline", components=["bokeh", "bokeh-widgets"])  # plots and Divs: no tables, no GL
+    js = "".join(f'<script type="text/javascript">{code}</script>\n' for code in inline.js_raw)
+    css = "".join(f"<style>{code}</style>\n" for code in inline.css_raw)
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        "<title>rvmodel: the paper's figures</title>\n"
+        f"{css}{js}</head>\n<body>\n{div}\n{script}\n</body>\n</html>\n"
+    )
 
 
 def write_paper(out: str | os.PathLike, base: Parameters | None = None, client=None, workers=None):

@@ -239,8 +239,11 @@ def _batches(points: list[dict], size: int) -> list[list[tuple[int, dict]]]:
 
 
 def _auto_batch_size(n_points: int, n_workers: int) -> int:
-    """Points per task: about 8 tasks per worker (balance), at most 16 points (progress)."""
-    return max(1, min(16, math.ceil(n_points / (8 * max(1, n_workers)))))
+    """Points per task: about 8 tasks per worker (balance), at most 4 points (progress, cancel).
+
+    A point takes ≈ 50 ms; a task costs ≈ 1 ms on a process pool and a few ms on Dask.
+    """
+    return max(1, min(4, math.ceil(n_points / (8 * max(1, n_workers)))))
 
 
 def _run_local(base, batches, per_angle, cancel):
@@ -328,7 +331,7 @@ def sweep(
         Local processes when neither ``client`` nor ``executor`` is given: default all
         cores, 1 = in this process.
     executor : concurrent.futures.Executor, optional (left open)
-    batch_size : points per task (default: about 8 tasks per worker, at most 16 points)
+    batch_size : points per task (default: about 8 tasks per worker, at most 4 points)
     per_angle : folder, optional
         Also write each good point's per-angle frame there as ``point_NNNNN.csv``
         (:meth:`Result.to_csv`, parameter header included); the table gets a

@@ -206,3 +206,33 @@ def test_browser_study_heat_map_and_click(app_server, new_page):
     )
     page.locator(".bk-tab.bk-active", has_text="Single run").wait_for(timeout=5_000)
     assert errors == [], errors
+
+
+@pytest.mark.browser
+def test_browser_other_sessions_keep_working_and_cancel_stops(app_server, new_page):
+    from test_browser import open_dashboard, release_to_plot_ms
+
+    a, errors_a = new_page()
+    b, errors_b = new_page()
+    open_dashboard(a, app_server.url)
+    open_dashboard(b, app_server.url)
+    a.locator(".bk-tab", has_text="Studies").click()
+    a.locator(".study-n1 input").fill("60")
+    a.locator(".study-n1 input").press("Enter")
+    a.locator(".study-n2 input").fill("3")
+    a.locator(".study-n2 input").press("Enter")
+    a.get_by_role("button", name="Run study").click()
+    a.get_by_text(re.compile(r"^[1-9]\d* / 180$")).wait_for(timeout=60_000)  # points are arriving
+    # meanwhile another session's single run answers a slider as usual
+    ms = release_to_plot_ms(b, 1)
+    print(f"slider release to plot in another session while a study runs: {ms:.0f} ms")
+    assert ms < 10_000
+    a.get_by_role("button", name="Cancel").click()
+    a.get_by_text(re.compile(r"Cancelled: \d+ of 180 points run")).wait_for(timeout=30_000)
+    done = a.evaluate("() => Bokeh.documents[0].get_model_by_name('study').data.status.filter(s => s === 'ok').length")
+    assert 0 < done < 180
+    a.wait_for_timeout(1500)
+    again = a.evaluate("() => Bokeh.documents[0].get_model_by_name('study').data.status.filter(s => s === 'ok').length")
+    assert again == done  # nothing more arrives after the cancel
+    assert a.locator("button", has_text="Run study").is_enabled()
+    assert errors_a == [] and errors_b == []
