@@ -295,3 +295,24 @@ def test_console_script_sweep_with_progress(tmp_path):
     assert "3/3" in proc.stderr and "failed=0" in proc.stderr  # tqdm: points done, failures, rate
     assert re.search(r"pt/s|s/pt", proc.stderr)
     assert len(pd.read_csv(out, comment="#")) == 3
+
+
+def test_cli_params_file_is_the_base(tmp_path, capsys):
+    pytest.importorskip("rvmodel.paramfile")
+    fit = tmp_path / "fit.toml"
+    fit.write_text('# a parameter set\ninlet_cutoff_deg = 170.0\nvariant = "II"\n')
+    out = tmp_path / "t.csv"
+    argv = ["sweep", "speed_rpm=150,300", "--params", str(fit), "--set", "inlet_pressure_bar_g=2.5", "--out", str(out)]
+    assert main([*argv, "--workers", "1", "--no-progress"]) == 0
+    text = out.read_text()
+    assert "# inlet_cutoff_deg = 170.0" in text and "# variant = II" in text and "# inlet_pressure_bar_g = 2.5" in text
+    got = pd.read_csv(io.StringIO(text), comment="#")
+    base = rvmodel.Parameters(inlet_cutoff_deg=170.0, variant="II", inlet_pressure_bar_g=2.5)
+    expected = rvmodel.sweep({"speed_rpm": [150.0, 300.0]}, base, workers=1)
+    assert got["peak_output_torque_Nm"].tolist() == pytest.approx(expected["peak_output_torque_Nm"].tolist(), rel=1e-9)
+    bad = tmp_path / "bad.toml"
+    bad.write_text("speed_rpm = 240\nrotor_radius_mm = -3\n")
+    assert main(["sweep", "speed_rpm=150", "--params", str(bad), "--out", str(tmp_path / "n.csv")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rvmodel: error: ") and f"{bad}:2: rotor_radius_mm" in err and err.count("\n") == 1
+    assert not (tmp_path / "n.csv").exists()
