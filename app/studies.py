@@ -86,6 +86,16 @@ def engine() -> dict:
         return {"executor": _POOL}
 
 
+def _drop_broken_pool(exc: BaseException) -> None:
+    """A worker of the shared pool died (killed, out of memory): the next study starts a new pool."""
+    global _POOL
+    from concurrent.futures.process import BrokenProcessPool
+
+    if isinstance(exc, BrokenProcessPool):
+        with _ENGINE_LOCK:
+            _POOL = None
+
+
 def engine_name() -> str:
     address = os.environ.get(DASK_ENV, "").strip()
     return f"the Dask cluster at {address}" if address else f"{os.cpu_count() or 1} local worker processes"
@@ -195,6 +205,7 @@ class StudyState(param.Parameterized):
             table = rvmodel.sweep(axes, base, batch_size=1, on_progress=progress, cancel=cancel, **self._engine())
         except Exception as exc:  # the engine itself failed (a lost cluster, ...): say so, keep serving
             log.exception("study failed")
+            _drop_broken_pool(exc)
             msg = f"The study failed: {type(exc).__name__}: {exc}"
             self.dispatch(lambda: self.param.update(running=False, message=msg))
             return

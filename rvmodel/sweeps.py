@@ -353,6 +353,8 @@ def sweep(
     if not isinstance(base, Parameters):
         raise TypeError("sweep(base=...) takes an rvmodel.Parameters")
     names, points = grid_points(grid)
+    if not points:
+        raise ValueError("the grid has no points")
     base_dict = base.to_dict()
     cancel = cancel if cancel is not None else threading.Event()
     folder = None

@@ -42,7 +42,9 @@ def main() -> None:
         dt = time.perf_counter() - t0
         bad = int((table["status"] != "ok").sum())
         rates[label] = n / dt
-        print(f"{label:<34} {dt:7.2f} s  {n / dt:6.2f} points/s  ({bad} failed)")
+        slowest, median = table["runtime_s"].max(), table["runtime_s"].median()
+        print(f"{label:<34} {dt:7.2f} s  {n / dt:6.2f} points/s  ({bad} failed; per point: median "
+              f"{median * 1e3:.0f} ms, slowest {slowest:.2f} s)")
 
     timed("one process (workers=1)", workers=1)
     timed(f"local process pool ({cores} workers)")

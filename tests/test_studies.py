@@ -236,3 +236,25 @@ def test_browser_other_sessions_keep_working_and_cancel_stops(app_server, new_pa
     assert again == done  # nothing more arrives after the cancel
     assert a.locator("button", has_text="Run study").is_enabled()
     assert errors_a == [] and errors_b == []
+
+
+def test_a_broken_pool_is_replaced(monkeypatch):
+    """A pool worker killed under a running study: the study says so, the next one gets a new pool."""
+    import os
+    import signal
+
+    first = studies.engine()["executor"]
+    s = studies.StudyState(studies.study_fields(DashboardState), param1="speed_rpm", start1=100.0, stop1=400.0,
+                           n1=100, param2=studies.NONE)  # fmt: skip
+    assert s.start(DashboardState().parameters())
+    deadline = time.time() + 60
+    while s.done < 1 and time.time() < deadline:
+        time.sleep(0.02)
+    os.kill(next(iter(first._processes)), signal.SIGKILL)
+    _wait(s)
+    assert s.message.startswith("The study failed: BrokenProcessPool")
+    assert studies.engine()["executor"] is not first
+    s.param.update(n1=2)
+    assert s.start(DashboardState().parameters())
+    _wait(s)
+    assert s.done == 2 and s.message == "Done: 2 points, 0 failed."
