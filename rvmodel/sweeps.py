@@ -279,17 +279,22 @@ def _run_dask(client, base, batches, per_angle, cancel):
 
     # pure=False: every submission runs (a re-run after a model change must not reuse a result)
     futures = client.map(_safe_run_batch, [base] * len(batches), batches, [per_angle] * len(batches), pure=False)
+    batch_of = {f.key: batch for f, batch in zip(futures, batches, strict=True)}
     try:
         stream = as_completed(futures, with_results=False)
         while not cancel.is_set():
-            batch = stream.next_batch(block=False)
-            if not batch:
+            done = stream.next_batch(block=False)
+            if not done:
                 if stream.is_empty():
                     return
                 cancel.wait(0.05)
                 continue
-            for f in batch:
-                yield f.result()
+            for f in done:
+                try:
+                    yield f.result()
+                except Exception as exc:  # noqa: BLE001 - the task itself failed (e.g. its workers kept dying)
+                    msg = _one_line(exc)
+                    yield [(i, {"status": STATUS_ERROR, "error": msg}, None) for i, _ in batch_of[f.key]]
     finally:
         pending = [f for f in futures if not f.done()]
         if pending:

@@ -95,6 +95,28 @@ def test_local_cluster_gives_the_same_table(local_table):
     pd.testing.assert_frame_equal(_comparable(table), _comparable(local_table))
 
 
+def test_a_failed_dask_task_fails_its_points_only(local_table, monkeypatch):
+    """A task that fails as a whole (its workers died, ...) is recorded for its points; the rest run."""
+    distributed = pytest.importorskip("distributed")
+    real = sweeps._safe_run_batch
+
+    def flaky(base, batch, per_angle):
+        if any(i == 1 for i, _ in batch):
+            raise RuntimeError("worker lost")
+        return real(base, batch, per_angle)
+
+    monkeypatch.setattr(sweeps, "_safe_run_batch", flaky)
+    with (
+        distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster,
+        distributed.Client(cluster) as client,
+    ):
+        table = rvmodel.sweep(GRID, client=client, batch_size=1)
+    assert table["status"].tolist() == ["ok", "error", "ok", "ok"]
+    assert table.loc[1, "error"] == "RuntimeError: worker lost"
+    ok = table["status"] == "ok"
+    pd.testing.assert_frame_equal(_comparable(table[ok]), _comparable(local_table[ok]), check_dtype=False)
+
+
 @pytest.fixture(scope="module")
 def dask_cluster(tmp_path_factory):
     """A real `dask scheduler` and two `dask worker` processes on 127.0.0.1 (own process groups)."""
