@@ -262,6 +262,11 @@ def _escaped(text: str) -> str:
     return html.escape(text, quote=True)
 
 
+def _label(state_cls, name: str) -> str:
+    """The single-run view's label of a parameter ("Speed, rev/min", "inlet_area_mm2 (mm^2)")."""
+    return state_cls.param[name].label or name
+
+
 def _columns(frame: pd.DataFrame) -> dict:
     return {c: frame[c].to_numpy() for c in frame.columns}
 
@@ -288,11 +293,7 @@ class StudiesView:
         self.state.bounds = {n: cls.param[n].bounds for n in fields if cls.param[n].bounds is not None}
         s = self.state
 
-        def label(name):
-            prm = cls.param[name]
-            return prm.label if prm.label and name in s.bounds else name
-
-        opts1 = {label(n): n for n in fields}
+        opts1 = {_label(cls, n): n for n in fields}
         self.param1 = pn.widgets.Select.from_param(s.param["param1"], options=opts1, sizing_mode="stretch_width")
         self.param2 = pn.widgets.Select.from_param(
             s.param["param2"], options={"(none: lines)": NONE, **opts1}, sizing_mode="stretch_width"
@@ -385,7 +386,7 @@ class StudiesView:
             self.source.data = _columns(frame)
         names = list(s.grid)
         cls = type(self.single)
-        axis = [cls.param[n].label if n in s.bounds else n for n in names]
+        axis = [_label(cls, n) for n in names]
         figs = []
         for k, out in enumerate(s.outputs):
             mapper = None
