@@ -2,9 +2,10 @@
 
     python scripts/bench_sweep.py [--points 200]
 
-One process (workers=1), the local process pool (all cores) and a Dask cluster of one
-worker process per core (distributed.LocalCluster with processes), each on the same grid
-(inlet 1-6 bar(g) x 120-600 rpm), after one warm-up run that fills the compile cache; then
+One process (workers=1), the local process pool (all cores; once as `rvmodel.sweep`
+starts it, once already started and warm) and a Dask cluster of one worker process per core
+(distributed.LocalCluster with processes, started and warm), each on the same grid (inlet
+1-6 bar(g) x 120-600 rpm), after one warm-up run that fills the compile cache; then
 `rvmodel paper` into a temporary folder. Prints the load average before and after, since
 the machine's other jobs change the figures.
 """
@@ -43,11 +44,18 @@ def main() -> None:
         bad = int((table["status"] != "ok").sum())
         rates[label] = n / dt
         slowest, median = table["runtime_s"].max(), table["runtime_s"].median()
-        print(f"{label:<34} {dt:7.2f} s  {n / dt:6.2f} points/s  ({bad} failed; per point: median "
-              f"{median * 1e3:.0f} ms, slowest {slowest:.2f} s)")
+        print(
+            f"{label:<34} {dt:7.2f} s  {n / dt:6.2f} points/s  ({bad} failed; per point: median "
+            f"{median * 1e3:.0f} ms, slowest {slowest:.2f} s)"
+        )
 
     timed("one process (workers=1)", workers=1)
-    timed(f"local process pool ({cores} workers)")
+    timed(f"local process pool ({cores} workers)")  # includes starting the workers
+    from rvmodel.sweeps import process_pool
+
+    with process_pool(cores) as pool:
+        rvmodel.sweep({"speed_rpm": [200.0] * cores * 2}, executor=pool, batch_size=1)  # workers up and warm
+        timed("  the same pool, started and warm", executor=pool)
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=cores, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:

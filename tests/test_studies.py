@@ -141,6 +141,31 @@ def test_a_click_opens_the_point_in_the_single_run_view():
     assert view.source.selected.indices == []
 
 
+def test_one_parameter_draws_lines_and_exports_csv():
+    db = Dashboard()
+    view = db.studies
+    view.state._engine = _local
+    view.state.param.update(param1="speed_rpm", param2=studies.NONE)
+    assert (view.state.start1, view.state.stop1) == (60.0, 1200.0)  # a new parameter: the slider's range
+    assert view.inputs["n2"].disabled
+    view.state.param.update(start1=150.0, stop1=450.0, n1=3, outputs=["shaft_power_W"])
+    view.start()
+    _wait(view.state)
+    ((fig, out, mapper),) = view._figures
+    assert out == "shaft_power_W" and mapper is None
+    kinds = sorted(type(r.glyph).__name__ for r in fig.renderers)
+    assert kinds == ["Line", "Scatter"]
+    assert fig.xaxis.axis_label == "Speed, rev/min"
+    assert not view.download.disabled
+    text = view._csv_file().read()
+    assert view.download.filename == "study_speed_rpm.csv"
+    table = pd.read_csv(io.StringIO(text), comment="#")
+    assert table["speed_rpm"].tolist() == [150.0, 300.0, 450.0]
+    assert table["shaft_power_W"].tolist() == pytest.approx(view.source.data["shaft_power_W"].tolist())
+    view.source.selected.indices = [0]
+    assert db.state.result.params.speed_rpm == 150.0
+
+
 def test_messages_are_escaped():
     db = Dashboard()
     view = db.studies
