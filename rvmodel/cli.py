@@ -1,4 +1,4 @@
-"""Command line: ``rvmodel simulate | validate | params | sweep | paper`` (also ``python -m rvmodel``).
+"""Command line: ``rvmodel simulate | validate | params | calibrate | sweep | paper`` (also ``python -m rvmodel``).
 
 ::
 
