@@ -38,6 +38,8 @@ MAX_POINTS = 400
 #: Environment variable naming a Dask scheduler ("tcp://HOST:PORT") for the studies.
 DASK_ENV = "RVMODEL_DASK_SCHEDULER"
 NONE = "(none)"
+#: Heat maps of at most this many cells have their values written on the cells.
+MAX_LABELLED_CELLS = 64
 
 #: The outputs offered: summary key, label, unit.
 OUTPUTS = (
@@ -236,6 +238,8 @@ class StudyState(param.Parameterized):
         data["status"] = [rows.get(i, {}).get("status", "pending") for i in range(len(points))]
         for key, *_ in OUTPUTS:
             data[key] = np.array([_number(rows.get(i, {}).get(key)) for i in range(len(points))], float)
+        for key, *_ in OUTPUTS:  # the values written on the heat-map cells
+            data[f"{key}_text"] = ["" if math.isnan(v) else f"{v:.3g}" for v in data[key]]
         return pd.DataFrame(data)
 
     def point(self, index: int) -> dict:
@@ -413,6 +417,10 @@ class StudiesView:
                            selection_line_color="#d62728", selection_line_width=3)  # fmt: skip
                 f.add_layout(ColorBar(color_mapper=mapper, width=10, title=title, title_text_font_size="8pt"), "right")
                 f.grid.visible = False
+                if len(xs) * len(ys) <= MAX_LABELLED_CELLS:
+                    f.text("x", "y", text=f"{out}_text", source=self.source, text_align="center",
+                           text_baseline="middle", text_font_size="9pt", text_color="#222",
+                           background_fill_color="white", background_fill_alpha=0.75, padding=2)  # fmt: skip
             f.add_tools(HoverTool(renderers=[r], tooltips=tips), TapTool(renderers=[r]))
             figs.append((f, out, mapper))
         self._figures = figs
