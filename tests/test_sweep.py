@@ -189,7 +189,7 @@ def test_cli_on_real_dask_cluster(local_table, dask_cluster, tmp_path, capsys):
     assert got["status"].tolist() == ["ok"] * 4
     for c in expected.columns:
         if not pd.api.types.is_numeric_dtype(expected[c]) or expected[c].dtype == bool:
-            assert got[c].fillna("").astype(str).tolist() == expected[c].astype(str).tolist(), c  # words, switches
+            assert got[c].astype(object).fillna("").astype(str).tolist() == expected[c].astype(str).tolist(), c
             continue
         assert got[c].to_numpy(float) == pytest.approx(expected[c].to_numpy(float), rel=1e-9, abs=1e-12), c
 
