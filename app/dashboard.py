@@ -18,6 +18,7 @@ from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
 from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
+from .studies import StudiesView
 from .views import (
     ComponentsPlot,
     PressurePlot,
@@ -371,6 +372,18 @@ class Dashboard(pn.viewable.Viewer):
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
         s.param.watch(self._notify, "error_count")
+        self.studies = StudiesView(s, on_open=self.open_point)
+        self.tabs = pn.Tabs(
+            ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
+            ("Studies", self.studies.panel()),
+            dynamic=False,
+            sizing_mode="stretch_width",
+        )
+
+    def open_point(self, values: dict) -> None:
+        """Show one operating point of a study in the single-run view (a click on a study plot)."""
+        self.state.param.update(**values)
+        self.tabs.active = 0
 
     @property
     def plots(self):
@@ -391,6 +404,8 @@ class Dashboard(pn.viewable.Viewer):
             self.state.runner = runner = SessionRunner(doc)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)
+            self.studies.serve(doc)
+            pn.state.on_session_destroyed(lambda ctx: self.studies.state.cancel())
         return self
 
     def _notify(self, event) -> None:
@@ -420,7 +435,7 @@ class Dashboard(pn.viewable.Viewer):
         return pn.template.FastListTemplate(
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
-            main=self.main_area(),
+            main=[self.tabs],
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",
@@ -428,4 +443,4 @@ class Dashboard(pn.viewable.Viewer):
         )
 
     def __panel__(self):
-        return pn.Row(pn.Column(self.controls, width=340), pn.Column(*self.main_area(), sizing_mode="stretch_width"))
+        return pn.Row(pn.Column(self.controls, width=340), self.tabs)

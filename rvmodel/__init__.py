@@ -9,11 +9,13 @@ from .cancel import CancelToken, RunCancelled, RunTimeout
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 from .solver import ConvergenceError, simulate
+from .sweeps import sweep
 
 __all__ = [
     "Parameters",
     "Result",
     "simulate",
+    "sweep",
     "ConvergenceError",
     "P_ATM_BAR",
     "CancelToken",
