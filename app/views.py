@@ -309,7 +309,11 @@ class TorquePlot(CrankPlot):
         _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
-        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", TraceColumns(self.state, self.trace_source))]
+        return [
+            ("", self.source),
+            ("pinned_", self.pinned_source),
+            ("trace_", TraceColumns(self.state, self.trace_source)),
+        ]
 
     def csv_extra(self):
         extra = {}
@@ -474,7 +478,11 @@ class SpeedPlot(CrankPlot):
         _show_if_data(self._trace_item, self.trace_source)
 
     def csv_parts(self):
-        return [("", self.source), ("pinned_", self.pinned_source), ("trace_", TraceColumns(self.state, self.trace_source))]
+        return [
+            ("", self.source),
+            ("pinned_", self.pinned_source),
+            ("trace_", TraceColumns(self.state, self.trace_source)),
+        ]
 
 
 class PressurePlot(CrankPlot):

@@ -58,7 +58,4 @@ class CancelToken:
 
 
 def timeout_message(timeout_s: float) -> str:
-    return (
-        f"this case needs more than {timeout_s:g} s; try a smaller clearance, larger inertias "
-        "or a lower pressure"
-    )
+    return f"this case needs more than {timeout_s:g} s; try a smaller clearance, larger inertias or a lower pressure"

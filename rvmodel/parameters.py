@@ -610,7 +610,9 @@ def _check_field(f, value):
     except OverflowError:  # an int too large for a float, e.g. 10**400
         finite = False
     if not finite:
-        shown = value if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(value))} digits"
+        shown = (
+            value if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(value))} digits"
+        )
         raise ValueError(f"{name} = {shown} is not a finite number (allowed: {_range_text(m, ftype)})")
     lo, hi = m["lo"], m["hi"]
     bad_lo = lo is not None and (value <= lo if m["lo_open"] else value < lo)

@@ -128,7 +128,9 @@ def validate(
             p = case_parameters(params, speed, inlet)
             if col.transform is not None:
                 p = col.transform(p)
-            peaks.append((simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"])
+            peaks.append(
+                (simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"]
+            )
         out[col.peak_column] = peaks
         out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
     return out.reset_index(drop=True)

@@ -60,7 +60,8 @@ def closure() -> dict[str, str]:
 def text() -> str:
     head = [
         "# Exact versions of rvmodel's run-time dependencies, generated from pyproject.toml by",
-        f"# scripts/constraints.py on Python {sys.version_info.major}.{sys.version_info.minor}; used by the Dockerfile.",
+        f"# scripts/constraints.py on Python {sys.version_info.major}.{sys.version_info.minor}; "
+        "used by the Dockerfile.",
     ]
     return "\n".join(head + [f"{k}=={v}" for k, v in closure().items()]) + "\n"
 

@@ -54,7 +54,8 @@ class Server:
         cmd = [str(panel) if panel.exists() else sys.executable, *([] if panel.exists() else ["-m", "panel"])]
         cmd += ["serve", "app", "--port", "0", "--address", "127.0.0.1",
                 "--websocket-max-message-size", "67108864",
-                "--check-unused-sessions", "1000", "--unused-session-lifetime", "1000", *os.environ.get("LB_EXTRA", "").split()]  # fmt: skip
+                "--check-unused-sessions", "1000", "--unused-session-lifetime", "1000",
+                *os.environ.get("LB_EXTRA", "").split()]  # fmt: skip
         self.log_path = Path(os.environ.get("TMPDIR", "/tmp")) / f"load_bench_{os.getpid()}.log"
         self.log = open(self.log_path, "w")
         env = dict(os.environ, RVMODEL_RUN_BUDGET_S=str(budget_s))

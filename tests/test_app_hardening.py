@@ -15,12 +15,12 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
+from test_app import FakeDoc  # noqa: E402
+from test_cancel import SLOW  # noqa: E402
+
 import rvmodel  # noqa: E402
 from app.compute import SessionRunner, cached_simulate  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
-
-from test_app import FakeDoc  # noqa: E402
-from test_cancel import SLOW  # noqa: E402
 
 GOOD_TRACE = (ROOT / "measured" / "example_trace.csv").read_bytes()
 FUZZ = ROOT / "tests" / "data" / "fuzz"

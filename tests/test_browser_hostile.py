@@ -8,7 +8,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from test_browser import JS_SLIDER, data, open_dashboard
 
 pytestmark = pytest.mark.browser
@@ -21,7 +20,8 @@ JS_MARKUP = """() => {
   const found = [];
   const walk = root => {
     for (const el of root.querySelectorAll('*')) {
-      if (['IFRAME', 'DETAILS', 'SCRIPT', 'IMG'].includes(el.tagName) && el.closest('.bk-panel-models-markup-HTML, .markdown, div'))
+      if (['IFRAME', 'DETAILS', 'SCRIPT', 'IMG'].includes(el.tagName)
+          && el.closest('.bk-panel-models-markup-HTML, .markdown, div'))
         if (el.tagName !== 'SCRIPT' || (el.textContent || '').includes('alert')) found.push(el.tagName);
       if (el.shadowRoot) walk(el.shadowRoot);
     }
