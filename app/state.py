@@ -351,13 +351,6 @@ class DashboardState(param.Parameterized):
         from rvmodel import paramfile
 
         try:
-            if isinstance(data, bytes):
-                if len(data) > paramfile.MAX_BYTES:
-                    raise paramfile.ParameterFileError(f"{filename}: larger than {paramfile.MAX_BYTES} bytes")
-                try:
-                    data = data.decode("utf-8")
-                except UnicodeDecodeError as exc:
-                    raise paramfile.ParameterFileError(f"{filename}: not UTF-8 text (byte {exc.start})") from None
             p = paramfile.loads(data, DEFAULTS, filename)
         except paramfile.ParameterFileError as exc:
             self.param.update(params_ok=False, params_message=f"Not loaded: {exc}")

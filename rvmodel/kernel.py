@@ -160,7 +160,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     # the transducer between expander and motor carries the motor's torque plus what
     # accelerates the motor rotor: T = J_m ω̇ − M_m (zero extra at constant speed). Rigidly
     # coupled (rigid vane): ω̇ of the shaft; through the coupling: T is the coupling's torque.
-    if coupled and P[PARAM.CLEAR] > 0.0:
+    if coupled:  # (set only with a slot clearance, solver.Setup)
         aux[AUX.LOAD] = load_shaft
         aux[AUX.MOTOR] = motor_load
     else:

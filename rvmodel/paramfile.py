@@ -57,17 +57,18 @@ def read(path: str | os.PathLike, base: Parameters | None = None) -> Parameters:
             raw = f.read(MAX_BYTES + 1)
     except OSError as exc:
         raise ParameterFileError(f"{name}: cannot read: {exc.strerror or exc}") from None
-    if len(raw) > MAX_BYTES:
-        raise ParameterFileError(f"{name}: larger than {MAX_BYTES} bytes; not a parameter file")
-    try:
-        text = raw.decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParameterFileError(f"{name}: not UTF-8 text (byte {exc.start})") from None
-    return loads(text, base, name)
+    return loads(raw, base, name)
 
 
-def loads(text: str, base: Parameters | None = None, source: str = "<parameters>") -> Parameters:
-    """As :func:`read`, from the file's text (``source`` names it in messages)."""
+def loads(text: str | bytes, base: Parameters | None = None, source: str = "<parameters>") -> Parameters:
+    """As :func:`read`, from the file's text or bytes (an upload; ``source`` names it in messages)."""
+    if isinstance(text, bytes):
+        if len(text) > MAX_BYTES:
+            raise ParameterFileError(f"{source}: larger than {MAX_BYTES} bytes; not a parameter file")
+        try:
+            text = text.decode("utf-8")
+        except UnicodeDecodeError as exc:
+            raise ParameterFileError(f"{source}: not UTF-8 text (byte {exc.start})") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -93,17 +94,18 @@ def loads(text: str, base: Parameters | None = None, source: str = "<parameters>
         elif ftype is float and isinstance(value, int) and not isinstance(value, bool):
             value = float(value)
         changes[key] = value
-    # validate field by field so that the message names the line of the offending field
+    try:
+        return base.replace(**changes)
+    except ValueError as exc:
+        combined = exc
+    # name the line of the offending field: the first one refused on its own
     for key, value in changes.items():
         try:
             base.replace(**{key: value})
         except ValueError as exc:
             if key in str(exc):
                 raise ParameterFileError(f"{source}:{_line_of(text, key)}: {exc}") from None
-    try:
-        return base.replace(**changes)
-    except ValueError as exc:  # a combination (e.g. cut-off before opening)
-        raise ParameterFileError(f"{source}: {exc}") from None
+    raise ParameterFileError(f"{source}: {combined}") from None  # a combination (e.g. cut-off before opening)
 
 
 def _toml_value(v) -> str:

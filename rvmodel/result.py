@@ -67,22 +67,17 @@ class Result:
             out_aux[:, AUX.MG], out_aux[:, AUX.MF], out_aux[:, AUX.ALPHA], out_aux[:, AUX.ALPHA_C], k,
             s.i_rotor, s.i_cyl, p.variant,
         )  # fmt: skip
+        # rigid vane: ω_c = k ω exactly; with a clearance the cylinder's own state
+        w_cyl = out_y[:, STATE.WC] if s.clearance else k * w
+        # the brake motor's rotor: the shaft's speed, or its own behind the coupling
+        w_motor = out_y[:, STATE.WM] if s.coupled else (w_cyl if p.variant == "II" else w)
         frame = pd.DataFrame(
             {
                 "crank_angle_deg": np.degrees(theta),
                 "time_s": out_y[:, STATE.T],
                 "rotor_speed_rpm": w * RPM,
-                # rigid vane: ω_c = k ω exactly; with a clearance the cylinder's own state
-                "cylinder_speed_rpm": (out_y[:, STATE.WC] if s.clearance else k * w) * RPM,
-                # the brake motor's rotor: the shaft's speed, or its own behind the coupling
-                "motor_speed_rpm": (
-                    out_y[:, STATE.WM]
-                    if s.coupled
-                    else (out_y[:, STATE.WC] if s.clearance else k * w)
-                    if p.variant == "II"
-                    else w
-                )
-                * RPM,  # fmt: skip
+                "cylinder_speed_rpm": w_cyl * RPM,
+                "motor_speed_rpm": w_motor * RPM,
                 "output_torque_Nm": out,
                 "gas_torque_Nm": gas,
                 "rotor_inertia_torque_Nm": rot,

@@ -490,3 +490,14 @@ def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
 
 def test_a_run_that_closes_is_not_retried(base):
     assert base.summary["accuracy_retries"] == 0 and base.summary["rtol_used"] == Parameters().rtol
+
+
+@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
+def test_step_extremes_agree_with_the_transducer_rows(runs, kw):
+    """The summary's output-torque extremes (every integration step, from the kernel's transducer
+    torque) lie on the frame's rows (from the torque components) to within what 1° rows miss."""
+    r = runs(**kw)
+    f, s = r.frame, r.summary
+    swing = f.output_torque_Nm.max() - f.output_torque_Nm.min()
+    assert f.output_torque_Nm.max() <= s["peak_output_torque_Nm"] <= f.output_torque_Nm.max() + 0.01 * swing
+    assert f.output_torque_Nm.min() - 0.01 * swing <= s["min_output_torque_Nm"] <= f.output_torque_Nm.min()
