@@ -158,6 +158,10 @@ class _Problem:
         self.progress = progress
         self.runs = 0
         self._cache = {}
+        # the last result of each case: the next evaluation of that case starts from its
+        # periodic state (solver.warm_start; fewer revolutions, the same answer to within
+        # steady_tol, and the fit stays deterministic: the order of the calls is fixed)
+        self._last = {}
 
     def values(self, u) -> dict:
         x = self.lo + np.clip(u, 0.0, 1.0) * (self.hi - self.lo)
@@ -173,20 +177,21 @@ class _Problem:
         for i, case in enumerate(data.cases):
             key = (p, tuple(sorted(case.items())), data.kind)
             if key not in self._cache:
-                self._cache[key] = self._run(p.replace(**case), data, i)
+                self._cache[key] = self._run(p.replace(**case), data, i, key[1])
             pred, mean = self._cache[key]
             out.append(pred)
             means.append(mean)
         return out, means
 
-    def _run(self, p, data, i):
+    def _run(self, p, data, i, case_key):
         self.runs += 1
         if self.progress is not None:
             self.progress.update(1)
         try:
-            res = simulate(p)
+            res = simulate(p, start=self._last.get(case_key))
         except (ConvergenceError, RuntimeError, ValueError):
             return None, None
+        self._last[case_key] = res
         mean = res.summary["mean_output_torque_Nm"]
         if data.kind == "peak":
             return np.array([res.summary["peak_output_torque_Nm"]]), mean

@@ -216,14 +216,19 @@ def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, jac, work):
 
 
 @jit
-def _iteration_matrix(jac, h, gamma, nd, lu, piv):
-    """Factorise I/(hγ) − J over the dynamic block."""
-    inv = 1.0 / (h * gamma)
+def _shifted_factor(jac, shift, nd, lu, piv):
+    """Factorise shift·I − J over the dynamic block (``shift`` and ``lu`` real or complex)."""
     for i in range(nd):
         for c in range(nd):
             lu[i, c] = -jac[i, c]
-        lu[i, i] += inv
+        lu[i, i] += shift
     _lu_factor(lu, piv, nd)
+
+
+@jit
+def _iteration_matrix(jac, h, gamma, nd, lu, piv):
+    """Factorise I/(hγ) − J over the dynamic block."""
+    _shifted_factor(jac, 1.0 / (h * gamma), nd, lu, piv)
 
 
 @jit
@@ -402,6 +407,64 @@ def _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact
 
 
 @jit
+def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
+    """The step ends at the next corner of the right-hand side, or at the end.
+
+    Returns (h, t_next, hit): the step, the next corner and whether the step reaches it;
+    a step that would leave a sliver before the corner becomes the first of two even ones.
+    """
+    t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
+    hit = theta + h >= t_next - 1e-9 * d_out
+    if hit:
+        h = t_next - theta
+    elif theta + 1.5 * h > t_next:
+        h = 0.5 * (t_next - theta)
+    return h, t_next, hit
+
+
+@jit
+def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work):
+    """The first row at θ = 0: f₀, the outputs, the extremes and the contact state; returns the
+    index of the first corner after θ = 0."""
+    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4])
+    counts[COUNT.RHS] += 1
+    extremes[EXTREME.F_MAX] = 0.0
+    extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
+    extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
+    if knocks:
+        contact_prev[0], contact_prev[1] = contact_state(0.0, y, P)
+    _write_output(0, y, aux, out_y, out_aux)
+    i_break = 0
+    while i_break < breaks.shape[0] and breaks[i_break] <= 1e-9 * d_out:
+        i_break += 1
+    return i_break
+
+
+@jit
+def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knocks, j_out, n_out, d_out, breaks,
+            i_break, out_y, out_aux, extremes, counts, events, contact_prev, ydense, dy, work):  # fmt: skip
+    """Take an accepted step (θ, θ_new]: its outputs, knocks and extremes; y and f₀ become the end's.
+
+    Returns (θ_new, the next output row, the index of the next corner).
+    """
+    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4])
+    counts[COUNT.RHS] += 1
+    j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
+                          out_y, out_aux, extremes, counts, ydense, dy, work)  # fmt: skip
+    if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
+        # in contact at either end: the force peaks inside the step; sample the dense output
+        _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, dy, work)
+        counts[COUNT.RHS] += N_INSIDE
+    y[:] = ynew
+    f0[:] = fnew
+    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
+        i_break += 1
+    counts[COUNT.STEPS] += 1
+    _record_step_end(theta_new, y, aux, P, knocks, extremes, counts, events, contact_prev)
+    return theta_new, j_out, i_break
+
+
+@jit
 def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, stop,
               out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
     """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 equally spaced rows.
@@ -449,18 +512,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
     d_out = theta_end / n_out
 
     theta = 0.0
-    rhs(theta, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4])
-    counts[COUNT.RHS] += 1
-    extremes[EXTREME.F_MAX] = 0.0
-    extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
-    extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
-    if knocks:
-        contact_prev[0], contact_prev[1] = contact_state(theta, y, P)
-    _write_output(0, y, aux, out_y, out_aux)
+    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work)
     j_out = 1
-    i_break = 0
-    while i_break < breaks.shape[0] and breaks[i_break] <= 1e-9 * d_out:
-        i_break += 1
     h = min(h_init, d_out)
     jac_age = jac_reuse
     h_lu = -1.0
@@ -468,13 +521,7 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
     while theta < theta_end:
         if stop[0] != 0:
             return STATUS.STOPPED
-        # the step ends at the next corner of the right-hand side, or at the end
-        t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
-        hit = theta + h >= t_next - 1e-9 * d_out
-        if hit:
-            h = t_next - theta
-        elif theta + 1.5 * h > t_next:
-            h = 0.5 * (t_next - theta)  # two even steps rather than a long one and a sliver
+        h, t_next, hit = _clip_step(theta, h, breaks, i_break, theta_end, d_out)
         if jac_age >= jac_reuse:
             _jacobian(theta, y, f0, nd, floor, d_out, P, tab, jac, work)
             counts[COUNT.JACOBIANS] += 1
@@ -503,23 +550,10 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
                 return STATUS.RANGE if not ok else STATUS.STEP_UNDERFLOW
             continue
         # accepted
-        theta_new = t_next if hit else theta + h
-        rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4])
-        counts[COUNT.RHS] += 1
-        j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
-                              out_y, out_aux, extremes, counts, ydense, err_vec, work)  # fmt: skip
-        if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
-            # in contact at either end: the force peaks inside the step; sample the dense output
-            _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, err_vec, work)
-            counts[COUNT.RHS] += N_INSIDE
-        y[:] = ynew
-        f0[:] = fnew
-        theta = theta_new
-        while i_break < breaks.shape[0] and breaks[i_break] <= theta + 1e-9 * d_out:
-            i_break += 1
-        counts[COUNT.STEPS] += 1
+        theta, j_out, i_break = _accept(theta, h, t_next if hit else theta + h, y, ynew, f0, fnew, U, dense, aux, P,
+                                        tab, knocks, j_out, n_out, d_out, breaks, i_break, out_y, out_aux, extremes,
+                                        counts, events, contact_prev, ydense, err_vec, work)  # fmt: skip
         jac_age += 1
-        _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact_prev)
         h = h * _step_factor(err, err_order, rejected)
         rejected = False
         extremes[EXTREME.H_LAST] = h

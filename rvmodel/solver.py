@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from . import fluid
+from . import fluid, radau
 from . import integrator as I
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .contact import damping_ratio
@@ -205,9 +205,13 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     trace = np.full((MAX_TRACE, 4), np.nan)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     y0 = np.array(y0, dtype=float)
-    status = I.integrate(
+    if name == "radau5":
+        integrate, args = radau.integrate, radau.method_args()
+    else:
+        integrate, args = I.integrate, I.method_args(I.METHOD_NAMES[name])
+    status = integrate(
         y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
-        I.method_args(I.METHOD_NAMES[name]), s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
+        args, s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
     )  # fmt: skip
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
@@ -255,6 +259,86 @@ def marks(run: Run):
     knocks = [float(run.n_events), end[STATE.PHI], end[STATE.WC]]
     knocks_scale = [0.5, gap_angle, abs(end[STATE.W])]
     return (np.array(books), np.array(books_scale)), (np.array(knocks), np.array(knocks_scale))
+
+
+def _advance(s: Setup, run: Run, omega_zero: float):
+    """Start state and motor setting of the next revolution after ``run``.
+
+    Returns (y0, omega_zero, omega_mean): the suction pocket becomes the discharge chamber;
+    under the motor load the frequency controller shifts the zero-torque speed until the
+    mean speed is the set one, and the next revolution starts on the corrected speed level
+    too, so that the speed profile does not have to drift there through the shaft inertia.
+    """
+    omega_mean = TWO_PI / run.y[-1][STATE.T]
+    y0 = _next_state(s, run.y[-1])
+    if s.params.load == "motor":
+        omega_zero += s.omega_set - omega_mean
+        for i in (STATE.W, STATE.WC, STATE.WM):
+            y0[i] *= s.omega_set / omega_mean
+    return y0, omega_zero, omega_mean
+
+
+#: Warm-up: a cold start under the motor load first runs revolutions with a cheap, loose
+#: method (ROS2, a W-method that keeps its Jacobian for a few steps, at rtol 1e-3: about a
+#: third of the right-hand sides of a Rodas4 revolution at 1e-5) until the mean speed of one
+#: is within WARMUP_TOL of the set speed, at most WARMUP_MAX. They bring the speed level
+#: and the motor's setting, the slowest marks, close to the periodic state; the stopping
+#: rule then judges only the revolutions at the requested method and rtol, so the result is
+#: that of a run without warm-up to within steady_tol (tests/test_solver.py). Measured at
+#: the Table-3 points, the prototype, Type-II and a flywheel (README, "Benchmark"): 3
+#: accurate revolutions instead of 4-5, 12-30 % fewer right-hand sides. At constant speed
+#: (no speed or motor state to settle) the accurate revolutions converge in two anyway: no
+#: warm-up there.
+WARMUP_METHOD = "ros2"
+WARMUP_RTOL = 1e-3
+WARMUP_TOL = 1e-3
+WARMUP_MAX = 2
+
+
+def _warm_up(s: Setup, y0, omega_zero: float, stop):
+    """Cheap revolutions from a cold start (see WARMUP_METHOD); returns (y0, omega_zero, revolutions, steps, rhs).
+
+    A warm-up revolution that fails (a loose step can leave the physical range) ends the
+    warm-up: the accurate revolutions then start from the last good state.
+    """
+    n = steps = rhs_calls = 0
+    if s.params.load != "motor" or s.params.rtol >= WARMUP_RTOL:  # nothing to settle, or nothing cheaper
+        return y0, omega_zero, 0, 0, 0
+    for n in range(1, WARMUP_MAX + 1):
+        try:
+            run = run_revolution(s, y0, omega_zero, 1e-3, n, rtol=WARMUP_RTOL, method=WARMUP_METHOD, stop=stop)
+        except ConvergenceError:
+            return y0, omega_zero, n - 1, steps, rhs_calls
+        steps += run.counts["steps"]
+        rhs_calls += run.counts["rhs"]
+        y0, omega_zero, omega_mean = _advance(s, run, omega_zero)
+        if abs(omega_mean - s.omega_set) < WARMUP_TOL * s.omega_set:
+            break
+    return y0, omega_zero, n, steps, rhs_calls
+
+
+def warm_start(result: Result, params: Parameters):
+    """Start state and motor setting (y0, omega_zero) for ``params`` from an earlier ``result``.
+
+    The periodic state of a nearby operating point is a better first guess than the cold
+    start (calibration, a dragged slider): the speeds are scaled to the new set speed and
+    the motor's setting shifted by the change of the set speed. Returns None where the two
+    runs do not share a state layout (a different variant, load or clearance switch).
+    """
+    run = getattr(result, "run", None)
+    if run is None:
+        return None
+    old = run.setup.params
+    same = (old.variant, old.load, old.slot_clearance_mm > 0.0) == (
+        params.variant, params.load, params.slot_clearance_mm > 0.0)  # fmt: skip
+    if not same:
+        return None
+    ratio = params.speed_rpm / old.speed_rpm
+    y0 = run.y0.copy()
+    for i in (STATE.W, STATE.WC, STATE.WM):
+        y0[i] *= ratio
+    omega_zero = run.P[PARAM.W0] + (params.speed_rpm - old.speed_rpm) * TWO_PI / 60.0
+    return y0, float(omega_zero)
 
 
 #: With a clearance, a run whose books have settled to this multiple of ``steady_tol`` but
@@ -310,8 +394,14 @@ def simulate(
     stop=None,
     timeout_s: float | None = None,
     cancel: CancelToken | None = None,
+    start: Result | None = None,
 ) -> Result:
     """Periodic steady state of one operating point (see :func:`simulate_at_rtol`).
+
+    ``start``: an earlier Result of a nearby operating point to start from (fewer
+    revolutions; see :func:`warm_start`). The result agrees with a cold start to within
+    ``steady_tol``, but not bit for bit: sweeps that must not depend on their order do not
+    use it.
 
     ``timeout_s``: a time budget (s); beyond it the run stops within a step and raises
     :class:`rvmodel.RunTimeout` ("this case needs more than … s; try …"). ``cancel``: an
@@ -322,7 +412,7 @@ def simulate(
     if timeout_s is not None and not (isinstance(timeout_s, (int, float)) and timeout_s > 0):
         raise ValueError(f"timeout_s = {timeout_s!r} must be a positive number of seconds")
     if timeout_s is None and cancel is None:
-        return _simulate(params, method=method, stop=stop)
+        return _simulate(params, method=method, stop=stop, start=start)
     if stop is not None:
         raise ValueError("give either stop or timeout_s / cancel, not both")
     token = cancel if cancel is not None else CancelToken()
@@ -334,7 +424,7 @@ def simulate(
     try:
         if token.cancelled:
             raise RunCancelled("run cancelled before it started")
-        return _simulate(params, method=method, stop=token.flag)
+        return _simulate(params, method=method, stop=token.flag, start=start)
     except RunStopped as exc:
         if token.reason == "timeout":
             raise RunTimeout(timeout_message(timeout_s), timeout_s) from exc
@@ -344,7 +434,7 @@ def simulate(
             timer.cancel()
 
 
-def _simulate(params: Parameters | None = None, *, method: str | None = None, stop=None) -> Result:
+def _simulate(params: Parameters | None = None, *, method: str | None = None, stop=None, start=None) -> Result:
     """Periodic steady state of one operating point (see :func:`simulate_at_rtol`).
 
     Where the result's books do not close at ``params.rtol`` (a :class:`PhysicsError` from
@@ -367,7 +457,7 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     rtol = p.rtol
     for retry in range(RTOL_RETRIES + 1):
         try:
-            res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol), method=method, stop=stop)
+            res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol), method=method, stop=stop, start=start)
         except PhysicsError as exc:
             if "books do not close" not in str(exc) or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
                 raise PhysicsError(f"{exc} (after tightening rtol to {rtol:g})" if retry else str(exc)) from None
@@ -389,12 +479,17 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     raise AssertionError("unreachable")
 
 
-def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = None, stop=None) -> Result:
+def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = None, stop=None,
+                     start: Result | None = None) -> Result:  # fmt: skip
     """Periodic steady state of one operating point.
 
     Parameters
     ----------
     params : Parameters, optional (defaults: the paper's prototype at 3 bar(g), 240 rpm)
+    start : Result, optional: an earlier result (a nearby operating point) whose periodic
+        state is the first guess (:func:`warm_start`); without it a cold start with a cheap
+        warm-up (WARMUP_METHOD). Either way the result is the periodic state to within
+        ``steady_tol``; a start from a result of another state layout is ignored.
 
     Returns
     -------
@@ -418,14 +513,18 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     if not isinstance(p, Parameters):
         raise TypeError("simulate() takes an rvmodel.Parameters")
     s = Setup(p)
-    y0 = _initial_state(s)
     motor = p.load == "motor"
-    omega_zero = s.omega_set  # the frequency controller's setting: the motor's zero-torque speed
+    warm = warm_start(start, p) if start is not None else None
+    steps = rejected = rhs_calls = warmup = 0
+    if warm is not None:
+        y0, omega_zero = warm
+    else:
+        # omega_zero: the frequency controller's setting, the motor's zero-torque speed
+        y0, omega_zero, warmup, steps, rhs_calls = _warm_up(s, _initial_state(s), s.omega_set, stop)
     prev = None
     res_books = res_knocks = np.inf
     last_change = None
     h = 1e-3
-    steps = rejected = rhs_calls = 0
     peaks = []
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         try:
@@ -449,15 +548,7 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
         if max(res_books, res_knocks) < p.steady_tol:
             break
         prev = (books, knocks)
-        y0 = _next_state(s, run.y[-1])
-        if motor:
-            # the frequency controller: shift the zero-torque speed until the mean speed is
-            # the set one, and start the next revolution on the corrected speed level too, so
-            # that the speed profile does not have to drift there through the shaft inertia
-            omega_zero += s.omega_set - omega_mean
-            y0[STATE.W] *= s.omega_set / omega_mean
-            y0[STATE.WC] *= s.omega_set / omega_mean
-            y0[STATE.WM] *= s.omega_set / omega_mean
+        y0, omega_zero, _ = _advance(s, run, omega_zero)
     periodic = max(res_books, res_knocks) < p.steady_tol
     if not periodic and not (s.clearance and res_books < NOT_PERIODIC_BOOKS_FACTOR * p.steady_tol):
         raise ConvergenceError(
@@ -470,7 +561,9 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
         periodic=bool(periodic),
         peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
         rejected_steps=int(rejected),  # over all revolutions, as "steps"
-        rhs_evaluations=int(rhs_calls),
+        rhs_evaluations=int(rhs_calls),  # with the warm-up's
+        warmup_revolutions=int(warmup),
+        warm_started=warm is not None,
     )
     residual = max(res_books, res_knocks)
     return Result.from_run(run, rev, residual, steps, time.perf_counter() - t0, extra)

@@ -501,3 +501,88 @@ def test_step_extremes_agree_with_the_transducer_rows(runs, kw):
     swing = f.output_torque_Nm.max() - f.output_torque_Nm.min()
     assert f.output_torque_Nm.max() <= s["peak_output_torque_Nm"] <= f.output_torque_Nm.max() + 0.01 * swing
     assert f.output_torque_Nm.min() - 0.01 * swing <= s["min_output_torque_Nm"] <= f.output_torque_Nm.min()
+
+
+# --- warm-up and warm starts (issue 8: fewer revolutions to the periodic state) ----------------
+
+WARM_CASES = [dict(), dict(flywheel_inertia_kgm2=0.01), dict(variant="II", inlet_pressure_bar_g=2.0, speed_rpm=120.0)]
+WARM_IDS = ["prototype", "flywheel", "II-2bar-120rpm"]
+
+
+def _distance(a, b):
+    """Largest difference of the cycle's figures: extremes and mean on the torque swing, the rest relative."""
+    s, t = a.summary, b.summary
+    swing = t["peak_output_torque_Nm"] - t["min_output_torque_Nm"]
+    on_swing = [abs(s[k] - t[k]) / swing for k in ("peak_output_torque_Nm", "min_output_torque_Nm",
+                                                    "mean_output_torque_Nm")]  # fmt: skip
+    rel = [abs(s[k] / t[k] - 1) for k in ("indicated_work_J", "mass_per_rev_g", "mean_speed_rpm")]
+    return max(on_swing + rel)
+
+
+@pytest.fixture(scope="module")
+def cold_runs(runs):
+    """For each warm case: (default run with its warm-up, run without warm-up, tight-steady_tol run)."""
+    from rvmodel import solver
+
+    out = {}
+    for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
+        saved = solver.WARMUP_MAX
+        solver.WARMUP_MAX = 0
+        try:
+            plain = rvmodel.simulate(Parameters(**kw))
+        finally:
+            solver.WARMUP_MAX = saved
+        tight = rvmodel.simulate(Parameters(**kw, steady_tol=1e-6, max_revolutions=80))
+        out[name] = (runs(**kw), plain, tight)
+    return out
+
+
+@pytest.mark.parametrize("name", WARM_IDS)
+def test_warm_up_reaches_the_periodic_state_of_a_tight_run(cold_runs, name):
+    """The cheap warm-up revolutions change where the accurate ones start, not where they end:
+    measured 3e-6-1.6e-4 from a run to steady_tol 1e-6, as close as a run without warm-up."""
+    warm, plain, tight = cold_runs[name]
+    assert warm.summary["warmup_revolutions"] >= 1 and plain.summary["warmup_revolutions"] == 0
+    assert _distance(warm, tight) < 3 * warm.params.steady_tol
+    assert _distance(plain, tight) < 3 * warm.params.steady_tol
+    # and it pays: fewer accurate revolutions and fewer right-hand sides in all
+    assert warm.summary["revolutions"] < plain.summary["revolutions"]
+    assert warm.summary["rhs_evaluations"] < plain.summary["rhs_evaluations"]
+
+
+def test_no_warm_up_at_constant_speed(runs):
+    r = runs(load="constant_speed")
+    assert r.summary["warmup_revolutions"] == 0 and not r.summary["warm_started"]
+
+
+@pytest.mark.parametrize("name", WARM_IDS)
+def test_warm_start_from_a_nearby_point_gives_the_same_state_sooner(cold_runs, name):
+    warm, plain, tight = cold_runs[name]
+    p = warm.params
+    near = rvmodel.simulate(p.replace(speed_rpm=1.1 * p.speed_rpm, inlet_pressure_bar_g=0.95 * p.inlet_pressure_bar_g))
+    r = rvmodel.simulate(p, start=near)
+    assert r.summary["warm_started"] and r.summary["warmup_revolutions"] == 0
+    assert _distance(r, tight) < 3 * p.steady_tol
+    assert r.summary["rhs_evaluations"] < plain.summary["rhs_evaluations"]
+    assert r.params == p
+
+
+def test_warm_start_from_another_state_layout_is_ignored(runs):
+    """A Type-II or clearance result cannot seed a Type-I rigid run: it starts cold, and says so."""
+    from rvmodel.solver import warm_start
+
+    base, other = Parameters(), runs(variant="II")
+    assert warm_start(other, base) is None
+    r = rvmodel.simulate(base, start=other)
+    assert not r.summary["warm_started"] and r.summary["warmup_revolutions"] >= 1
+    assert _distance(r, runs()) < 3 * base.steady_tol
+
+
+def test_warm_start_scales_the_speeds_to_the_new_set_speed(runs):
+    from rvmodel.layout import PARAM, STATE
+    from rvmodel.solver import warm_start
+
+    old = runs()
+    y0, omega_zero = warm_start(old, Parameters(speed_rpm=360.0))
+    assert y0[STATE.W] == pytest.approx(old.run.y0[STATE.W] * 1.5, rel=1e-12)
+    assert omega_zero == pytest.approx(old.run.P[PARAM.W0] + 120.0 / RPM, rel=1e-12)
