@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from . import fluid, radau
+from . import fluid
 from . import integrator as I
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .contact import damping_ratio
@@ -205,13 +205,9 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     trace = np.full((MAX_TRACE, 4), np.nan)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     y0 = np.array(y0, dtype=float)
-    if name == "radau5":
-        integrate, args = radau.integrate, radau.method_args()
-    else:
-        integrate, args = I.integrate, I.method_args(I.METHOD_NAMES[name])
-    status = integrate(
+    status = I.integrate(
         y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
-        args, s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
+        I.method_args(I.METHOD_NAMES[name]), s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
     )  # fmt: skip
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
