@@ -4,8 +4,9 @@ Prints
 
 - warm: the median wall time of one operating point (default parameters, real gas) over
   ``--repeats`` calls in this process, after one warm-up call, for the default integrator
-  (Rodas4) and, side by side in the same run, the methods it is compared with (ROS2, the
-  integrator before it, and Rodas5P);
+  (Rodas4) with and without the solver's cheap warm-up revolutions and, side by side in
+  the same run, the methods it is compared with (ROS2, the integrator before it, and
+  Rodas5P); and started from a nearby result (``simulate(p, start=res)``);
 - scipy's LSODA on the same compiled right-hand side (``kernel.rhs``) over the last
   revolution of the default point, from the same start state (``res.run``), against the
   compiled integrator: wall time, right-hand-side evaluations and the ratio;
@@ -64,18 +65,33 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def warm_time(repeats: int = 20, method: str | None = None, **changes) -> list[float]:
-    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method)``."""
+def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, **changes):
+    """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
+
+    ``warmup=False``: without the solver's cheap warm-up revolutions (the solver before
+    issue 8's warm-up, ``solver.WARMUP_MAX = 0``). Returns (times, summary of the last call).
+    """
     import rvmodel
+    from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    rvmodel.simulate(p, method=method)
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        rvmodel.simulate(p, method=method)
-        times.append(time.perf_counter() - t)
-    return times
+    saved = solver.WARMUP_MAX
+    solver.WARMUP_MAX = saved if warmup else 0
+    try:
+        rvmodel.simulate(p, method=method, start=start)
+        times = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            res = rvmodel.simulate(p, method=method, start=start)
+            times.append(time.perf_counter() - t)
+    finally:
+        solver.WARMUP_MAX = saved
+    return times, res.summary
+
+
+def _revolutions(summary) -> str:
+    return (f"{summary['warmup_revolutions']} warm-up + {summary['revolutions']} revolutions, "
+            f"{summary['rhs_evaluations']} rhs")  # fmt: skip
 
 
 def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> dict:
@@ -161,18 +177,27 @@ def main(argv=None) -> int:
     from .solver import DEFAULT_METHOD
 
     methods = [DEFAULT_METHOD] + [m for m in ("ros2", "rodas5p") if m != DEFAULT_METHOD]
-    for m in methods:
-        times = warm_time(repeats, method=m)
-        print(
-            f"warm, one operating point (default, real gas), {m:8s}: median {statistics.median(times) * 1e3:.1f} ms "
-            f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 10 ms"
-        )
-    for m in methods[:2]:
-        times = warm_time(repeats, method=m, slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
-        print(
-            f"warm, 20 µm slot clearance (120 rpm, 2 bar g), {m:8s}: median {statistics.median(times) * 1e3:.1f} ms "
-            f"over {repeats} (min {min(times) * 1e3:.1f}, max {max(times) * 1e3:.1f})  target <= 30 ms"
-        )
+    cases = [("one operating point (default, real gas)", {}, "10"),
+             ("20 µm slot clearance (120 rpm, 2 bar g)", dict(slot_clearance_mm=0.02, speed_rpm=120.0,
+                                                            inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
+    for label, changes, target in cases:
+        for m, warmup in [(DEFAULT_METHOD, True), (DEFAULT_METHOD, False)] + [(x, True) for x in methods[1:]]:
+            if changes and m == "rodas5p":
+                continue
+            times, summary = warm_time(repeats, method=m, warmup=warmup, **changes)
+            tag = f"{m}{'' if warmup else ', no warm-up'}"
+            print(
+                f"warm, {label}, {tag:19s}: median {statistics.median(times) * 1e3:.1f} ms over {repeats} "
+                f"(min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
+            )
+    import rvmodel
+
+    near = rvmodel.simulate(rvmodel.Parameters(speed_rpm=250.0))
+    times, summary = warm_time(repeats, start=near)
+    print(
+        f"warm, one operating point started from the 250 rpm result (simulate(p, start=res)): median "
+        f"{statistics.median(times) * 1e3:.1f} ms (min {min(times) * 1e3:.1f}; {_revolutions(summary)})"
+    )
     cmp = lsoda_against_compiled()
     print(
         f"one revolution, rtol 1e-5: scipy LSODA on the compiled rhs {cmp['lsoda_s'] * 1e3:.1f} ms "
