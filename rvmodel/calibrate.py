@@ -391,12 +391,14 @@ def _profile_sigma(prob, data, u_opt, j, chi2_min, unit):
 
 def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, data: Data | None = None,
               priors: dict | None = None, loo: bool = True, data_sd: float = DATA_SD,
-              progress=None) -> CalibrationReport:  # fmt: skip
+              progress=None, workers: int = 1) -> CalibrationReport:  # fmt: skip
     """Fit ``fit`` (Parameters field names) to ``data`` (default: Table 3) from ``base``.
 
     ``priors``: {name: Prior or (mean, sd)}; by default :data:`DEFAULT_PRIORS` for the fitted
     names among them (pass ``{}`` for none). ``progress``: an object with ``update(n)``
-    (e.g. a tqdm bar), called once per model run. Deterministic. See the module docstring.
+    (e.g. a tqdm bar), called once per model run (for the leave-one-out fits once per fit,
+    with its runs). ``workers``: processes for the leave-one-out fits (1: in this process;
+    the table is the same either way). Deterministic. See the module docstring.
     """
     t0 = time.perf_counter()
     base = Parameters() if base is None else base
@@ -445,7 +447,7 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     cases = _case_table(data, pred)
     loo_table, loo_rms = None, None
     if loo and data.kind == "peak" and len(data) > len(fit) + 1:
-        loo_table, loo_rms = _leave_one_out(prob, data, u_opt)
+        loo_table, loo_rms = _leave_one_out(prob, data, u_opt, workers)
     return CalibrationReport(
         names=fit, values=values, sigma=sigma, sigma_method=method, bounds=bounds, on_bound=on_bound,
         correlation=pd.DataFrame(corr, index=fit, columns=fit), condition_number=cond,
@@ -470,20 +472,48 @@ def _case_table(data: Data, pred) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray):
-    rows = []
-    for i in range(len(data)):
-        keep = [j for j in range(len(data)) if j != i]
-        u_i, _, _ = _fit(prob, data.subset(keep), [u_opt])
-        pred, _ = prob.predict(prob.params(u_i), data.subset([i]))
-        model = float(pred[0][0]) if pred[0] is not None else math.nan
-        meas = float(data.measured[i][0])
-        row = dict(left_out=data.labels[i], measured_Nm=meas, predicted_Nm=model,
-                   error_pct=100.0 * (meas - model) / meas)  # fmt: skip
-        row.update({f"fit_{n}": v for n, v in prob.values(u_i).items()})
-        rows.append(row)
-    table = pd.DataFrame(rows)
+def _loo_fit(base, names, data: Data, priors, data_sd, u_opt, i):
+    """Leave case i out: fit on the others from u_opt, predict case i. Returns (row, model runs).
+
+    Each case gets a problem of its own (its own cache and warm starts), so the table is the
+    same whether the cases run one after the other or in a process pool.
+    """
+    prob = _Problem(base, names, data, priors, data_sd, None)
+    keep = [j for j in range(len(data)) if j != i]
+    u_i, _, _ = _fit(prob, data.subset(keep), [u_opt])
+    pred, _ = prob.predict(prob.params(u_i), data.subset([i]))
+    model = float(pred[0][0]) if pred[0] is not None else math.nan
+    meas = float(data.measured[i][0])
+    row = dict(left_out=data.labels[i], measured_Nm=meas, predicted_Nm=model,
+               error_pct=100.0 * (meas - model) / meas)  # fmt: skip
+    row.update({f"fit_{n}": v for n, v in prob.values(u_i).items()})
+    return row, prob.runs
+
+
+def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray, workers: int = 1):
+    """The leave-one-out table and its RMS error (%); ``workers`` > 1: the fits in a process pool."""
+    args = (prob.base, prob.names, data, prob.priors, prob.data_sd, u_opt)
+    results = []
+    if workers > 1:
+        from .sweeps import process_pool
+
+        with process_pool(min(workers, len(data))) as pool:
+            futures = [pool.submit(_loo_fit, *args, i) for i in range(len(data))]
+            for fut in futures:  # in case order; the progress bar moves as each one ends
+                results.append(fut.result())
+                _count(prob, results[-1][1])
+    else:
+        for i in range(len(data)):
+            results.append(_loo_fit(*args, i))
+            _count(prob, results[-1][1])
+    table = pd.DataFrame([row for row, _ in results])
     return table, float(np.sqrt(np.nanmean(table["error_pct"] ** 2)))
+
+
+def _count(prob: _Problem, runs: int):
+    prob.runs += runs
+    if prob.progress is not None:
+        prob.progress.update(runs)
 
 
 def main(argv=None) -> int:

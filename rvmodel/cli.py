@@ -166,6 +166,8 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                      help="change a fixed field of the base set, e.g. --set chamber_length_mm=25")  # fmt: skip
     cal.add_argument("--no-loo", action="store_true", help="skip the leave-one-out table")
+    cal.add_argument("--workers", type=int, metavar="N",
+                     help="processes for the leave-one-out fits (default: all cores; 1 = in this process)")  # fmt: skip
     cal.add_argument("--out", metavar="FILE.toml", help="write the fitted parameter set (read it with --params)")
     cal.add_argument("--json", metavar="FILE", help="write the full report as JSON")
 
@@ -348,6 +350,8 @@ def _cmd_calibrate(args) -> int:
     from . import calibrate as cal
     from . import paramfile
 
+    if args.workers is not None and args.workers < 1:
+        raise CliError("--workers must be at least 1")
     base = _parameters(args)
     names = [n.strip() for n in args.fit.split(",") if n.strip()] if args.fit else list(cal.DEFAULT_FIT)
     for n in names:
@@ -370,7 +374,8 @@ def _cmd_calibrate(args) -> int:
     from tqdm import tqdm
 
     with tqdm(desc="calibrate", unit=" runs", file=sys.stderr, disable=None, leave=False) as bar:
-        rep = cal.calibrate(base, names, data, priors, loo=not args.no_loo, progress=bar)
+        rep = cal.calibrate(base, names, data, priors, loo=not args.no_loo, progress=bar,
+                            workers=args.workers or os.cpu_count() or 1)  # fmt: skip
     outputs = []
     if args.out:
         comments = {n: f"fitted, 1-sigma {rep.sigma[n]:.3g} ({rep.sigma_method[n]})" for n in rep.names}

@@ -30,10 +30,14 @@ def _synthetic_peaks(true: dict, noise: np.ndarray) -> Data:
 
 
 @pytest.fixture(scope="module")
-def recovery():
+def synthetic():
     noise = np.random.default_rng(7).normal(0.0, 0.02, len(CASES))  # 2 % scatter, fixed seed
-    data = _synthetic_peaks(TRUE, noise)
-    return calibrate.calibrate(Parameters(), ("inlet_cutoff_deg", "motor_a1"), data, priors={}, loo=True)
+    return _synthetic_peaks(TRUE, noise)
+
+
+@pytest.fixture(scope="module")
+def recovery(synthetic):
+    return calibrate.calibrate(Parameters(), ("inlet_cutoff_deg", "motor_a1"), synthetic, priors={}, loo=True)
 
 
 def test_recovers_known_parameters_within_reported_sigma(recovery):
@@ -55,6 +59,22 @@ def test_leave_one_out_on_synthetic_data_predicts_the_left_out_case(recovery):
     assert rep.loo_rms_pct == pytest.approx(float(np.sqrt(np.mean(rep.loo["error_pct"] ** 2))))
     assert rep.loo_rms_pct < 8.0
     assert {"fit_inlet_cutoff_deg", "fit_motor_a1"} <= set(rep.loo.columns)
+
+
+def test_leave_one_out_in_a_process_pool_gives_the_same_table(synthetic):
+    """Each left-out fit has a problem of its own (cache, warm starts): in a pool or not, the same table.
+
+    (Four cases and one parameter keep it cheap. The fits are sensitive: a start that differs
+    in the last digit moves a prediction by up to 1 %, so only equal starts compare.)"""
+    data = synthetic.subset([0, 1, 2, 3])
+    prob = calibrate._Problem(Parameters(), ["inlet_cutoff_deg"], data, {}, calibrate.DATA_SD, None)
+    u_opt = np.array([0.5])
+    serial, rms_serial = calibrate._leave_one_out(prob, data, u_opt, workers=1)
+    runs = prob.runs
+    pooled, rms_pooled = calibrate._leave_one_out(prob, data, u_opt, workers=2)
+    pd_testing = pytest.importorskip("pandas.testing")
+    pd_testing.assert_frame_equal(pooled, serial)
+    assert rms_pooled == rms_serial and runs > 0 and prob.runs == 2 * runs
 
 
 def test_report_is_json_and_text(recovery):
