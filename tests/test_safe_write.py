@@ -161,6 +161,9 @@ def test_ctrl_c_exits_130_with_one_line():
     code = (
         "import signal, threading, os, sys\n"
         "from rvmodel.cli import main\n"
+        # a shell without job control starts background jobs with SIGINT ignored, and Python
+        # keeps it so: restore the default handler, or the test depends on how it was started
+        "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
         "threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
         "sys.exit(main(['simulate', '--set=slot_clearance_mm=0.2', '--set=rotor_inertia_kgm2=1e-9',"
         " '--set=cylinder_inertia_kgm2=1e-9', '--speed-rpm=60', '--inlet-bar-g=8']))\n"
