@@ -514,6 +514,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     steps = rejected = rhs_calls = warmup = 0
     if warm is not None:
         y0, omega_zero = warm
+        # the newborn pocket holds this run's inlet gas (the hand-over rule, _next_state)
+        y0[STATE.MS], y0[STATE.TS] = _initial_state(s)[[STATE.MS, STATE.TS]]
     else:
         # omega_zero: the frequency controller's setting, the motor's zero-torque speed
         y0, omega_zero, warmup, steps, rhs_calls = _warm_up(s, _initial_state(s), s.omega_set, stop)

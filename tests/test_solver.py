@@ -586,3 +586,25 @@ def test_warm_start_scales_the_speeds_to_the_new_set_speed(runs):
     y0, omega_zero = warm_start(old, Parameters(speed_rpm=360.0))
     assert y0[STATE.W] == pytest.approx(old.run.y0[STATE.W] * 1.5, rel=1e-12)
     assert omega_zero == pytest.approx(old.run.P[PARAM.W0] + 120.0 / RPM, rel=1e-12)
+
+
+def test_warm_start_gives_the_newborn_pocket_this_runs_inlet_gas(runs, monkeypatch):
+    """From a 2 bar(g) result, a 3 bar(g) run starts its first revolution with its new pocket at
+    3 bar(g) (the hand-over rule), the rest of the state from the 2 bar(g) run."""
+    from rvmodel import solver
+    from rvmodel.layout import STATE
+
+    first = []
+    real = solver.run_revolution
+
+    def spy(s, y0, *args, **kw):
+        first.append(np.array(y0, dtype=float))
+        return real(s, y0, *args, **kw)
+
+    old = runs(inlet_pressure_bar_g=2.0)
+    monkeypatch.setattr(solver, "run_revolution", spy)
+    rvmodel.simulate(Parameters(), start=old)
+    cold = solver._initial_state(solver.Setup(Parameters()))
+    for i in (STATE.MS, STATE.TS):
+        assert first[0][i] == pytest.approx(cold[i], rel=1e-12)
+    assert first[0][STATE.MD] == pytest.approx(old.run.y0[STATE.MD], rel=1e-12)
