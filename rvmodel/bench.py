@@ -17,7 +17,8 @@ Prints
   ``RVMODEL_CACHE`` pointed at a new temporary folder: compilation plus the property tables);
 - warm with a 20 µm slot clearance (vane knocking) at 120 rpm, 2 bar(g);
 - validate: the wall time of :func:`rvmodel.validation.validate`, warm: the rigid model's six
-  Table-3 cases, and the whole ``rvmodel validate`` (rigid and clearance model);
+  Table-3 cases in one thread and in one per core, and the whole ``rvmodel validate`` (rigid
+  and clearance model, one thread per core);
 - with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
   (the same code as plain Python) against the compiled one — the reason numba is a
   dependency.
@@ -135,15 +136,15 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> d
                 method=again.method)  # fmt: skip
 
 
-def validate_time(repeats: int = 3, rigid_only: bool = False) -> list[float]:
+def validate_time(repeats: int = 3, rigid_only: bool = False, workers: int = 1) -> list[float]:
     from .validation import MODEL_COLUMNS, validate
 
     columns = MODEL_COLUMNS[:1] if rigid_only else MODEL_COLUMNS
-    validate(columns=columns)
+    validate(columns=columns, workers=workers)
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        validate(columns=columns)
+        validate(columns=columns, workers=workers)
         times.append(time.perf_counter() - t)
     return times
 
@@ -205,14 +206,17 @@ def main(argv=None) -> int:
         f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
         f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
     )
-    vt = validate_time(rigid_only=True)
+    cores = os.cpu_count() or 1
+    for workers in sorted({1, cores}):
+        vt = validate_time(rigid_only=True, workers=workers)
+        print(
+            f"validate, rigid model (six Table-3 cases), {workers} thread(s): median "
+            f"{statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  target <= 100 ms"
+        )
+    vt = validate_time(workers=cores)
     print(
-        f"validate, rigid model (six Table-3 cases): median {statistics.median(vt) * 1e3:.0f} ms over {len(vt)}  "
-        f"target <= 100 ms"
-    )
-    vt = validate_time()
-    print(
-        f"validate, rigid + clearance model (12 runs, `rvmodel validate`): median {statistics.median(vt) * 1e3:.0f} ms"
+        f"validate, rigid + clearance model (12 runs, `rvmodel validate`, {cores} threads): median "
+        f"{statistics.median(vt) * 1e3:.0f} ms"
     )
     if args.nojit:
         jit, _ = _subprocess(_ONE_REV)

@@ -41,11 +41,13 @@ I_c from a mass estimate).
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import math
 import re
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -149,13 +151,28 @@ def trace_data(path, inlet_bar_g: float, speed_rpm: float) -> Data:
 
 
 # --- the problem -----------------------------------------------------------------------------
+def _evaluate(p: Parameters, data: Data, i: int, start):
+    """One model run for case i: ((values, mean output torque) or (None, None), the Result or None)."""
+    try:
+        res = simulate(p, start=start)
+    except (ConvergenceError, RuntimeError, ValueError):
+        return (None, None), None
+    mean = res.summary["mean_output_torque_Nm"]
+    if data.kind == "peak":
+        return (np.array([res.summary["peak_output_torque_Nm"]]), mean), res
+    f = res.frame
+    ang = np.mod(data.angles_deg[i], 360.0)
+    return (np.interp(ang, f.crank_angle_deg.to_numpy(), f.output_torque_Nm.to_numpy()), mean), res
+
+
 class _Problem:
     """Residuals of ``data`` as a function of the scaled fitted variables u ∈ [0, 1]."""
 
-    def __init__(self, base, names, data, priors, data_sd, progress):
+    def __init__(self, base, names, data, priors, data_sd, progress, map_fn=map):
         self.base, self.names, self.data, self.priors, self.data_sd = base, list(names), data, priors, data_sd
         self.lo, self.hi = _bounds(names, priors)
         self.progress = progress
+        self.map = map_fn
         self.runs = 0
         self._cache = {}
         # the last result of each case: the next evaluation of that case starts from its
@@ -171,33 +188,27 @@ class _Problem:
         return self.base.replace(**self.values(u))
 
     def predict(self, p: Parameters, data: Data | None = None):
-        """Model values per case (arrays) and cycle-mean output torques; None where a case fails."""
-        data = self.data if data is None else data
-        out, means = [], []
-        for i, case in enumerate(data.cases):
-            key = (p, tuple(sorted(case.items())), data.kind)
-            if key not in self._cache:
-                self._cache[key] = self._run(p.replace(**case), data, i, key[1])
-            pred, mean = self._cache[key]
-            out.append(pred)
-            means.append(mean)
-        return out, means
+        """Model values per case (arrays) and cycle-mean output torques; None where a case fails.
 
-    def _run(self, p, data, i, case_key):
-        self.runs += 1
-        if self.progress is not None:
-            self.progress.update(1)
-        try:
-            res = simulate(p, start=self._last.get(case_key))
-        except (ConvergenceError, RuntimeError, ValueError):
-            return None, None
-        self._last[case_key] = res
-        mean = res.summary["mean_output_torque_Nm"]
-        if data.kind == "peak":
-            return np.array([res.summary["peak_output_torque_Nm"]]), mean
-        f = res.frame
-        ang = np.mod(data.angles_deg[i], 360.0)
-        return np.interp(ang, f.crank_angle_deg.to_numpy(), f.output_torque_Nm.to_numpy()), mean
+        The cases not yet cached run through ``self.map`` (the builtin ``map``, or a thread
+        pool's: the compiled integrator releases the GIL); each starts from its own case's last
+        result, so the answer does not depend on how the cases are spread over threads.
+        """
+        data = self.data if data is None else data
+        keys = [(p, tuple(sorted(case.items())), data.kind) for case in data.cases]
+        todo = [(i, k) for i, k in enumerate(keys) if k not in self._cache]
+        jobs = [(p.replace(**data.cases[i]), data, i, self._last.get(k[1])) for i, k in todo]
+        done = self.map(_evaluate, *zip(*jobs, strict=True)) if jobs else ()
+        for (_, k), (value, res) in zip(todo, done, strict=True):
+            self._cache[k] = value
+            if res is not None:
+                self._last[k[1]] = res
+            self.runs += 1
+            if self.progress is not None:
+                self.progress.update(1)
+        out = [self._cache[k][0] for k in keys]
+        means = [self._cache[k][1] for k in keys]
+        return out, means
 
     def residuals(self, u, data: Data | None = None) -> np.ndarray:
         data = self.data if data is None else data
@@ -414,7 +425,13 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     for n in priors:
         if n not in fit:
             raise ValueError(f"--prior {n}: not a fitted parameter (fit: {', '.join(fit)})")
-    prob = _Problem(base, fit, data, priors, data_sd, progress)
+    with ThreadPoolExecutor(workers) if workers > 1 else contextlib.nullcontext() as pool:
+        prob = _Problem(base, fit, data, priors, data_sd, progress, pool.map if pool is not None else map)
+        return _calibrate(prob, fit, data, priors, loo, workers, t0)
+
+
+def _calibrate(prob: _Problem, fit, data: Data, priors, loo, workers, t0) -> CalibrationReport:
+    """The body of :func:`calibrate`: the fit, its uncertainty and the per-case tables."""
     grid = _grid(len(fit))
     scored = sorted(grid, key=lambda u: float(np.sum(prob.residuals(u) ** 2)))
     u_opt, cost, fun = _fit(prob, data, scored[:2])

@@ -305,9 +305,7 @@ def _cmd_validate(args) -> int:
 
     if args.json is not None:
         _check_writable(args.json)
-    df = (
-        validate(_parameters(args), timeout_s=args.timeout) if args.timeout is not None else validate(_parameters(args))
-    )
+    df = validate(_parameters(args), timeout_s=args.timeout, workers=os.cpu_count() or 1)
     rows = df.to_dict(orient="records")
     rows = [{k: (float(v) if isinstance(v, (int, float)) else v) for k, v in r.items()} for r in rows]
     if args.json is not None:

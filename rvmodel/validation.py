@@ -23,6 +23,7 @@ References
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import pandas as pd
@@ -90,7 +91,11 @@ def case_parameters(params: Parameters, speed_rpm: float, inlet_bar_g: float) ->
 
 
 def validate(
-    params: Parameters | None = None, columns: Sequence[ModelColumn] | None = None, *, timeout_s: float | None = None
+    params: Parameters | None = None,
+    columns: Sequence[ModelColumn] | None = None,
+    *,
+    timeout_s: float | None = None,
+    workers: int = 1,
 ) -> pd.DataFrame:
     """Run the six Table-3 cases with one parameter set and compare the peak torques.
 
@@ -103,6 +108,8 @@ def validate(
         The models to compare (default :data:`MODEL_COLUMNS`).
     timeout_s : float, optional
         Time budget of each run, s (:class:`rvmodel.RunTimeout` beyond it).
+    workers : int
+        Threads the runs share (default 1; the table is the same for any number).
 
     Returns
     -------
@@ -122,15 +129,22 @@ def validate(
     columns = MODEL_COLUMNS if columns is None else list(columns)
     table = load_table3()
     out = table[list(TABLE_COLUMNS)].copy()
+    runs = []
     for col in columns:
-        peaks = []
         for speed, inlet in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True):
             p = case_parameters(params, speed, inlet)
-            if col.transform is not None:
-                p = col.transform(p)
-            peaks.append(
-                (simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"]
-            )
-        out[col.peak_column] = peaks
+            runs.append(col.transform(p) if col.transform is not None else p)
+
+    def peak(p):
+        return (simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"]
+
+    if workers > 1:  # threads: the compiled integrator releases the GIL
+        with ThreadPoolExecutor(workers) as pool:
+            peaks = list(pool.map(peak, runs))
+    else:
+        peaks = [peak(p) for p in runs]
+    n = len(table)
+    for k, col in enumerate(columns):
+        out[col.peak_column] = peaks[k * n : (k + 1) * n]
         out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
     return out.reset_index(drop=True)

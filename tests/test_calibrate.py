@@ -77,6 +77,15 @@ def test_leave_one_out_in_a_process_pool_gives_the_same_table(synthetic):
     assert rms_pooled == rms_serial and runs > 0 and prob.runs == 2 * runs
 
 
+def test_threads_give_the_same_fit(synthetic):
+    """The cases of an evaluation in two threads: the same report as in one (one parameter, four cases)."""
+    data = synthetic.subset([0, 1, 2, 3])
+    one = calibrate.calibrate(Parameters(), ["inlet_cutoff_deg"], data, priors={}, loo=False, workers=1)
+    two = calibrate.calibrate(Parameters(), ["inlet_cutoff_deg"], data, priors={}, loo=False, workers=2)
+    assert two.values == one.values and two.sigma == one.sigma and two.runs == one.runs
+    pytest.importorskip("pandas.testing").assert_frame_equal(two.cases, one.cases)
+
+
 def test_report_is_json_and_text(recovery):
     d = json.loads(json.dumps(recovery.to_dict(), allow_nan=False))
     assert set(d["fitted"]) == set(TRUE) and d["leave_one_out_rms_pct"] is not None

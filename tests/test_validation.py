@@ -112,6 +112,13 @@ def test_validate_runs_the_model():
     assert df.iloc[5]["model_peak_Nm"] > df.iloc[4]["model_peak_Nm"]
 
 
+def test_validate_in_threads_gives_the_same_table():
+    """Threads share the runs (the compiled integrator releases the GIL); the table is the same."""
+    one = validate(columns=[MODEL_COLUMNS[0]])
+    two = validate(columns=[MODEL_COLUMNS[0]], workers=2)
+    pd.testing.assert_frame_equal(two, one)
+
+
 def test_calibrated_defaults_reach_the_readme_figures():
     """The README's validation table (calibrated defaults): at least 5 of 6 peaks within ±10 %."""
     df = validate(columns=[MODEL_COLUMNS[0]])
