@@ -17,7 +17,7 @@ from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
-from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
+from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
 from .studies import StudiesView
 from .views import (
     ComponentsPlot,
@@ -31,12 +31,8 @@ from .views import (
 )
 
 PRESET_PROMPT = "Choose a preset…"
-SLIDER_FORMATS = {
-    "inlet_pressure_bar_g": "0.0",
-    "speed_rpm": "0",
-    "flywheel_inertia_kgm2": "0.0000",
-    "slot_clearance_mm": "0.000",
-}
+#: The words on the Type-I/II switch (the one main control that is a choice).
+VARIANT_OPTIONS = {"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"}
 
 
 class Controls(pn.viewable.Viewer):
@@ -51,28 +47,30 @@ class Controls(pn.viewable.Viewer):
         super().__init__(**params)
         self.state = state
         self.widgets: dict[str, pn.widgets.Widget] = {}
-        for name in SLIDER_FORMATS:
+        for name in MAIN_FIELDS:  # sliders for numbers, a switch for the variant
             prm = state.param[name]
+            if prm.__class__.__name__ == "Selector":
+                w = pn.widgets.RadioButtonGroup(
+                    label=prm.label,
+                    options={k: v for k, v in VARIANT_OPTIONS.items() if v in prm.objects},
+                    value=getattr(state, name),
+                    color="primary",
+                    variant="outline",
+                    sizing_mode="stretch_width",
+                    description=prm.doc,
+                )
+                self._link(w, name, throttled=False)
+                continue
             w = pn.widgets.FloatSlider(
                 label=prm.label,
                 start=prm.bounds[0],
                 end=prm.bounds[1],
                 step=prm.step,
                 value=getattr(state, name),
-                format=SLIDER_FORMATS[name],
+                format=CONTROLS[name].format,
                 sizing_mode="stretch_width",
             )
             self._link(w, name)
-        self.widgets["variant"] = pn.widgets.RadioButtonGroup(
-            label="Variant",
-            options={"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"},
-            value=state.variant,
-            color="primary",
-            variant="outline",
-            sizing_mode="stretch_width",
-            description=state.param["variant"].doc,
-        )
-        self._link(self.widgets["variant"], "variant", throttled=False)
         self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
         self.preset = pn.widgets.Select(
             label="Preset (paper's cases)",
@@ -84,11 +82,10 @@ class Controls(pn.viewable.Viewer):
 
         self.advanced_widgets: dict[str, pn.widgets.Widget] = {}
         groups: dict[str, list] = {}
-        for f in ADVANCED_FIELDS:
-            d = describe(f.name)
-            w = self._advanced_widget(f.name, d)
-            self.advanced_widgets[f.name] = w
-            groups.setdefault(f.group, []).append(w)
+        for group, names in ADVANCED_GROUPS.items():
+            for name in names:
+                w = self.advanced_widgets[name] = self._advanced_widget(name, describe(name))
+                groups.setdefault(group, []).append(w)
         self.params_upload = pn.widgets.FileInput(
             accept=".toml,text/plain", multiple=False, sizing_mode="stretch_width", label="Load parameter file",
             description="A parameter set from `rvmodel calibrate --out FIT.toml` (name = value lines).",

@@ -11,60 +11,28 @@ from __future__ import annotations
 import logging
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import param
 
 import rvmodel
 from rvmodel import measured
+from rvmodel.parameters import MAIN
 
 log = logging.getLogger(__name__)
 
 DEFAULTS = rvmodel.Parameters()
 _DESCRIBE = {d["name"]: d for d in rvmodel.Parameters.describe()}
 
-#: The five main controls (sliders / a switch); values go unchanged into rvmodel.Parameters.
-MAIN_FIELDS = ("inlet_pressure_bar_g", "speed_rpm", "flywheel_inertia_kgm2", "variant", "slot_clearance_mm")
-
-
-@dataclass(frozen=True)
-class AdvancedField:
-    """A parameter the paper does not give, shown in the "advanced" section.
-
-    ``soft`` is the range offered in the page (a teaching choice, not a limit): rvmodel's own
-    validation decides what is allowed and its message is shown when it refuses a value.
-    """
-
-    name: str
-    group: str
-    soft: tuple[float, float] | None = None
-    step: float | None = None
-
-
-ADVANCED_FIELDS = (
-    AdvancedField("friction_xi", "Friction (Eq. 22)", (0.0, 0.9), 0.01),
-    AdvancedField("friction_zeta_Nms", "Friction (Eq. 22)", (0.0, 0.05), 5e-4),
-    AdvancedField("friction_form", "Friction (Eq. 22)"),
-    AdvancedField("leakage_model", "Leakage"),
-    AdvancedField("radial_gap_um", "Leakage", (0.0, 100.0), 1.0),
-    AdvancedField("end_gap_um", "Leakage", (0.0, 100.0), 1.0),
-    AdvancedField("inlet_area_mm2", "Ports", (1.0, 100.0), 1.0),
-    AdvancedField("inlet_cutoff_deg", "Ports", (60.0, 300.0), 1.0),
-    AdvancedField("discharge_area_mm2", "Ports", (5.0, 200.0), 1.0),
-    AdvancedField("rotor_inertia_kgm2", "Inertias and load", (1e-5, 5e-3), 1e-5),
-    AdvancedField("cylinder_inertia_kgm2", "Inertias and load", (1e-4, 1e-2), 1e-4),
-    AdvancedField("motor_inertia_kgm2", "Inertias and load", (0.0, 5e-3), 1e-5),
-    AdvancedField("load", "Inertias and load"),
-    AdvancedField("motor_a1", "Inertias and load", (-5.0, -0.01), 0.01),
-    AdvancedField("gas", "Gas and heat transfer"),
-    AdvancedField("heat_transfer", "Gas and heat transfer"),
-    AdvancedField("rotor_radius_mm", "Geometry (paper Table 2)", (10.0, 60.0), 0.5),
-    AdvancedField("cylinder_radius_mm", "Geometry (paper Table 2)", (10.0, 70.0), 0.5),
-    AdvancedField("chamber_length_mm", "Geometry (paper Table 2)", (5.0, 100.0), 0.5),
-    AdvancedField("vane_thickness_mm", "Geometry (paper Table 2)", (1.0, 10.0), 0.1),
-    AdvancedField("vane_length_mm", "Geometry (paper Table 2)", (5.0, 40.0), 0.5),
-)
-ADVANCED_NAMES = tuple(f.name for f in ADVANCED_FIELDS)
+#: The controls the page offers, as rvmodel declares them (rvmodel.Parameters field metadata).
+CONTROLS = rvmodel.Parameters.controls()
+#: The main controls (sliders / a switch); values go unchanged into rvmodel.Parameters.
+MAIN_FIELDS = tuple(rvmodel.Parameters.controls(MAIN))
+#: The parameters the paper does not give, shown in the "advanced" section, by group.
+ADVANCED_GROUPS: dict[str, tuple[str, ...]] = {
+    g: tuple(n for n, c in CONTROLS.items() if c.group == g) for g in dict.fromkeys(c.group for c in CONTROLS.values())
+}
+del ADVANCED_GROUPS[MAIN]
+ADVANCED_NAMES = tuple(n for names in ADVANCED_GROUPS.values() for n in names)
 MODEL_FIELDS = MAIN_FIELDS + ADVANCED_NAMES
 
 
@@ -73,18 +41,36 @@ def describe(name: str) -> dict:
     return _DESCRIBE[name]
 
 
-def _advanced_param(f: AdvancedField) -> param.Parameter:
-    d = describe(f.name)
-    default = getattr(DEFAULTS, f.name)
-    doc = f"{d['doc']} Unit: {d['unit']}. Allowed: {d['allowed']}. Source: {d['provenance']}."
-    label = f.name if d["unit"] in ("-", "") else f"{f.name} ({d['unit']})"
+def label(name: str) -> str:
+    """The control's label: the declared one (main controls), else "name (unit)"."""
+    c, unit = CONTROLS[name], describe(name)["unit"]
+    if c.label:
+        return c.label
+    return name if unit in ("-", "") else f"{name} ({unit})"
+
+
+def _param(name: str) -> param.Parameter:
+    """The state's parameter for a model field, generated from its rvmodel declaration.
+
+    Main controls get the offered range as hard bounds (the sliders' ends); an advanced
+    field gets it as soft bounds only: rvmodel's validation decides what is allowed there
+    and its message is shown when it refuses a value.
+    """
+    c, d = CONTROLS[name], describe(name)
+    default = getattr(DEFAULTS, name)
+    main = c.group == MAIN
+    doc = (
+        c.hint
+        if main and c.hint
+        else f"{d['doc']} Unit: {d['unit']}. Allowed: {d['allowed']}. Source: {d['provenance']}."
+    )
     if isinstance(default, bool):
-        return param.Boolean(default, doc=doc, label=label)
+        return param.Boolean(default, doc=doc, label=label(name))
     if isinstance(default, str):
-        choices = [c.strip() for c in d["allowed"].split("|")]
-        return param.Selector(default=default, objects=choices, doc=doc, label=label)
-    # No hard bounds: a value rvmodel refuses is reported by rvmodel, not by the widget.
-    return param.Number(float(default), softbounds=f.soft, step=f.step, doc=doc, label=label)
+        return param.Selector(default=default, objects=list(d["choices"]), doc=doc, label=label(name))
+    if main:
+        return param.Number(float(default), bounds=c.soft, step=c.step, doc=doc, label=label(name))
+    return param.Number(float(default), softbounds=c.soft, step=c.step, doc=doc, label=label(name))
 
 
 #: Presets: the paper's six Table-3 operating points (Fig. 6a-f) and its design cases.
@@ -157,44 +143,8 @@ class DashboardState(param.Parameterized):
     :attr:`error_count`; :attr:`result` keeps the last good run.
     """
 
-    # --- main controls ----------------------------------------------------------------
-    inlet_pressure_bar_g = param.Number(
-        DEFAULTS.inlet_pressure_bar_g,
-        bounds=(0.5, 8.0),
-        step=0.1,
-        label="Inlet pressure, bar (gauge)",
-        doc="Inlet reservoir pressure above atmospheric. Paper: 2-3 bar(g) measured, 5 bar(g) design study.",
-    )
-    speed_rpm = param.Number(
-        DEFAULTS.speed_rpm,
-        bounds=(60.0, 1200.0),
-        step=1.0,
-        label="Speed, rev/min",
-        doc="Mean shaft speed. Paper: 120-360 rpm measured, 240-600 rpm studied.",
-    )
-    flywheel_inertia_kgm2 = param.Number(
-        DEFAULTS.flywheel_inertia_kgm2,
-        bounds=(0.0, 0.01),
-        step=1e-4,
-        label="Flywheel inertia, kg m²",
-        doc="Flywheel added to the shaft member (paper Fig. 11).",
-    )
-    variant = param.Selector(
-        default=DEFAULTS.variant,
-        objects=["I", "II"],
-        label="Variant",
-        doc="Type-I: shaft on the rotor (the prototype). Type-II: shaft on the cylinder (paper Fig. 12).",
-    )
-    slot_clearance_mm = param.Number(
-        DEFAULTS.slot_clearance_mm,
-        bounds=(0.0, 0.2),
-        step=0.005,
-        label="Slot clearance, mm",
-        doc="Total vane-slot clearance; 0 = rigid vane. Causes vane knocking (paper §4.4).",
-    )
-
-    # --- advanced: parameters the paper does not give (declared from ADVANCED_FIELDS) --
-    locals().update({f.name: _advanced_param(f) for f in ADVANCED_FIELDS})
+    # --- the model parameters the page offers: generated from rvmodel's declarations ----
+    locals().update({_n: _param(_n) for _n in MODEL_FIELDS})
 
     # --- view state -------------------------------------------------------------------
     crank_angle_deg = param.Integer(90, bounds=(0, 359), label="Crank angle, deg")

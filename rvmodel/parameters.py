@@ -18,6 +18,31 @@ import numpy as np
 P_ATM_BAR = 1.01325
 
 
+@dataclass(frozen=True)
+class Control:
+    """How a front end (the dashboard) offers a field: a teaching choice, never a limit.
+
+    The field's own ``lo``/``hi`` decide what is allowed; ``soft`` is the range offered
+    (slider ends, or the hint of a number field), ``step`` the widget's step. ``group`` is
+    ``"main"`` for the main controls or the heading of the advanced section the field is
+    shown under. ``label``, ``hint`` and ``format`` are for the main controls (a short
+    label with the unit, a one-line help text, the slider's number format); an advanced
+    field is labelled by its name and unit and explained by its ``doc``.
+    """
+
+    group: str
+    soft: tuple[float, float] | None = None
+    step: float | None = None
+    label: str | None = None
+    hint: str | None = None
+    format: str | None = None
+
+
+MAIN = "main"
+_FRICTION, _LEAKAGE, _PORTS = "Friction (Eq. 22)", "Leakage", "Ports"
+_LOAD, _GAS, _GEOMETRY = "Inertias and load", "Gas and heat transfer", "Geometry (paper Table 2)"
+
+
 def _f(
     default,
     unit,
@@ -30,6 +55,7 @@ def _f(
     choices=None,
     none_ok=False,
     plausible=None,
+    control=None,
 ):
     return field(
         default=default,
@@ -44,6 +70,7 @@ def _f(
             choices=choices,
             none_ok=none_ok,  # None is a valid value (its meaning is in the doc)
             plausible=plausible,  # (low, high, provenance): the physically plausible range (calibration bounds)
+            control=control,  # Control: how the dashboard offers the field (None: no control)
         ),
     )
 
@@ -65,6 +92,14 @@ class Parameters:
         0.0,
         20.0,
         lo_open=True,
+        control=Control(
+            MAIN,
+            soft=(0.5, 8.0),
+            step=0.1,
+            label="Inlet pressure, bar (gauge)",
+            hint="Inlet reservoir pressure above atmospheric. Paper: 2-3 bar(g) measured, 5 bar(g) design study.",
+            format="0.0",
+        ),
     )
     speed_rpm: float = _f(
         240.0,
@@ -76,6 +111,14 @@ class Parameters:
         0.0,
         3000.0,
         lo_open=True,
+        control=Control(
+            MAIN,
+            soft=(60.0, 1200.0),
+            step=1.0,
+            label="Speed, rev/min",
+            hint="Mean shaft speed. Paper: 120-360 rpm measured, 240-600 rpm studied.",
+            format="0",
+        ),
     )
     variant: str = _f(
         "I",
@@ -84,9 +127,27 @@ class Parameters:
         "'I': shaft, load and flywheel on the rotor (the prototype). "
         "'II': shaft on the cylinder, rotor driven through the vane slot.",
         choices=("I", "II"),
+        control=Control(
+            MAIN,
+            label="Variant",
+            hint="Type-I: shaft on the rotor (the prototype). Type-II: shaft on the cylinder (paper Fig. 12).",
+        ),
     )
     flywheel_inertia_kgm2: float = _f(
-        0.0, "kg m^2", "paper §5.2 (Fig. 11)", "Flywheel inertia added to the shaft member.", 0.0, 1.0
+        0.0,
+        "kg m^2",
+        "paper §5.2 (Fig. 11)",
+        "Flywheel inertia added to the shaft member.",
+        0.0,
+        1.0,
+        control=Control(
+            MAIN,
+            soft=(0.0, 0.01),
+            step=1e-4,
+            label="Flywheel inertia, kg m²",
+            hint="Flywheel added to the shaft member (paper Fig. 11).",
+            format="0.0000",
+        ),
     )
     slot_clearance_mm: float = _f(
         0.0,
@@ -95,6 +156,14 @@ class Parameters:
         "Total vane-slot clearance (c/2 each side). 0 = rigid vane.",
         0.0,
         0.5,
+        control=Control(
+            MAIN,
+            soft=(0.0, 0.2),
+            step=0.005,
+            label="Slot clearance, mm",
+            hint="Total vane-slot clearance; 0 = rigid vane. Causes vane knocking (paper §4.4).",
+            format="0.000",
+        ),
     )
     outlet_pressure_bar: float = _f(
         P_ATM_BAR,
@@ -107,8 +176,18 @@ class Parameters:
     inlet_temperature_K: float = _f(300.0, "K", "assumption", "Inlet reservoir temperature.", 150.0, 600.0)
 
     # --- geometry (paper Table 2) ----------------------------------------------------
-    rotor_radius_mm: float = _f(29.0, "mm", "paper Table 2", "Rotor radius R_r.", 1.0, 500.0)
-    cylinder_radius_mm: float = _f(35.0, "mm", "paper Table 2", "Cylinder inner radius R_c.", 1.0, 500.0)
+    rotor_radius_mm: float = _f(
+        29.0, "mm", "paper Table 2", "Rotor radius R_r.", 1.0, 500.0, control=Control(_GEOMETRY, (10.0, 60.0), 0.5)
+    )
+    cylinder_radius_mm: float = _f(
+        35.0,
+        "mm",
+        "paper Table 2",
+        "Cylinder inner radius R_c.",
+        1.0,
+        500.0,
+        control=Control(_GEOMETRY, (10.0, 70.0), 0.5),
+    )
     chamber_length_mm: float = _f(
         10.0,
         "mm",
@@ -118,6 +197,7 @@ class Parameters:
         "reading that matches the measured peaks (README, validation); 25 mm is one --set away.",
         1.0,
         500.0,
+        control=Control(_GEOMETRY, (5.0, 100.0), 0.5),
     )
     vane_length_mm: float = _f(
         16.0,
@@ -126,8 +206,17 @@ class Parameters:
         "Vane length; must exceed the largest protrusion 2(R_c - R_r).",
         0.1,
         500.0,
+        control=Control(_GEOMETRY, (5.0, 40.0), 0.5),
     )
-    vane_thickness_mm: float = _f(4.0, "mm", "paper Table 2 ('vane width')", "Vane thickness t.", 0.1, 50.0)
+    vane_thickness_mm: float = _f(
+        4.0,
+        "mm",
+        "paper Table 2 ('vane width')",
+        "Vane thickness t.",
+        0.1,
+        50.0,
+        control=Control(_GEOMETRY, (1.0, 10.0), 0.1),
+    )
     slot_back_pressure_bar: float | None = _f(
         None,
         "bar (absolute)",
@@ -159,6 +248,7 @@ class Parameters:
         500.0,
         lo_open=True,
         plausible=(10.0, 30.0, "PHYSICS.md §2: A_in,max of order 10-30 mm^2"),
+        control=Control(_PORTS, (1.0, 100.0), 1.0),
     )
     inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
     inlet_cutoff_deg: float = _f(
@@ -169,6 +259,7 @@ class Parameters:
         20.0,
         350.0,
         plausible=(100.0, 260.0, "assumption: a built-in volume ratio between ≈ 8 and ≈ 1.1"),
+        control=Control(_PORTS, (60.0, 300.0), 1.0),
     )
     discharge_area_mm2: float = _f(
         50.0,
@@ -179,6 +270,7 @@ class Parameters:
         1000.0,
         lo_open=True,
         plausible=(20.0, 100.0, "PHYSICS.md §2: A_d,max of order 50 mm^2"),
+        control=Control(_PORTS, (5.0, 200.0), 1.0),
     )
     port_ramp_deg: float = _f(10.0, "deg", "assumption", "Opening/closing ramp Δ of both ports.", 0.1, 90.0)
 
@@ -189,6 +281,7 @@ class Parameters:
         "paper §2.2 (Fanno flow after Subiantoro et al.)",
         "'fanno' channel flow, 'nozzle' isentropic nozzle with a flow coefficient, or 'none'.",
         choices=("fanno", "nozzle", "none"),
+        control=Control(_LEAKAGE),
     )
     radial_gap_um: float = _f(
         20.0,
@@ -198,6 +291,7 @@ class Parameters:
         0.0,
         500.0,
         plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
+        control=Control(_LEAKAGE, (0.0, 100.0), 1.0),
     )
     end_gap_um: float = _f(
         20.0,
@@ -207,6 +301,7 @@ class Parameters:
         0.0,
         500.0,
         plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
+        control=Control(_LEAKAGE, (0.0, 100.0), 1.0),
     )
     leak_flow_coefficient: float = _f(
         0.6, "-", "assumption", "Flow coefficient of the 'nozzle' leakage model.", 0.0, 1.0
@@ -216,6 +311,7 @@ class Parameters:
         "-",
         "paper §2.2 (Liu & Zhou correlation)",
         "Liu & Zhou heat transfer on; False = adiabatic chambers.",
+        control=Control(_GAS),
     )
     wall_temperature_K: float = _f(300.0, "K", "assumption", "Chamber wall temperature.", 150.0, 600.0)
 
@@ -226,10 +322,19 @@ class Parameters:
         "paper §2.2 (REFPROP; CoolProp HEOS here)",
         "'real' (CoolProp Helmholtz EOS for air, tabulated) or 'ideal' (ideal gas).",
         choices=("real", "ideal"),
+        control=Control(_GAS),
     )
 
     # --- friction (paper Eq. 22, Table 1) -------------------------------------------
-    friction_xi: float = _f(0.3, "-", "paper Table 1", "ξ: friction torque per unit gas torque.", 0.0, 0.95)
+    friction_xi: float = _f(
+        0.3,
+        "-",
+        "paper Table 1",
+        "ξ: friction torque per unit gas torque.",
+        0.0,
+        0.95,
+        control=Control(_FRICTION, (0.0, 0.9), 0.01),
+    )
     friction_zeta_Nms: float = _f(
         5.0e-3 / (2.0 * math.pi),
         "N m s/rad",
@@ -245,6 +350,7 @@ class Parameters:
             "assumption: Table 1's 5e-3 within a factor 2 up, to bearing-only friction "
             "(1e-4) down; the paper gives no unit for ζ",
         ),
+        control=Control(_FRICTION, (0.0, 0.05), 5e-4),
     )
     friction_form: str = _f(
         "abs",
@@ -252,6 +358,7 @@ class Parameters:
         "PHYSICS.md §5 (departure from Eq. 22)",
         "'abs': M_f = ξ|M_g| + ζω (friction opposes motion; default). 'paper': the literal signed M_f = ξ M_g + ζω.",
         choices=("abs", "paper"),
+        control=Control(_FRICTION),
     )
 
     # --- load (paper Eq. 23) ---------------------------------------------------------
@@ -261,6 +368,7 @@ class Parameters:
         "paper §3 (induction motor brake)",
         "'motor': polynomial motor curve of (ω - ω_0); 'constant_speed': ideal speed controller.",
         choices=("motor", "constant_speed"),
+        control=Control(_LOAD),
     )
     coupling_stiffness_Nm_rad: float = _f(
         300.0,
@@ -292,6 +400,7 @@ class Parameters:
         0.0,
         hi_open=True,
         plausible=(-0.9, -0.05, "PHYSICS.md §5: 4-pole motors of 0.18-0.75 kW (rated torque / rated slip)"),
+        control=Control(_LOAD, (-5.0, -0.01), 0.01),
     )
     motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
     motor_a3: float = _f(0.0, "N m/(rad/s)^3", "assumption", "Eq. 23 coefficient a3.", -1e3, 1e3)
@@ -310,6 +419,7 @@ class Parameters:
         1.0,
         lo_open=True,
         plausible=(0.8e-4, 1.5e-4, "mass estimate at l = 10 mm, shaft length 100-250 mm"),
+        control=Control(_LOAD, (1e-5, 5e-3), 1e-5),
     )
     cylinder_inertia_kgm2: float = _f(
         1.5e-3,
@@ -321,6 +431,7 @@ class Parameters:
         1.0,
         lo_open=True,
         plausible=(1.1e-3, 2.2e-3, "PHYSICS.md §6: steel cylinder with end plates at l = 10 mm"),
+        control=Control(_LOAD, (1e-4, 1e-2), 1e-4),
     )
     motor_inertia_kgm2: float = _f(
         8.5e-4,
@@ -333,6 +444,7 @@ class Parameters:
         0.0,
         1.0,
         plausible=(2e-4, 3.3e-3, "PHYSICS.md §5: catalogue rotor inertias of 0.25-0.75 kW motors"),
+        control=Control(_LOAD, (0.0, 5e-3), 1e-5),
     )
 
     # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
@@ -493,6 +605,20 @@ class Parameters:
             except ValueError:
                 raise ValueError("must be a number") from None
         return text
+
+    @classmethod
+    def controls(cls, group: str | None = None) -> dict[str, Control]:
+        """{field: Control} of the fields a front end offers, in declaration order.
+
+        ``group`` selects one group (``MAIN`` or an advanced heading); ``None`` gives all.
+        The dashboard builds its controls from these (one declaration per parameter).
+        """
+        out = {}
+        for f in fields(cls):
+            c = f.metadata["control"]
+            if c is not None and (group is None or c.group == group):
+                out[f.name] = c
+        return out
 
     @classmethod
     def plausible_range(cls, name: str):
