@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import math
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -28,7 +29,7 @@ from bokeh.palettes import Category10_10, Viridis256
 from bokeh.plotting import figure
 
 from rvmodel.parameters import P_ATM_BAR
-from rvmodel.section import cross_section
+from rvmodel.section import section_of
 
 from .safe import header_line, plain_html
 from .state import DashboardState, run_label
@@ -158,24 +159,172 @@ class PlotView(pn.viewable.Viewer):
         )
 
 
+@dataclass(frozen=True)
+class Series:
+    """One line of a crank-angle plot: a column of ``Result.frame`` and how it is drawn.
+
+    ``hover`` is the (name, format) of its row in the plot's tooltip (None: not shown);
+    ``pinned`` the legend label of the pinned run's line (None: no pinned line; ``{run}``
+    in it becomes the pinned run's description).
+    """
+
+    column: str
+    label: str
+    color: str
+    width: float = 2.0
+    dash: str = "solid"
+    hover: tuple[str, str] | None = None
+    pinned: str | None = None
+
+
+@dataclass(frozen=True)
+class TraceSeries:
+    """The column of an uploaded measured trace a plot draws as points against crank angle."""
+
+    column: str
+    label: str = "uploaded trace"
+    color: str = C[3]
+    size: int = 4
+
+
+def _same(a, b) -> bool:
+    """True if two source columns hold the same values (ragged columns element by element)."""
+    if len(a) != len(b):
+        return False
+    if len(a) and isinstance(a[0], (list, tuple, np.ndarray)):
+        return all(_same(x, y) for x, y in zip(a, b, strict=True))
+    try:
+        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+    except (TypeError, ValueError):
+        return False
+
+
+def set_columns(source: ColumnDataSource, data: dict) -> list[str]:
+    """Put ``data`` into ``source``, sending the browser only the columns that changed.
+
+    A source whose columns or length change is replaced whole. Returns the names sent.
+    """
+    old = source.data
+    if set(old) != set(data) or any(len(old[k]) != len(v) for k, v in data.items()):
+        source.data = data
+        return list(data)
+    changed = {k: v for k, v in data.items() if not _same(old[k], v)}
+    if changed:
+        source.data.update(changed)
+    return list(changed)
+
+
+class Overlays:
+    """The pinned run and the uploaded trace over a crank-angle plot: the one helper for all.
+
+    It reads the plot's table: a pinned line for each :class:`Series` with a ``pinned``
+    label (in the plot's ``PINNED`` style, the series' colour unless the style names one),
+    and the points of the plot's :class:`TraceSeries` when the uploaded trace has that
+    column. Sources are ``<source>_pinned`` and ``<source>_trace``; their legend entries
+    hide while they are empty. The trace is sent once per upload, never with a new run.
+    """
+
+    def __init__(self, plot: CrankPlot):
+        self.plot, self.state = plot, plot.state
+        f = plot.figure
+        self.pinned_series = tuple(s for s in plot.SERIES if s.pinned)
+        self.pinned_source = self.trace_source = None
+        self._pinned_items: list = []
+        self._trace_item = None
+        if self.pinned_series:
+            cols = ("crank_angle_deg", *(s.column for s in self.pinned_series))
+            self.pinned_source = ColumnDataSource(_empty(cols), name=f"{plot.SOURCE}_pinned")
+            for s in self.pinned_series:
+                style = {"color": s.color, **plot.PINNED}
+                r = f.line(
+                    "crank_angle_deg", s.column, source=self.pinned_source, legend_label=_idle(s.pinned), **style
+                )
+                self._pinned_items.append((s, _legend_item(f, r)))
+            self.state.param.watch(self._update_pinned, ["pinned"])
+            self._update_pinned()
+        t = plot.TRACE
+        if t is not None:
+            self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", t.column)), name=f"{plot.SOURCE}_trace")
+            r = f.scatter(
+                "crank_angle_deg", t.column, source=self.trace_source, size=t.size, color=t.color, legend_label=t.label
+            )
+            self._trace_item = _legend_item(f, r)
+            self.state.param.watch(self._update_trace, ["trace"])
+            self._update_trace()
+
+    def _update_pinned(self, *events):
+        pin = self.state.pinned
+        cols = list(self.pinned_source.data)
+        self.pinned_source.data = _empty(cols) if pin is None else {c: pin.frame[c].to_numpy() for c in cols}
+        for s, item in self._pinned_items:
+            _show_if_data(item, self.pinned_source)
+            if "{run}" in s.pinned:
+                item.label = value(s.pinned.format(run=run_label(pin.params)) if pin is not None else _idle(s.pinned))
+
+    def _update_trace(self, *events):
+        tr = self.state.trace
+        cols = ("crank_angle_deg", self.plot.TRACE.column)
+        ok = tr is not None and cols[1] in tr.columns
+        self.trace_source.data = drawn_trace(tr, cols) if ok else _empty(cols)
+        _show_if_data(self._trace_item, self.trace_source)
+
+    def csv_parts(self):
+        parts = []
+        if self.pinned_source is not None:
+            parts.append(("pinned_", self.pinned_source))
+        if self.trace_source is not None:
+            parts.append(("trace_", TraceColumns(self.state, self.trace_source)))
+        return parts
+
+    def csv_extra(self) -> dict:
+        extra = {}
+        if self.pinned_source is not None and self.state.pinned is not None:
+            extra["pinned_run"] = run_label(self.state.pinned.params)
+        if self.trace_source is not None and self.state.trace is not None:
+            extra["trace_file"] = self.state.trace_name
+        return extra
+
+
+def _idle(label: str) -> str:
+    """The legend label of a pinned line while nothing is pinned (its entry is hidden then)."""
+    return "pinned run" if "{run}" in label else label
+
+
 class CrankPlot(PlotView):
-    """A plot over crank angle 0-360° with a cursor at the player's angle."""
+    """A plot over crank angle 0-360°, declared by a table of series, with a cursor at the player's angle.
+
+    A subclass gives ``SOURCE`` (the main source's name), ``Y_LABEL``, ``SERIES`` (one
+    :class:`Series` per line, drawn from ``Result.frame``), optionally ``TRACE`` (the
+    uploaded trace's column it shows), ``PINNED`` (the pinned lines' style), ``HOVER_ON``
+    (the series the tooltip follows) and ``ZERO_LINE``; :class:`Overlays` draws the pinned
+    run and the trace. ``add_extras``/``update_extras`` draw what is not a series.
+    """
 
     height = PLOT_HEIGHT
+    SOURCE = "plot"
+    Y_LABEL = ""
+    SERIES: tuple[Series, ...] = ()
+    TRACE: TraceSeries | None = None
+    PINNED: dict = {}
+    HOVER_ON = 0
+    ZERO_LINE = False
+    FIGURE_NAME: str | None = None
 
-    def __init__(self, state, x_range: Range1d, y_label: str, **params):
+    def __init__(self, state, x_range: Range1d, **params):
         super().__init__(state, **params)
-        self.figure = figure(
+        self.figure = f = figure(
             title=self.title,
             height=self.height,
             sizing_mode="stretch_width",
             x_range=x_range,
             x_axis_label="crank (rotor) angle θ, deg",
-            y_axis_label=y_label,
+            y_axis_label=self.Y_LABEL,
             tools=TOOLS,
             toolbar_location="right",
         )
-        self.figure.xaxis.ticker = list(range(0, 361, 45))
+        if self.FIGURE_NAME:
+            f.name = self.FIGURE_NAME
+        f.xaxis.ticker = list(range(0, 361, 45))
         self.cursor = Span(
             location=state.crank_angle_deg,
             dimension="height",
@@ -183,8 +332,40 @@ class CrankPlot(PlotView):
             line_dash="dotted",
             line_width=1.5,
         )
-        self.figure.add_layout(self.cursor)
+        f.add_layout(self.cursor)
         state.param.watch(self._move_cursor, "crank_angle_deg")
+        self.columns = ("crank_angle_deg", *(s.column for s in self.SERIES))
+        self.source = ColumnDataSource(_empty(self.columns), name=self.SOURCE)
+        if self.ZERO_LINE:
+            f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))
+        self.renderers = [
+            f.line(
+                "crank_angle_deg",
+                s.column,
+                source=self.source,
+                color=s.color,
+                line_width=s.width,
+                line_dash=s.dash,
+                legend_label=s.label,
+            )
+            for s in self.SERIES
+        ]
+        f.add_tools(
+            HoverTool(
+                renderers=[self.renderers[self.HOVER_ON]],
+                mode="vline",
+                tooltips=[("θ", "@crank_angle_deg{0}°")]
+                + [(s.hover[0], f"@{s.column}{s.hover[1]}") for s in self.SERIES if s.hover],
+            )
+        )
+        self.overlays = Overlays(self)
+        for name in ("pinned_source", "trace_source"):  # the overlays' sources, where the table asks for them
+            if getattr(self.overlays, name) is not None:
+                setattr(self, name, getattr(self.overlays, name))
+        self.add_extras()
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        self._update()
 
     def _move_cursor(self, event):
         self.cursor.location = event.new
@@ -196,6 +377,25 @@ class CrankPlot(PlotView):
         self.figure.legend.spacing = 0
         self.figure.legend.padding = 4
 
+    def add_extras(self) -> None:
+        """Draw what is not a series (reference lines); called once, after the overlays."""
+
+    def update_extras(self, res) -> None:
+        """Bring the extras up to date with a new result."""
+
+    def _update(self, *events):
+        res = self.state.result
+        if res is None:
+            return
+        set_columns(self.source, {c: res.frame[c].to_numpy() for c in self.columns})
+        self.update_extras(res)
+
+    def csv_parts(self):
+        return [("", self.source), *self.overlays.csv_parts()]
+
+    def csv_extra(self) -> dict:
+        return {}
+
 
 class TorquePlot(CrankPlot):
     """Output torque, the nearest Table-3 measured and paper peaks, a pinned run and a trace."""
@@ -203,117 +403,55 @@ class TorquePlot(CrankPlot):
     title = "Output torque"
     slug = "output_torque"
     height = 360
-    COLS = ("crank_angle_deg", "output_torque_Nm")
+    SOURCE = "torque"
+    FIGURE_NAME = "torque_figure"
+    Y_LABEL = "output torque, N·m"
+    ZERO_LINE = True
+    SERIES = (Series("output_torque_Nm", "model", C[0], 2.5, hover=("output", "{0.000} N·m"), pinned="pinned: {run}"),)
+    PINNED = dict(color="#888", line_width=2, line_dash="dashed")
+    TRACE = TraceSeries("torque_Nm")
+    #: The Table-3 peaks as horizontal lines: (column, legend label, colour, dash).
+    REFERENCES = (
+        ("measured_peak_Nm", "measured peak (Table 3)", C[2], "dashed"),
+        ("paper_peak_Nm", "paper's calculated peak", C[1], "dotdash"),
+    )
 
-    def __init__(self, state, x_range, **params):
-        super().__init__(state, x_range, "output torque, N·m", **params)
+    def add_extras(self):
         f = self.figure
-        f.name = "torque_figure"
-        self.source = ColumnDataSource(_empty(self.COLS), name="torque")
-        self.pinned_source = ColumnDataSource(_empty(self.COLS), name="torque_pinned")
-        self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "torque_Nm")), name="torque_trace")
-        self.ref_source = ColumnDataSource(
-            _empty(("crank_angle_deg", "measured_peak_Nm", "paper_peak_Nm")), name="torque_table3"
-        )
-        self.zero = Span(location=0, dimension="width", line_color="#999", line_width=1)
-        f.add_layout(self.zero)
-        main = f.line(
-            "crank_angle_deg",
-            "output_torque_Nm",
-            source=self.source,
-            line_width=2.5,
-            color=C[0],
-            legend_label="model",
-        )
-        pinned = f.line(
-            "crank_angle_deg",
-            "output_torque_Nm",
-            source=self.pinned_source,
-            line_width=2,
-            color="#888",
-            line_dash="dashed",
-            legend_label="pinned run",
-        )
-        trace = f.scatter(
-            "crank_angle_deg",
-            "torque_Nm",
-            source=self.trace_source,
-            size=4,
-            color=C[3],
-            legend_label="uploaded trace",
-        )
-        measured_line = f.line(
-            "crank_angle_deg",
-            "measured_peak_Nm",
-            source=self.ref_source,
-            color=C[2],
-            line_width=1.5,
-            line_dash="dashed",
-            legend_label="measured peak (Table 3)",
-        )
-        paper_line = f.line(
-            "crank_angle_deg",
-            "paper_peak_Nm",
-            source=self.ref_source,
-            color=C[1],
-            line_width=1.5,
-            line_dash="dotdash",
-            legend_label="paper's calculated peak",
-        )
-        f.add_tools(
-            HoverTool(
-                renderers=[main],
-                mode="vline",
-                tooltips=[("θ", "@crank_angle_deg{0}°"), ("output", "@output_torque_Nm{0.000} N·m")],
+        cols = ("crank_angle_deg", *(r[0] for r in self.REFERENCES))
+        self.ref_source = ColumnDataSource(_empty(cols), name="torque_table3")
+        self._ref_items = []
+        for col, label, color, dash in self.REFERENCES:
+            r = f.line(
+                "crank_angle_deg",
+                col,
+                source=self.ref_source,
+                color=color,
+                line_width=1.5,
+                line_dash=dash,
+                legend_label=label,
             )
-        )
-        self._finish_legend()
-        self._measured_item = _legend_item(f, measured_line)
-        self._paper_item = _legend_item(f, paper_line)
-        self._pinned_item = _legend_item(f, pinned)
-        self._trace_item = _legend_item(f, trace)
-        state.param.watch(self._update, ["result"])
-        state.param.watch(self._update_pinned, ["pinned"])
-        state.param.watch(self._update_trace, ["trace"])
-        self._update()
-        self._update_pinned()
-        self._update_trace()
+            self._ref_items.append(_legend_item(f, r))
 
-    def _update(self, *events):
-        res = self.state.result
-        if res is None:
-            return
-        fr = res.frame
-        self.source.data = {c: fr[c].to_numpy() for c in self.COLS}
+    def update_extras(self, res):
         case = self.state.table3_case()
-        self.ref_source.data = dict(
-            crank_angle_deg=np.array([0.0, 360.0]),
-            measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
-            paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
+        set_columns(
+            self.ref_source,
+            dict(
+                crank_angle_deg=np.array([0.0, 360.0]),
+                measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
+                paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
+            ),
         )
         self.figure.title.text = f"{self.title}: {run_label(res.params)}"
         where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
-        self._measured_item.label = value(f"measured peak, Table 3 ({where})")
-        self._paper_item.label = value(f"paper's calculated peak ({where})")
-
-    def _update_pinned(self, *events):
-        pin = self.state.pinned
-        self.pinned_source.data = _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
-        _show_if_data(self._pinned_item, self.pinned_source)
-        self._pinned_item.label = value("pinned: " + run_label(pin.params) if pin is not None else "pinned run")
-
-    def _update_trace(self, *events):
-        tr = self.state.trace
-        cols = ("crank_angle_deg", "torque_Nm")
-        self.trace_source.data = _empty(cols) if tr is None else drawn_trace(tr, cols)
-        _show_if_data(self._trace_item, self.trace_source)
-
-    def csv_parts(self):
-        return [
-            ("", self.source),
-            ("pinned_", self.pinned_source),
-            ("trace_", TraceColumns(self.state, self.trace_source)),
-        ]
+        measured_item, paper_item = self._ref_items
+        for item, text in (
+            (measured_item, f"measured peak, Table 3 ({where})"),
+            (paper_item, f"paper's calculated peak ({where})"),
+        ):
+            if item.label != value(text):
+                item.label = value(text)
 
     def csv_extra(self):
         extra = {}
@@ -322,11 +460,10 @@ class TorquePlot(CrankPlot):
             extra["table3_case"] = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
             extra["table3_measured_peak_Nm"] = case["measured_peak_Nm"]
             extra["table3_paper_peak_Nm"] = case["paper_peak_Nm"]
-        if self.state.pinned is not None:
-            extra["pinned_run"] = run_label(self.state.pinned.params)
-        if self.state.trace is not None:
-            extra["trace_file"] = self.state.trace_name
-        return extra
+        return {**extra, **self.overlays.csv_extra()}
+
+
+_NM = "{0.000} N·m"
 
 
 class ComponentsPlot(CrankPlot):
@@ -334,51 +471,17 @@ class ComponentsPlot(CrankPlot):
 
     title = "Torque components"
     slug = "torque_components"
+    SOURCE = "components"
+    Y_LABEL = "torque, N·m"
+    ZERO_LINE = True
     SERIES = (
-        ("gas_torque_Nm", "gas", C[0], "solid"),
-        ("cylinder_inertia_torque_Nm", "cylinder inertia", C[1], "solid"),
-        ("rotor_inertia_torque_Nm", "rotor inertia", C[2], "solid"),
-        ("friction_torque_Nm", "friction", C[4], "solid"),
-        ("output_torque_Nm", "output", "black", "dashed"),
+        Series("gas_torque_Nm", "gas", C[0], hover=("gas", _NM)),
+        Series("cylinder_inertia_torque_Nm", "cylinder inertia", C[1], hover=("cylinder inertia", _NM)),
+        Series("rotor_inertia_torque_Nm", "rotor inertia", C[2], hover=("rotor inertia", _NM)),
+        Series("friction_torque_Nm", "friction", C[4], hover=("friction", _NM)),
+        Series("output_torque_Nm", "output", "black", dash="dashed", hover=("output", _NM)),
     )
-
-    def __init__(self, state, x_range, **params):
-        super().__init__(state, x_range, "torque, N·m", **params)
-        self.COLS = ("crank_angle_deg",) + tuple(s[0] for s in self.SERIES)
-        self.source = ColumnDataSource(_empty(self.COLS), name="components")
-        f = self.figure
-        f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))
-        renderers = [
-            f.line(
-                "crank_angle_deg",
-                col,
-                source=self.source,
-                color=color,
-                line_width=2,
-                line_dash=dash,
-                legend_label=label,
-            )
-            for col, label, color, dash in self.SERIES
-        ]
-        f.add_tools(
-            HoverTool(
-                renderers=[renderers[-1]],
-                mode="vline",
-                tooltips=[("θ", "@crank_angle_deg{0}°")]
-                + [(label, f"@{col}{{0.000}} N·m") for col, label, *_ in self.SERIES],
-            )
-        )
-        self._finish_legend()
-        state.param.watch(self._update, ["result"])
-        self._update()
-
-    def _update(self, *events):
-        res = self.state.result
-        if res is not None:
-            self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
-
-    def csv_parts(self):
-        return [("", self.source)]
+    HOVER_ON = -1
 
 
 class SpeedPlot(CrankPlot):
@@ -386,161 +489,39 @@ class SpeedPlot(CrankPlot):
 
     title = "Rotor and cylinder speed"
     slug = "speeds"
-    COLS = ("crank_angle_deg", "rotor_speed_rpm", "cylinder_speed_rpm")
-
-    def __init__(self, state, x_range, **params):
-        super().__init__(state, x_range, "speed, rev/min", **params)
-        f = self.figure
-        self.source = ColumnDataSource(_empty(self.COLS), name="speed")
-        self.pinned_source = ColumnDataSource(_empty(self.COLS), name="speed_pinned")
-        self.trace_source = ColumnDataSource(_empty(("crank_angle_deg", "speed_rpm")), name="speed_trace")
-        rotor = f.line(
-            "crank_angle_deg",
-            "rotor_speed_rpm",
-            source=self.source,
-            color=C[0],
-            line_width=2.5,
-            legend_label="rotor",
-        )
-        f.line(
-            "crank_angle_deg",
-            "cylinder_speed_rpm",
-            source=self.source,
-            color=C[1],
-            line_width=2.5,
-            legend_label="cylinder",
-        )
-        p1 = f.line(
-            "crank_angle_deg",
-            "rotor_speed_rpm",
-            source=self.pinned_source,
-            color=C[0],
-            line_width=1.5,
-            line_dash="dashed",
-            alpha=0.6,
-            legend_label="rotor (pinned)",
-        )
-        p2 = f.line(
-            "crank_angle_deg",
-            "cylinder_speed_rpm",
-            source=self.pinned_source,
-            color=C[1],
-            line_width=1.5,
-            line_dash="dashed",
-            alpha=0.6,
-            legend_label="cylinder (pinned)",
-        )
-        trace = f.scatter(
-            "crank_angle_deg",
-            "speed_rpm",
-            source=self.trace_source,
-            size=4,
-            color=C[3],
-            legend_label="uploaded trace",
-        )
-        f.add_tools(
-            HoverTool(
-                renderers=[rotor],
-                mode="vline",
-                tooltips=[
-                    ("θ", "@crank_angle_deg{0}°"),
-                    ("rotor", "@rotor_speed_rpm{0.0} rpm"),
-                    ("cylinder", "@cylinder_speed_rpm{0.0} rpm"),
-                ],
-            )
-        )
-        self._finish_legend()
-        self._pinned_items = [_legend_item(f, p1), _legend_item(f, p2)]
-        self._trace_item = _legend_item(f, trace)
-        state.param.watch(self._update, ["result"])
-        state.param.watch(self._update_pinned, ["pinned"])
-        state.param.watch(self._update_trace, ["trace"])
-        self._update()
-        self._update_pinned()
-        self._update_trace()
-
-    def _update(self, *events):
-        res = self.state.result
-        if res is not None:
-            self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
-
-    def _update_pinned(self, *events):
-        pin = self.state.pinned
-        self.pinned_source.data = _empty(self.COLS) if pin is None else {c: pin.frame[c].to_numpy() for c in self.COLS}
-        for item in self._pinned_items:
-            _show_if_data(item, self.pinned_source)
-
-    def _update_trace(self, *events):
-        tr = self.state.trace
-        cols = ("crank_angle_deg", "speed_rpm")
-        ok = tr is not None and "speed_rpm" in tr.columns
-        self.trace_source.data = drawn_trace(tr, cols) if ok else _empty(cols)
-        _show_if_data(self._trace_item, self.trace_source)
-
-    def csv_parts(self):
-        return [
-            ("", self.source),
-            ("pinned_", self.pinned_source),
-            ("trace_", TraceColumns(self.state, self.trace_source)),
-        ]
+    SOURCE = "speed"
+    Y_LABEL = "speed, rev/min"
+    SERIES = (
+        Series("rotor_speed_rpm", "rotor", C[0], 2.5, hover=("rotor", "{0.0} rpm"), pinned="rotor (pinned)"),
+        Series(
+            "cylinder_speed_rpm", "cylinder", C[1], 2.5, hover=("cylinder", "{0.0} rpm"), pinned="cylinder (pinned)"
+        ),
+    )
+    PINNED = dict(line_width=1.5, line_dash="dashed", alpha=0.6)
+    TRACE = TraceSeries("speed_rpm")
 
 
 class PressurePlot(CrankPlot):
-    """Suction and discharge chamber pressures against crank angle."""
+    """Suction and discharge chamber pressures against crank angle; dotted: inlet and outlet."""
 
     title = "Chamber pressures"
     slug = "pressures"
-    COLS = ("crank_angle_deg", "suction_pressure_bar", "discharge_pressure_bar")
+    SOURCE = "pressure"
+    Y_LABEL = "pressure, bar (absolute)"
+    SERIES = (
+        Series("suction_pressure_bar", "suction / expansion chamber", C[3], 2.5, hover=("suction", "{0.000} bar")),
+        Series("discharge_pressure_bar", "discharge chamber", C[9], 2.5, hover=("discharge", "{0.000} bar")),
+    )
 
-    def __init__(self, state, x_range, **params):
-        super().__init__(state, x_range, "pressure, bar (absolute)", **params)
-        f = self.figure
-        self.source = ColumnDataSource(_empty(self.COLS), name="pressure")
-        s = f.line(
-            "crank_angle_deg",
-            "suction_pressure_bar",
-            source=self.source,
-            color=C[3],
-            line_width=2.5,
-            legend_label="suction / expansion chamber",
-        )
-        f.line(
-            "crank_angle_deg",
-            "discharge_pressure_bar",
-            source=self.source,
-            color=C[9],
-            line_width=2.5,
-            legend_label="discharge chamber",
-        )
+    def add_extras(self):
         self.inlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[3], line_dash="dotted")
         self.outlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[9], line_dash="dotted")
-        f.add_layout(self.inlet_span)
-        f.add_layout(self.outlet_span)
-        f.add_tools(
-            HoverTool(
-                renderers=[s],
-                mode="vline",
-                tooltips=[
-                    ("θ", "@crank_angle_deg{0}°"),
-                    ("suction", "@suction_pressure_bar{0.000} bar"),
-                    ("discharge", "@discharge_pressure_bar{0.000} bar"),
-                ],
-            )
-        )
-        self._finish_legend()
-        state.param.watch(self._update, ["result"])
-        self._update()
+        self.figure.add_layout(self.inlet_span)
+        self.figure.add_layout(self.outlet_span)
 
-    def _update(self, *events):
-        res = self.state.result
-        if res is None:
-            return
-        self.source.data = {c: res.frame[c].to_numpy() for c in self.COLS}
+    def update_extras(self, res):
         self.inlet_span.location = res.params.inlet_pressure_bar_abs
         self.outlet_span.location = res.params.outlet_pressure_bar
-
-    def csv_parts(self):
-        return [("", self.source)]
 
     def csv_extra(self):
         res = self.state.result
@@ -607,11 +588,14 @@ class PVPlot(PlotView):
             return
         fr = res.frame
         ang = fr["crank_angle_deg"].to_numpy()
-        self.source.data = dict(
-            pocket_angle_deg=np.concatenate([ang, ang + 360.0]),
-            chamber=np.array(["suction"] * len(fr) + ["discharge"] * len(fr)),
-            volume_cm3=np.concatenate([fr["suction_volume_cm3"], fr["discharge_volume_cm3"]]),
-            pressure_bar=np.concatenate([fr["suction_pressure_bar"], fr["discharge_pressure_bar"]]),
+        set_columns(
+            self.source,
+            dict(
+                pocket_angle_deg=np.concatenate([ang, ang + 360.0]),
+                chamber=np.array(["suction"] * len(fr) + ["discharge"] * len(fr)),
+                volume_cm3=np.concatenate([fr["suction_volume_cm3"], fr["discharge_volume_cm3"]]),
+                pressure_bar=np.concatenate([fr["suction_pressure_bar"], fr["discharge_pressure_bar"]]),
+            ),
         )
         self._update_cursor()
 
@@ -620,10 +604,13 @@ class PVPlot(PlotView):
         if res is None:
             return
         row = res.frame.iloc[int(self.state.crank_angle_deg)]
-        self.cursor_source.data = dict(
-            volume_cm3=[row["suction_volume_cm3"], row["discharge_volume_cm3"]],
-            pressure_bar=[row["suction_pressure_bar"], row["discharge_pressure_bar"]],
-            chamber=["suction", "discharge"],
+        set_columns(
+            self.cursor_source,
+            dict(
+                volume_cm3=[row["suction_volume_cm3"], row["discharge_volume_cm3"]],
+                pressure_bar=[row["suction_pressure_bar"], row["discharge_pressure_bar"]],
+                chamber=["suction", "discharge"],
+            ),
         )
 
     def csv_parts(self):
@@ -638,7 +625,6 @@ class SectionView(PlotView):
 
     def __init__(self, state, **params):
         super().__init__(state, **params)
-        self._geometry = None
         # Equal frame width and height with equal ranges: drawn to scale.
         self.figure = figure(
             title=self.title,
@@ -727,54 +713,53 @@ class SectionView(PlotView):
         if res is None:
             return
         p = res.params
-        geom = (p.rotor_radius_mm, p.cylinder_radius_mm, p.vane_length_mm, p.vane_thickness_mm)
-        if geom != self._geometry:
-            self._geometry = geom
-            r_out = p.cylinder_radius_mm + p.vane_length_mm + 0.1 * p.cylinder_radius_mm
-            self.body_source.data = dict(x=[0.0], y=[0.0], inner=[p.cylinder_radius_mm], outer=[r_out])
-            lim = r_out * 1.08
-            for rng in (self.figure.x_range, self.figure.y_range):
-                rng.start, rng.end = -lim, lim
-        self.mapper.low = p.outlet_pressure_bar
-        self.mapper.high = p.inlet_pressure_bar_abs
+        self.mapper.update(low=p.outlet_pressure_bar, high=p.inlet_pressure_bar_abs)
         self._update_angle()
 
     def section(self):
-        p = self.state.result.params
-        mm = 1e-3
-        return cross_section(
-            math.radians(self.state.crank_angle_deg),
-            p.rotor_radius_mm * mm,
-            p.cylinder_radius_mm * mm,
-            p.vane_length_mm * mm,
-            p.vane_thickness_mm * mm,
-            slot_clearance=p.slot_clearance_mm * mm,
-        )
+        """rvmodel's cross-section (metres) of the shown run at the cursor angle."""
+        return section_of(self.state.result.params, self.state.crank_angle_deg)
 
     def _update_angle(self, *events):
+        """Draw rvmodel.section's outlines (mm); only the columns that changed are sent."""
         res = self.state.result
         if res is None:
             return
         s = self.section()
         k = 1e3  # m -> mm
+        outer = s.outer_radius * k
+        set_columns(self.body_source, dict(x=[0.0], y=[0.0], inner=[s.bore_radius * k], outer=[outer]))
+        lim = outer * 1.08  # a margin around the drawing
+        for rng in (self.figure.x_range, self.figure.y_range):
+            if (rng.start, rng.end) != (-lim, lim):
+                rng.update(start=-lim, end=lim)
         row = res.frame.iloc[int(self.state.crank_angle_deg)]
-        self.chamber_source.data = dict(
-            xs=[s.suction[0] * k, s.discharge[0] * k],
-            ys=[s.suction[1] * k, s.discharge[1] * k],
-            chamber=["suction", "discharge"],
-            pressure_bar=[float(row["suction_pressure_bar"]), float(row["discharge_pressure_bar"])],
-            volume_cm3=[float(row["suction_volume_cm3"]), float(row["discharge_volume_cm3"])],
+        set_columns(
+            self.chamber_source,
+            dict(
+                xs=[s.suction[0] * k, s.discharge[0] * k],
+                ys=[s.suction[1] * k, s.discharge[1] * k],
+                chamber=["suction", "discharge"],
+                pressure_bar=[float(row["suction_pressure_bar"]), float(row["discharge_pressure_bar"])],
+                volume_cm3=[float(row["suction_volume_cm3"]), float(row["discharge_volume_cm3"])],
+            ),
         )
-        self.parts_source.data = dict(
-            xs=[s.slot[0] * k, s.rotor[0] * k, s.vane[0] * k],
-            ys=[s.slot[1] * k, s.rotor[1] * k, s.vane[1] * k],
-            part=["slot", "rotor", "vane"],
-            color=["white", "#c9ccd1", "#30343a"],
+        set_columns(
+            self.parts_source,
+            dict(
+                xs=[s.slot[0] * k, s.rotor[0] * k, s.vane[0] * k],
+                ys=[s.slot[1] * k, s.rotor[1] * k, s.vane[1] * k],
+                part=["slot", "rotor", "vane"],
+                color=["white", "#c9ccd1", "#30343a"],
+            ),
         )
-        self.points_source.data = dict(
-            x=[s.tangency[0] * k, s.rotor_centre[0] * k, 0.0],
-            y=[s.tangency[1] * k, s.rotor_centre[1] * k, 0.0],
-            label=["T", "O_r", "O_c"],
+        set_columns(
+            self.points_source,
+            dict(
+                x=[s.tangency[0] * k, s.rotor_centre[0] * k, 0.0],
+                y=[s.tangency[1] * k, s.rotor_centre[1] * k, 0.0],
+                label=["T", "O_r", "O_c"],
+            ),
         )
         self.angle_label.text = (
             f"θ = {self.state.crank_angle_deg}°, θ_c = {math.degrees(s.theta_c):.1f}°   "

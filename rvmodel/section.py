@@ -35,7 +35,7 @@ import numpy as np
 
 from .geometry import TWO_PI, cylinder_angle, vane_length
 
-__all__ = ["Section", "cross_section", "polygon_area"]
+__all__ = ["Section", "cross_section", "polygon_area", "section_of"]
 
 
 @dataclass(frozen=True)
@@ -46,6 +46,8 @@ class Section:
     ----------
     theta, theta_c : float, rad
         Rotor angle and cylinder angle θ_c = θ − γ(θ).
+    bore_radius, outer_radius : float, m
+        Radius R_c of the bore and of the cylinder body's outline (both about O_c).
     bore : (2, n) array
         Cylinder bore circle, radius R_c about O_c (closed).
     cylinder_outer : (2, n) array
@@ -67,6 +69,8 @@ class Section:
 
     theta: float
     theta_c: float
+    bore_radius: float
+    outer_radius: float
     bore: np.ndarray
     cylinder_outer: np.ndarray
     rotor: np.ndarray
@@ -210,6 +214,8 @@ def cross_section(
     return Section(
         theta=theta,
         theta_c=theta_c,
+        bore_radius=float(r_cyl),
+        outer_radius=float(outer_radius),
         bore=_circle(0.0, 0.0, r_cyl, n),
         cylinder_outer=_circle(0.0, 0.0, outer_radius, n),
         rotor=_circle(0.0, eps, r_rotor, n),
@@ -220,4 +226,23 @@ def cross_section(
         slot=slot,
         suction=suction,
         discharge=discharge,
+    )
+
+
+def section_of(p, crank_angle_deg: float, n: int = 181) -> Section:
+    """The cross-section of the machine described by ``p`` at the crank angle (deg).
+
+    ``p`` is an :class:`rvmodel.Parameters` (or anything with its geometry fields in mm:
+    ``rotor_radius_mm``, ``cylinder_radius_mm``, ``vane_length_mm``, ``vane_thickness_mm``,
+    ``slot_clearance_mm``). The result is in metres, as from :func:`cross_section`.
+    """
+    mm = 1e-3
+    return cross_section(
+        np.radians(crank_angle_deg),
+        p.rotor_radius_mm * mm,
+        p.cylinder_radius_mm * mm,
+        p.vane_length_mm * mm,
+        p.vane_thickness_mm * mm,
+        slot_clearance=p.slot_clearance_mm * mm,
+        n=n,
     )

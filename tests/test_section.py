@@ -100,3 +100,16 @@ def test_angle_wraps_and_bad_geometry():
     assert np.allclose(a.suction, b.suction)
     with pytest.raises(ValueError):
         cross_section(0.0, RC, RR, VANE, T)
+
+
+def test_section_of_parameters_and_radii():
+    import rvmodel
+    from rvmodel.section import section_of
+
+    p = rvmodel.Parameters(slot_clearance_mm=0.05)
+    s = section_of(p, 90.0)
+    ref = cross_section(np.radians(90.0), 29e-3, 35e-3, 16e-3, 4e-3, slot_clearance=0.05e-3)
+    assert np.allclose(s.suction, ref.suction) and np.allclose(s.slot, ref.slot)
+    assert s.bore_radius == pytest.approx(35e-3)
+    assert np.allclose(np.hypot(*s.cylinder_outer), s.outer_radius)
+    assert s.outer_radius > s.bore_radius + 16e-3
