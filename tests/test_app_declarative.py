@@ -93,3 +93,118 @@ def test_app_declares_no_parameter_itself():
                 assert owner != "param" or not (targets & names), (path.name, targets & names)
     text = (ROOT / "app" / "state.py").read_text()
     assert "softbounds=(" not in text and "AdvancedField" not in text
+
+
+# --- plots from tables of series, one overlay helper ------------------------------------------
+def _crank_plots(dash):
+    from app.views import CrankPlot
+
+    plots = [v for v in dash.plots.values() if isinstance(v, CrankPlot)]
+    assert len(plots) == 4
+    return plots
+
+
+def test_every_crank_plot_draws_its_table_and_overlays_through_the_helper(dash):
+    from app.views import Overlays
+
+    dash.state.load_trace((ROOT / "measured" / "example_trace.csv").read_bytes(), "example_trace.csv")
+    dash.state.pin()
+    for view in _crank_plots(dash):
+        assert isinstance(view.overlays, Overlays), type(view).__name__
+        main = [r for r in view.figure.renderers if r.data_source is view.source]
+        assert [r.glyph.y for r in main] == [s.column for s in view.SERIES]
+        assert list(view.source.data) == ["crank_angle_deg", *(s.column for s in view.SERIES)]
+        pinned = [s for s in view.SERIES if s.pinned]
+        if pinned:  # a pinned line per series marked pinned, from the helper's source
+            assert view.pinned_source is view.overlays.pinned_source
+            lines = [r for r in view.figure.renderers if r.data_source is view.pinned_source]
+            assert [r.glyph.y for r in lines] == [s.column for s in pinned]
+            assert len(view.pinned_source.data["crank_angle_deg"]) == 361
+        else:
+            assert view.overlays.pinned_source is None and not hasattr(view, "pinned_source")
+        if view.TRACE is not None:
+            assert view.trace_source is view.overlays.trace_source
+            assert len(view.trace_source.data[view.TRACE.column]) > 0
+    dash.state.unpin()
+    dash.state.clear_trace()
+
+
+def test_no_plot_writes_its_own_overlay():
+    """Only Overlays watches the pinned run and the trace: no plot repeats it (the summary table may)."""
+    import inspect
+
+    from app import views
+
+    for name, cls in inspect.getmembers(views, inspect.isclass):
+        if cls.__module__ != views.__name__ or not issubclass(cls, views.PlotView):
+            continue
+        src = inspect.getsource(cls)
+        for needle in ('"pinned"', '"trace"', "_update_pinned", "_update_trace", "drawn_trace("):
+            assert needle not in src, (name, needle)
+
+
+def test_only_changed_columns_are_sent(dash):
+    """A new run re-sends the changed columns only (not the crank angles, not the Table-3 lines)."""
+    from bokeh.document import Document
+    from bokeh.document.events import ColumnDataChangedEvent
+
+    doc = Document()
+    for view in _crank_plots(dash):
+        doc.add_root(view.figure)
+    doc.add_root(dash.pv.figure)
+    doc.add_root(dash.section.figure)
+    events = []
+    doc.on_change(lambda e: events.append(e))
+    dash.controls.widgets["inlet_pressure_bar_g"].value = 3.1
+    sent = {e.model.name: set(e.cols or ()) for e in events if isinstance(e, ColumnDataChangedEvent)}
+    assert sent["torque"] == {"output_torque_Nm"}
+    assert "crank_angle_deg" not in sent["speed"] and "pocket_angle_deg" not in sent["pv"]
+    assert "chamber" not in sent["pv"]
+    assert "torque_table3" not in sent  # the same Table-3 case
+    assert "section_parts" not in sent and "section_points" not in sent  # same angle, same geometry
+    assert "pressure_bar" in sent["section_chambers"] and sent["section_chambers"] <= {"pressure_bar", "volume_cm3"}
+    for name in ("torque_pinned", "torque_trace", "speed_trace"):
+        assert name not in sent
+    for view in _crank_plots(dash):
+        doc.remove_root(view.figure)
+    doc.remove_root(dash.pv.figure)
+    doc.remove_root(dash.section.figure)
+    dash.controls.widgets["inlet_pressure_bar_g"].value = 3.0
+
+
+# --- the drawing from rvmodel.section ----------------------------------------------------------
+def test_drawing_equals_rvmodel_section(dash):
+    import numpy as np
+
+    from rvmodel.section import section_of
+
+    for angle in (0, 37, 90, 200, 359):
+        dash.player.value = angle
+        s = section_of(dash.state.result.params, angle)
+        d = dash.section.chamber_source.data
+        for got, want in zip(
+            d["xs"] + d["ys"], [s.suction[0], s.discharge[0], s.suction[1], s.discharge[1]], strict=True
+        ):
+            assert np.allclose(got, np.asarray(want) * 1e3)
+        parts = dash.section.parts_source.data
+        for got, want in zip(parts["xs"], [s.slot[0], s.rotor[0], s.vane[0]], strict=True):
+            assert np.allclose(got, np.asarray(want) * 1e3)
+        body = dash.section.body_source.data
+        assert body["inner"] == [s.bore_radius * 1e3] and body["outer"] == [s.outer_radius * 1e3]
+    dash.player.value = 90
+
+
+GEOMETRY_FIELDS = ("rotor_radius_mm", "cylinder_radius_mm", "vane_length_mm", "vane_thickness_mm", "slot_clearance_mm")
+TRIG = {"sin", "cos", "tan", "arcsin", "arccos", "arctan", "arctan2", "asin", "acos", "atan", "atan2", "sqrt", "hypot"}
+
+
+def test_app_holds_no_geometry_formulas():
+    """app/ computes no geometry: no trigonometry or roots, no arithmetic on the machine's dimensions."""
+    for path in (ROOT / "app").glob("*.py"):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Attribute) and node.attr in TRIG | {"pi"}:
+                raise AssertionError(f"{path.name}:{node.lineno}: {node.attr}")
+            if isinstance(node, ast.BinOp):
+                attrs = {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
+                assert not attrs & set(GEOMETRY_FIELDS), f"{path.name}:{node.lineno}: {attrs & set(GEOMETRY_FIELDS)}"
