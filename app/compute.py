@@ -14,6 +14,7 @@ time, so one session can never take all workers.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import threading
@@ -129,6 +130,10 @@ class SessionRunner:
     def _apply(self, state, p, future: Future) -> None:
         from panel.io.state import set_curdoc
 
+        with set_curdoc(self.doc), _held(self.doc):
+            self._apply_held(state, p, future)
+
+    def _apply_held(self, state, p, future: Future) -> None:
         self.busy = False
         self.token = None
         if self.pending is None:
@@ -141,22 +146,21 @@ class SessionRunner:
         if self.pending is not None:
             nxt, self.pending = self.pending, None
             self._submit(state, nxt)
-        with set_curdoc(self.doc):
-            try:
-                res, note = future.result()
-            except rvmodel.RunTimeout as exc:
-                state.fail(exc)
-            except rvmodel.RunCancelled:
-                pass  # superseded: the newer request is running
-            except (ValueError, RuntimeError, ArithmeticError) as exc:
-                state.fail(exc)
-            except Exception as exc:  # keep the server serving whatever the model does
-                log.exception("model failed")
-                state.fail(RuntimeError(f"{type(exc).__name__}: {exc}"))
-            else:
-                state.apply(res, note)
-            finally:
-                state.computing = self.busy
+        try:
+            res, note = future.result()
+        except rvmodel.RunTimeout as exc:
+            state.fail(exc)
+        except rvmodel.RunCancelled:
+            pass  # superseded: the newer request is running
+        except (ValueError, RuntimeError, ArithmeticError) as exc:
+            state.fail(exc)
+        except Exception as exc:  # keep the server serving whatever the model does
+            log.exception("model failed")
+            state.fail(RuntimeError(f"{type(exc).__name__}: {exc}"))
+        else:
+            state.apply(res, note)
+        finally:
+            state.computing = self.busy
 
     # --- uploads ------------------------------------------------------------------------
     def upload(self, state, data: bytes, filename: str) -> None:
@@ -193,6 +197,15 @@ class SessionRunner:
 #: A run still going after this (s) yields the CPU to the quick ones: its worker thread's
 #: nice value is raised (Linux threads have their own) until the run ends.
 DEPRIORITISE_AFTER_S = 1.0
+
+
+def _held(doc):
+    """Hold a session's document while a result is applied: its changes go in one message."""
+    if hasattr(doc, "hold"):
+        from panel.io import hold
+
+        return hold(doc)
+    return contextlib.nullcontext()  # a stand-in document (tests)
 
 
 def _nice(tid: int, value: int) -> None:

@@ -9,6 +9,7 @@ notifications. Nothing here is created at import time: every session gets its ow
 from __future__ import annotations
 
 import io
+from functools import partial
 
 import panel as pn
 from bokeh.models import Range1d
@@ -31,8 +32,21 @@ from .views import (
 )
 
 PRESET_PROMPT = "Choose a preset…"
+#: The busy indicator shows for a run still going after this (s); quicker runs just update the plots.
+BUSY_DELAY_S = 0.25
 #: The words on the Type-I/II switch (the one main control that is a choice).
 VARIANT_OPTIONS = {"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"}
+
+
+class Slider(pn.widgets.FloatSlider):
+    """A FloatSlider whose browser events are handled at once.
+
+    Panel waits 20 ms (``_debounce``) before it processes a widget's first change from the
+    browser, to batch further changes; a slider step sends its value and its release in
+    one tick, which BokehJS batches anyway, so the wait only delays every run by 20 ms.
+    """
+
+    _debounce = 0
 
 
 class Controls(pn.viewable.Viewer):
@@ -61,7 +75,7 @@ class Controls(pn.viewable.Viewer):
                 )
                 self._link(w, name, throttled=False)
                 continue
-            w = pn.widgets.FloatSlider(
+            w = Slider(
                 label=prm.label,
                 start=prm.bounds[0],
                 end=prm.bounds[1],
@@ -275,9 +289,27 @@ class Controls(pn.viewable.Viewer):
         return io.StringIO(res.to_csv() if res is not None else "")
 
     def _show_computing(self, *events) -> None:
-        self.spinner.value = self.state.computing
-        self.spinner.visible = self.state.computing
-        self.status.object = "computing…" if self.state.computing else ""
+        """The busy indicator; in a served page only for a run still going after BUSY_DELAY_S.
+
+        A quick run (most are) then changes nothing in the page but the plots: showing and
+        hiding the spinner for it would re-lay out the sidebar twice per slider step.
+        """
+        doc = pn.state.curdoc
+        if self.state.computing and doc is not None and doc.session_context is not None:
+            doc.add_timeout_callback(partial(self._show_if_busy, doc), int(BUSY_DELAY_S * 1000))
+            return
+        self._set_busy(self.state.computing)
+
+    def _show_if_busy(self, doc) -> None:
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            self._set_busy(self.state.computing)
+
+    def _set_busy(self, busy: bool) -> None:
+        if self.spinner.visible != busy:
+            self.spinner.param.update(value=busy, visible=busy)
+            self.status.object = "computing…" if busy else ""
 
     def _show_error(self, *events) -> None:
         self.error_alert.object = plain(self.state.error)

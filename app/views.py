@@ -52,8 +52,15 @@ def _legend_item(fig, renderer):
 
 
 def _show_if_data(item, source) -> None:
-    """Hide the legend entry of an overlay while its source is empty (no pinned run, no trace)."""
-    item.visible = len(next(iter(source.data.values()), [])) > 0
+    """Hide an overlay and its legend entry while its source is empty (no pinned run, no trace).
+
+    An empty renderer draws nothing, but the browser would still go through its paint on
+    every new run; a hidden one it skips.
+    """
+    shown = len(next(iter(source.data.values()), [])) > 0
+    item.visible = shown
+    for r in item.renderers:
+        r.visible = shown
 
 
 def header_lines(state: DashboardState, title: str, extra: dict | None = None) -> str:
@@ -798,6 +805,15 @@ SUMMARY_ROWS = (
 )
 
 
+SUMMARY_CSS = (
+    ".rv-sum{border-collapse:collapse;font-size:88%;width:100%}"
+    ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;border-bottom:1px solid #ddd}"
+    ".rv-sum th{font-weight:600;color:#444;vertical-align:bottom}"
+    ".rv-sum td:first-child{text-align:left;max-width:16em}"
+    ".rv-note{color:#a15c00;font-size:88%;margin:2px 0}"
+)
+
+
 def _fmt(fmt, v):
     if v is None:
         return "–"
@@ -813,7 +829,8 @@ class SummaryView(pn.viewable.Viewer):
     def __init__(self, state: DashboardState, **params):
         super().__init__(**params)
         self.state = state
-        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", name="summary")
+        # the table's CSS once, as a stylesheet: a <style> in every update would restyle the page
+        self.pane = pn.pane.HTML("", sizing_mode="stretch_width", name="summary", stylesheets=[SUMMARY_CSS])
         self.download = pn.widgets.FileDownload(
             callback=self._csv_file,
             filename="summary.csv",
@@ -860,14 +877,7 @@ class SummaryView(pn.viewable.Viewer):
             for name, r in rows
         )
         note = f"<p class='rv-note'>{plain_html(self.state.note)}</p>" if self.state.note else ""
-        self.pane.object = (
-            "<style>.rv-sum{border-collapse:collapse;font-size:88%;width:100%}"
-            ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;border-bottom:1px solid #ddd}"
-            ".rv-sum th{font-weight:600;color:#444;vertical-align:bottom}"
-            ".rv-sum td:first-child{text-align:left;max-width:16em}"
-            ".rv-note{color:#a15c00;font-size:88%;margin:2px 0}</style>"
-            f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{body}</table>{note}"
-        )
+        self.pane.object = f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{body}</table>{note}"
 
     def __panel__(self):
         return pn.Column(self.pane, pn.Row(self.download, width=200), sizing_mode="stretch_width")
