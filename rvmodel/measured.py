@@ -15,6 +15,7 @@ References
 from __future__ import annotations
 
 import csv
+import functools
 import io
 import math
 import os
@@ -82,6 +83,12 @@ def load_table3() -> pd.DataFrame:
     Read from the package data file ``rvmodel/data/table3_peak_torque.csv``, a copy of
     ``measured/table3_peak_torque.csv`` (a test checks that the two are identical).
     """
+    return _table3().copy()
+
+
+@functools.lru_cache(maxsize=1)
+def _table3() -> pd.DataFrame:
+    """Table 3 read once per process (callers get copies; the dashboard looks it up on every run)."""
     df = pd.read_csv(_TABLE3_PATH)
     if list(df.columns) != _TABLE3_COLUMNS or len(df) != 6:
         raise MeasuredDataError(f"{_TABLE3_PATH}: unexpected layout {list(df.columns)}, {len(df)} rows")
@@ -111,7 +118,7 @@ def nearest_table3_case(speed_rpm: float, inlet_bar_g: float) -> dict:
     """
     if not (math.isfinite(speed_rpm) and math.isfinite(inlet_bar_g)):
         raise ValueError(f"speed_rpm={speed_rpm!r} and inlet_bar_g={inlet_bar_g!r} must be finite")
-    df = load_table3()
+    df = _table3()  # read only here
     dist = np.hypot((df["speed_rpm"] - speed_rpm) / 120.0, (df["inlet_bar_g"] - inlet_bar_g) / 1.0)
     row = df.iloc[int(np.argmin(dist.to_numpy()))]
     return {k: float(v) for k, v in row.items()}
