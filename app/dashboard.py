@@ -12,7 +12,7 @@ import io
 from functools import partial
 
 import panel as pn
-from bokeh.models import Range1d
+from bokeh.models import CustomJS, Range1d
 
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
@@ -36,6 +36,26 @@ PRESET_PROMPT = "Choose a preset…"
 BUSY_DELAY_S = 0.25
 #: The words on the Type-I/II switch (the one main control that is a choice).
 VARIANT_OPTIONS = {"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"}
+
+
+#: BokehJS (3.10) rewrites the text of each renderer's position stylesheet on every paint,
+#: also when it has not changed; each rewrite makes the browser restyle, and the next
+#: visual-property read (``getComputedStyle``, bokeh/bokeh#15286) pays for it: about half
+#: the paint time of a plot. This skips writes of the text a sheet already holds (the
+#: result is the same) and does nothing if BokehJS changes its internals.
+SKIP_UNCHANGED_STYLESHEET_JS = """
+try {
+  const S = Bokeh.require("core/dom").InlineStyleSheet
+  const write = S && S.prototype._update
+  if (typeof write === "function" && !write.rvmodel_skips_unchanged) {
+    const guarded = function (css) { if (this.el.textContent !== css) write.call(this, css) }
+    guarded.rvmodel_skips_unchanged = true
+    S.prototype._update = guarded
+  }
+} catch (err) {
+  console.warn("rvmodel: stylesheet guard not installed", err)
+}
+"""
 
 
 class Slider(pn.widgets.FloatSlider):
@@ -430,6 +450,7 @@ class Dashboard(pn.viewable.Viewer):
         """Set up for a served session: run the model off the event loop from now on."""
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
+            doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
             self.state.runner = runner = SessionRunner(doc)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)

@@ -19,6 +19,7 @@ from bokeh.core.property.vectorization import value
 from bokeh.models import (
     ColorBar,
     ColumnDataSource,
+    DataRange1d,
     HoverTool,
     Label,
     LinearColorMapper,
@@ -41,6 +42,17 @@ TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 def _empty(columns) -> dict:
     return {c: [] for c in columns}
+
+
+def _browser_only_autorange(fig) -> None:
+    """The browser fits the figure's data ranges to the data and keeps them to itself.
+
+    BokehJS would send each new automatic range back to the server (one message per plot
+    and run, while it paints); nothing on the server reads them.
+    """
+    for rng in (fig.x_range, fig.y_range):
+        if isinstance(rng, DataRange1d):
+            rng.syncable = False
 
 
 def _legend_item(fig, renderer):
@@ -331,6 +343,7 @@ class CrankPlot(PlotView):
         )
         if self.FIGURE_NAME:
             f.name = self.FIGURE_NAME
+        _browser_only_autorange(f)
         f.xaxis.ticker = list(range(0, 361, 45))
         self.cursor = Span(
             location=state.crank_angle_deg,
@@ -554,6 +567,7 @@ class PVPlot(PlotView):
             y_axis_label="pressure, bar (absolute)",
             tools=TOOLS,
         )
+        _browser_only_autorange(self.figure)
         self.source = ColumnDataSource(_empty(self.COLS), name="pv")
         self.cursor_source = ColumnDataSource(_empty(("volume_cm3", "pressure_bar", "chamber")), name="pv_cursor")
         line = self.figure.line(

@@ -265,3 +265,22 @@ def test_player_turns_the_cross_section(app_server, new_page):
         if (m.type === 'Span' && m.dimension === 'height') return m.location; }""")
     assert cursor != 90  # the cursor on the crank-angle plots moved with the player
     assert errors == [], errors
+
+
+def test_unchanged_stylesheets_are_not_rewritten(app_server, new_page):
+    """The page installs the guard that keeps BokehJS from rewriting unchanged stylesheets on every
+    paint (app.dashboard.SKIP_UNCHANGED_STYLESHEET_JS): the same text keeps the sheet, new text is written."""
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    result = page.evaluate("""() => {
+      const S = Bokeh.require("core/dom").InlineStyleSheet;
+      const sheet = new S(":host { left: 1px; }");
+      const node = sheet.el.firstChild;
+      sheet.replace(":host { left: 1px; }");
+      const kept = sheet.el.firstChild === node;
+      sheet.replace(":host { left: 2px; }");
+      return {installed: S.prototype._update.rvmodel_skips_unchanged === true, kept,
+              written: sheet.el.textContent.includes("2px")};
+    }""")
+    assert result == {"installed": True, "kept": True, "written": True}, result
+    assert errors == [], errors
