@@ -490,6 +490,10 @@ class Dashboard(pn.viewable.Viewer):
             accent="#1f77b4",
             header_background="#1f4e79",
             font_url="",  # no Google Fonts: the page must work offline (lab networks, Docker)
+            # no header spinner: Panel spins it for every event of any session, for about 0.5 s,
+            # and its animation costs the browser ~70 ms of CPU per slider step (measured);
+            # the controls' own indicator shows for a run that takes longer than BUSY_DELAY_S
+            busy_indicator=None,
         )
 
     def __panel__(self):
