@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import io
 import json
+import os
+import statistics
 from pathlib import Path
 
 import pandas as pd
@@ -21,6 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOT = ROOT / "docs" / "dashboard.png"
 TIMINGS = ROOT / "docs" / "dashboard_timings.json"
 FIRST_LOAD_TIMEOUT_MS = 120_000  # the first page of a fresh server waits for numba to compile the model
+STEPS = 7  # slider steps timed (the median is the figure quoted)
 
 JS_DATA = "name => { const m = Bokeh.documents[0].get_model_by_name(name); return m ? m.data : null }"
 JS_HAS_PLOT = """() => {
@@ -113,13 +116,18 @@ def test_pressure_slider_changes_plotted_torque(app_server, new_page, timings):
     before = peak(page)
     assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == 3.0
     times = []
-    for _ in range(3):  # 3.0 -> 3.3 bar(g), new parameter sets (not cached), one step each
+    load_before = os.getloadavg()
+    for _ in range(STEPS):  # 3.0 -> 3.7 bar(g), new parameter sets (not cached), one step each
         times.append(release_to_plot_ms(page, 0))
-    assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == pytest.approx(3.3)
+    assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == pytest.approx(3.0 + 0.1 * STEPS)
     after = peak(page)
     assert after > before
     timings["slider_release_to_plot_ms"] = [round(t) for t in times]
-    print(f"slider release to updated plot: {times} ms")
+    timings["slider_release_to_plot_median_ms"] = round(statistics.median(times))
+    # the machine's load beside the figure (1, 5, 15 min; 2 cores): timings follow it
+    load_after = os.getloadavg()
+    timings["load_average_before_after"] = [[round(x, 2) for x in load_before], [round(x, 2) for x in load_after]]
+    print(f"slider release to updated plot: {times} ms, median {statistics.median(times):.0f} ms, load {load_after}")
     assert errors == [], errors
 
 
