@@ -61,9 +61,10 @@ try {
 class Slider(pn.widgets.FloatSlider):
     """A FloatSlider whose browser events are handled at once.
 
-    Panel waits 20 ms (``_debounce``) before it processes a widget's first change from the
-    browser, to batch further changes; a slider step sends its value and its release in
-    one tick, which BokehJS batches anyway, so the wait only delays every run by 20 ms.
+    Panel waits 20 ms (``_debounce``, which subclasses may set) before it processes a
+    widget's first change from the browser, to batch further changes. For these sliders
+    the wait only delays every run by 20 ms: the runner already merges the requests of a
+    drag (one run in flight per session, the newest pending one next).
     """
 
     _debounce = 0

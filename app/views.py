@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import io
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -178,13 +178,12 @@ class PlotView(pn.viewable.Viewer):
         )
 
 
-@dataclass(frozen=True)
-class Series:
+class Series(NamedTuple):
     """One line of a crank-angle plot: a column of ``Result.frame`` and how it is drawn.
 
     ``hover`` is the (name, format) of its row in the plot's tooltip (None: not shown);
     ``pinned`` the legend label of the pinned run's line (None: no pinned line; ``{run}``
-    in it becomes the pinned run's description).
+    in it becomes the pinned run's description). A tuple: ``series[0]`` is the column.
     """
 
     column: str
@@ -196,8 +195,7 @@ class Series:
     pinned: str | None = None
 
 
-@dataclass(frozen=True)
-class TraceSeries:
+class TraceSeries(NamedTuple):
     """The column of an uploaded measured trace a plot draws as points against crank angle."""
 
     column: str
@@ -329,6 +327,13 @@ class CrankPlot(PlotView):
     ZERO_LINE = False
     FIGURE_NAME: str | None = None
 
+    #: The main source's columns: the crank angle, then the series' (set for each subclass).
+    COLS: tuple[str, ...] = ("crank_angle_deg",)
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        cls.COLS = ("crank_angle_deg", *(s.column for s in cls.SERIES))
+
     def __init__(self, state, x_range: Range1d, **params):
         super().__init__(state, **params)
         self.figure = f = figure(
@@ -354,7 +359,7 @@ class CrankPlot(PlotView):
         )
         f.add_layout(self.cursor)
         state.param.watch(self._move_cursor, "crank_angle_deg")
-        self.columns = ("crank_angle_deg", *(s.column for s in self.SERIES))
+        self.columns = self.COLS
         self.source = ColumnDataSource(_empty(self.columns), name=self.SOURCE)
         if self.ZERO_LINE:
             f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))

@@ -100,7 +100,7 @@ class Client:
 
         self.session = pull_session(url=url, io_loop=IOLoop())
         self.doc = self.session.document
-        self._watch_status()
+        self._watch_results()
         self._document_ready()
 
     def _document_ready(self):
@@ -117,34 +117,31 @@ class Client:
                 return m
         raise LookupError(f"{type_name} {title_start!r}")
 
-    def _watch_status(self):
-        """Record each change of the "computing…" status line (on while the model runs)."""
-        self.status_events: list[tuple[float, bool]] = []
+    def _watch_results(self):
+        """Record each time the output-torque source receives new data (a result applied).
 
-        def changed(attr, old, new):
-            if "computing" in str(old) or "computing" in str(new):
-                self.status_events.append((time.perf_counter(), "computing" in str(new)))
-
-        for m in list(self.doc.models):
-            if "text" in m.properties():
-                m.on_change("text", changed)
+        (The "computing…" status line shows only for runs longer than 0.25 s, so it is no
+        signal for quick ones.)
+        """
+        self.result_events: list[float] = []
+        torque = self.doc.get_model_by_name("torque")
+        torque.on_change("data", lambda attr, old, new: self.result_events.append(time.perf_counter()))
 
     def set_and_wait(self, model, value, timeout=60.0) -> float:
         """Set a control; seconds until the page shows the new result (nan on timeout).
 
-        The status line turns to "computing…" when the server takes the request and back
-        when it has applied the result to every plot's source (in the same tick).
+        The server applies a result to every plot's source in one tick (one message); the
+        output-torque source is the first in it.
         """
-        n0 = len(self.status_events)
+        n0 = len(self.result_events)
         t0 = time.perf_counter()
         model.value = value
 
         def shown() -> bool:
-            new = self.status_events[n0:]
-            return any(on for _, on in new) and not new[-1][1]
+            return len(self.result_events) > n0
 
         self.run_until(shown, timeout)
-        return self.status_events[-1][0] - t0 if shown() else float("nan")
+        return self.result_events[n0] - t0 if shown() else float("nan")
 
     def run_until(self, predicate, timeout: float) -> None:
         """Process the server's messages until ``predicate()`` (bokeh.client's own loop).
