@@ -230,3 +230,32 @@ def test_none_is_accepted_only_where_declared():
     assert Parameters(slot_back_pressure_bar=None).slot_back_pressure_bar is None
     with pytest.raises(ValueError, match="speed_rpm"):
         Parameters(speed_rpm=None)
+
+
+def test_declared_controls_offer_only_allowed_values():
+    """A field's Control (how the dashboard offers it) stays inside what rvmodel allows:
+    the offered range within the field's range and around its default, a step that fits
+    (combinations, e.g. of the geometry, are rvmodel's to refuse)."""
+    from rvmodel.parameters import MAIN, Control
+
+    controls = Parameters.controls()
+    assert set(Parameters.controls(MAIN)) == {
+        "inlet_pressure_bar_g",
+        "speed_rpm",
+        "variant",
+        "flywheel_inertia_kgm2",
+        "slot_clearance_mm",
+    }
+    rows = {r["name"]: r for r in Parameters.describe()}
+    for name, c in controls.items():
+        assert isinstance(c, Control) and c.group, name
+        r = rows[name]
+        if c.soft is None:
+            assert r["choices"] is not None or isinstance(r["default"], bool), name
+            continue
+        lo, hi = c.soft
+        assert lo < hi and 0 < c.step <= hi - lo, name
+        assert r["low"] <= lo and hi <= r["high"], (name, c.soft, r["allowed"])
+        assert lo <= r["default"] <= hi, (name, c.soft, r["default"])
+        if c.group == MAIN:
+            assert c.label and c.hint and c.format, name
