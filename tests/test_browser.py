@@ -61,14 +61,28 @@ def press_on_slider(page, index, key="ArrowRight"):
     page.keyboard.press(key)
 
 
-def release_to_plot_ms(page, index, key="ArrowRight"):
-    """ms from the key release on a slider to the repainted torque plot with new data."""
+def release_to_plot_ms(page, index, key="ArrowRight", frames=None):
+    """ms from the key release on a slider to the repainted torque plot with new data.
+
+    Measured from Python: the frame after the page shows new torque data, seen through
+    Playwright's polling, then one more animation frame (this includes Playwright's round
+    trip). With a list ``frames``, also appends the page's own figure: from the release to
+    the end of the first animation frame after the whole update message was applied (all
+    plots painted in it), taken in the page without a round trip.
+    """
     page.evaluate("""() => {
       window.__rv = {};
       document.addEventListener('keyup', () => { window.__rv.t0 = performance.now() },
                                 {capture: true, once: true});
       const src = Bokeh.documents[0].get_model_by_name('torque');
       window.__rv.before = JSON.stringify(src.data.output_torque_Nm);
+      const changed = () => {
+        src.change.disconnect(changed);
+        // after the rest of the message (a microtask), then the next frame: the paints of all
+        // plots were requested before this callback, so it runs after them
+        queueMicrotask(() => requestAnimationFrame(() => { window.__rv.painted = performance.now() }));
+      };
+      src.change.connect(changed);
     }""")
     press_on_slider(page, index, key)
     page.wait_for_function(
@@ -78,6 +92,9 @@ def release_to_plot_ms(page, index, key="ArrowRight"):
         polling="raf",
     )
     t1 = page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
+    if frames is not None:
+        page.wait_for_function("() => window.__rv.painted !== undefined", timeout=10_000)
+        frames.append(page.evaluate("() => window.__rv.painted - window.__rv.t0"))
     return t1 - page.evaluate("() => window.__rv.t0")
 
 
@@ -117,17 +134,23 @@ def test_pressure_slider_changes_plotted_torque(app_server, new_page, timings):
     assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == 3.0
     times = []
     load_before = os.getloadavg()
+    frames = []
     for _ in range(STEPS):  # 3.0 -> 3.7 bar(g), new parameter sets (not cached), one step each
-        times.append(release_to_plot_ms(page, 0))
+        times.append(release_to_plot_ms(page, 0, frames=frames))
     assert page.evaluate(JS_SLIDER, "Inlet pressure, bar (gauge)") == pytest.approx(3.0 + 0.1 * STEPS)
     after = peak(page)
     assert after > before
     timings["slider_release_to_plot_ms"] = [round(t) for t in times]
     timings["slider_release_to_plot_median_ms"] = round(statistics.median(times))
+    # the same steps timed in the page (no Playwright round trip, no extra frame)
+    timings["slider_release_to_painted_frame_ms"] = [round(t) for t in frames]
+    timings["slider_release_to_painted_frame_median_ms"] = round(statistics.median(frames))
+    assert all(0 < f <= t for f, t in zip(frames, times, strict=True)), (frames, times)
     # the machine's load beside the figure (1, 5, 15 min; 2 cores): timings follow it
     load_after = os.getloadavg()
     timings["load_average_before_after"] = [[round(x, 2) for x in load_before], [round(x, 2) for x in load_after]]
     print(f"slider release to updated plot: {times} ms, median {statistics.median(times):.0f} ms, load {load_after}")
+    print(f"slider release to painted frame (in the page): {frames} ms, median {statistics.median(frames):.0f} ms")
     assert errors == [], errors
 
 
