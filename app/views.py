@@ -210,8 +210,9 @@ def _same(a, b) -> bool:
         return False
     if len(a) and isinstance(a[0], (list, tuple, np.ndarray)):
         return all(_same(x, y) for x, y in zip(a, b, strict=True))
+    x, y = np.asarray(a), np.asarray(b)
     try:
-        return bool(np.array_equal(np.asarray(a), np.asarray(b)))
+        return bool(np.array_equal(x, y, equal_nan=x.dtype.kind == "f"))
     except (TypeError, ValueError):
         return False
 

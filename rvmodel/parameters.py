@@ -41,6 +41,8 @@ class Control:
 MAIN = "main"
 _FRICTION, _LEAKAGE, _PORTS = "Friction (Eq. 22)", "Leakage", "Ports"
 _LOAD, _GAS, _GEOMETRY = "Inertias and load", "Gas and heat transfer", "Geometry (paper Table 2)"
+#: The order in which a front end shows the groups (the dashboard's advanced section).
+CONTROL_GROUPS = (MAIN, _FRICTION, _LEAKAGE, _PORTS, _LOAD, _GAS, _GEOMETRY)
 
 
 def _f(
@@ -608,17 +610,15 @@ class Parameters:
 
     @classmethod
     def controls(cls, group: str | None = None) -> dict[str, Control]:
-        """{field: Control} of the fields a front end offers, in declaration order.
+        """{field: Control} of the fields a front end offers: by group (``CONTROL_GROUPS``),
+        then in declaration order.
 
         ``group`` selects one group (``MAIN`` or an advanced heading); ``None`` gives all.
         The dashboard builds its controls from these (one declaration per parameter).
         """
-        out = {}
-        for f in fields(cls):
-            c = f.metadata["control"]
-            if c is not None and (group is None or c.group == group):
-                out[f.name] = c
-        return out
+        found = [(f.name, f.metadata["control"]) for f in fields(cls) if f.metadata["control"] is not None]
+        found.sort(key=lambda item: CONTROL_GROUPS.index(item[1].group))  # stable: declaration order kept
+        return {name: c for name, c in found if group is None or c.group == group}
 
     @classmethod
     def plausible_range(cls, name: str):
