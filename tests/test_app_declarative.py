@@ -208,3 +208,40 @@ def test_app_holds_no_geometry_formulas():
             if isinstance(node, ast.BinOp):
                 attrs = {n.attr for n in ast.walk(node) if isinstance(n, ast.Attribute)}
                 assert not attrs & set(GEOMETRY_FIELDS), f"{path.name}:{node.lineno}: {attrs & set(GEOMETRY_FIELDS)}"
+
+
+# --- the busy indicator waits ----------------------------------------------------------------
+def test_busy_indicator_shows_only_for_a_run_still_going(dash):
+    """Served, "computing…" shows only for a run still going after BUSY_DELAY_S; a quick run
+    changes nothing in the sidebar. Without a server (tests, scripts) it follows at once."""
+    from panel.io.state import set_curdoc
+
+    from app.dashboard import BUSY_DELAY_S
+
+    class Doc:
+        session_context = object()
+
+        def __init__(self):
+            self.timeouts = []
+
+        def add_timeout_callback(self, cb, ms):
+            self.timeouts.append((cb, ms))
+
+    c = dash.controls
+    doc = Doc()
+    with set_curdoc(doc):
+        dash.state.computing = True
+        assert not c.spinner.visible and c.status.object == ""
+        assert [ms for _, ms in doc.timeouts] == [int(BUSY_DELAY_S * 1000)]
+        dash.state.computing = False  # a quick run: done before the delay
+        doc.timeouts.pop()[0]()
+        assert not c.spinner.visible and c.status.object == ""
+        dash.state.computing = True  # a slow one: still going when the delay is over
+        doc.timeouts.pop()[0]()
+        assert c.spinner.visible and c.status.object == "computing…"
+        dash.state.computing = False
+        assert not c.spinner.visible and c.status.object == ""
+    dash.state.computing = True  # not served: at once
+    assert c.spinner.visible
+    dash.state.computing = False
+    assert not c.spinner.visible
