@@ -9,15 +9,16 @@ notifications. Nothing here is created at import time: every session gets its ow
 from __future__ import annotations
 
 import io
+from functools import partial
 
 import panel as pn
-from bokeh.models import Range1d
+from bokeh.models import CustomJS, Range1d
 
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
-from .state import ADVANCED_FIELDS, PRESETS, DashboardState, describe, run_label
+from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
 from .studies import StudiesView
 from .views import (
     ComponentsPlot,
@@ -31,12 +32,42 @@ from .views import (
 )
 
 PRESET_PROMPT = "Choose a preset…"
-SLIDER_FORMATS = {
-    "inlet_pressure_bar_g": "0.0",
-    "speed_rpm": "0",
-    "flywheel_inertia_kgm2": "0.0000",
-    "slot_clearance_mm": "0.000",
+#: The busy indicator shows for a run still going after this (s); quicker runs just update the plots.
+BUSY_DELAY_S = 0.25
+#: The words on the Type-I/II switch (the one main control that is a choice).
+VARIANT_OPTIONS = {"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"}
+
+
+#: BokehJS (3.10) rewrites the text of each renderer's position stylesheet on every paint,
+#: also when it has not changed; each rewrite makes the browser restyle, and the next
+#: visual-property read (``getComputedStyle``, bokeh/bokeh#15286) pays for it: about half
+#: the paint time of a plot. This skips writes of the text a sheet already holds (the
+#: result is the same) and does nothing if BokehJS changes its internals.
+SKIP_UNCHANGED_STYLESHEET_JS = """
+try {
+  const S = Bokeh.require("core/dom").InlineStyleSheet
+  const write = S && S.prototype._update
+  if (typeof write === "function" && !write.rvmodel_skips_unchanged) {
+    const guarded = function (css) { if (this.el.textContent !== css) write.call(this, css) }
+    guarded.rvmodel_skips_unchanged = true
+    S.prototype._update = guarded
+  }
+} catch (err) {
+  console.warn("rvmodel: stylesheet guard not installed", err)
 }
+"""
+
+
+class Slider(pn.widgets.FloatSlider):
+    """A FloatSlider whose browser events are handled at once.
+
+    Panel waits 20 ms (``_debounce``, which subclasses may set) before it processes a
+    widget's first change from the browser, to batch further changes. For these sliders
+    the wait only delays every run by 20 ms: the runner already merges the requests of a
+    drag (one run in flight per session, the newest pending one next).
+    """
+
+    _debounce = 0
 
 
 class Controls(pn.viewable.Viewer):
@@ -51,28 +82,30 @@ class Controls(pn.viewable.Viewer):
         super().__init__(**params)
         self.state = state
         self.widgets: dict[str, pn.widgets.Widget] = {}
-        for name in SLIDER_FORMATS:
+        for name in MAIN_FIELDS:  # sliders for numbers, a switch for the variant
             prm = state.param[name]
-            w = pn.widgets.FloatSlider(
+            if prm.__class__.__name__ == "Selector":
+                w = pn.widgets.RadioButtonGroup(
+                    label=prm.label,
+                    options={k: v for k, v in VARIANT_OPTIONS.items() if v in prm.objects},
+                    value=getattr(state, name),
+                    color="primary",
+                    variant="outline",
+                    sizing_mode="stretch_width",
+                    description=prm.doc,
+                )
+                self._link(w, name, throttled=False)
+                continue
+            w = Slider(
                 label=prm.label,
                 start=prm.bounds[0],
                 end=prm.bounds[1],
                 step=prm.step,
                 value=getattr(state, name),
-                format=SLIDER_FORMATS[name],
+                format=CONTROLS[name].format,
                 sizing_mode="stretch_width",
             )
             self._link(w, name)
-        self.widgets["variant"] = pn.widgets.RadioButtonGroup(
-            label="Variant",
-            options={"Type-I (rotor shaft)": "I", "Type-II (cylinder shaft)": "II"},
-            value=state.variant,
-            color="primary",
-            variant="outline",
-            sizing_mode="stretch_width",
-            description=state.param["variant"].doc,
-        )
-        self._link(self.widgets["variant"], "variant", throttled=False)
         self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
         self.preset = pn.widgets.Select(
             label="Preset (paper's cases)",
@@ -84,11 +117,10 @@ class Controls(pn.viewable.Viewer):
 
         self.advanced_widgets: dict[str, pn.widgets.Widget] = {}
         groups: dict[str, list] = {}
-        for f in ADVANCED_FIELDS:
-            d = describe(f.name)
-            w = self._advanced_widget(f.name, d)
-            self.advanced_widgets[f.name] = w
-            groups.setdefault(f.group, []).append(w)
+        for group, names in ADVANCED_GROUPS.items():
+            for name in names:
+                w = self.advanced_widgets[name] = self._advanced_widget(name, describe(name))
+                groups.setdefault(group, []).append(w)
         self.params_upload = pn.widgets.FileInput(
             accept=".toml,text/plain", multiple=False, sizing_mode="stretch_width", label="Load parameter file",
             description="A parameter set from `rvmodel calibrate --out FIT.toml` (name = value lines).",
@@ -278,9 +310,27 @@ class Controls(pn.viewable.Viewer):
         return io.StringIO(res.to_csv() if res is not None else "")
 
     def _show_computing(self, *events) -> None:
-        self.spinner.value = self.state.computing
-        self.spinner.visible = self.state.computing
-        self.status.object = "computing…" if self.state.computing else ""
+        """The busy indicator; in a served page only for a run still going after BUSY_DELAY_S.
+
+        A quick run (most are) then changes nothing in the page but the plots: showing and
+        hiding the spinner for it would re-lay out the sidebar twice per slider step.
+        """
+        doc = pn.state.curdoc
+        if self.state.computing and doc is not None and doc.session_context is not None:
+            doc.add_timeout_callback(partial(self._show_if_busy, doc), int(BUSY_DELAY_S * 1000))
+            return
+        self._set_busy(self.state.computing)
+
+    def _show_if_busy(self, doc) -> None:
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            self._set_busy(self.state.computing)
+
+    def _set_busy(self, busy: bool) -> None:
+        if self.spinner.visible != busy:
+            self.spinner.param.update(value=busy, visible=busy)
+            self.status.object = "computing…" if busy else ""
 
     def _show_error(self, *events) -> None:
         self.error_alert.object = plain(self.state.error)
@@ -401,6 +451,7 @@ class Dashboard(pn.viewable.Viewer):
         """Set up for a served session: run the model off the event loop from now on."""
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
+            doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
             self.state.runner = runner = SessionRunner(doc)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)
@@ -440,6 +491,10 @@ class Dashboard(pn.viewable.Viewer):
             accent="#1f77b4",
             header_background="#1f4e79",
             font_url="",  # no Google Fonts: the page must work offline (lab networks, Docker)
+            # no header spinner: Panel spins it for every event of any session, for about 0.5 s,
+            # and its animation costs the browser ~70 ms of CPU per slider step (measured);
+            # the controls' own indicator shows for a run that takes longer than BUSY_DELAY_S
+            busy_indicator=None,
         )
 
     def __panel__(self):
