@@ -412,6 +412,8 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     the table is the same either way). Deterministic. See the module docstring.
     """
     t0 = time.perf_counter()
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers = {workers!r} must be a whole number of cores, at least 1")
     base = Parameters() if base is None else base
     fit = list(dict.fromkeys(fit))
     if not fit:

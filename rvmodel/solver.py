@@ -508,6 +508,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     p = params if params is not None else Parameters()
     if not isinstance(p, Parameters):
         raise TypeError("simulate() takes an rvmodel.Parameters")
+    if start is not None and not isinstance(start, Result):
+        raise TypeError(f"start must be an rvmodel.Result of an earlier run, not {type(start).__name__}")
     s = Setup(p)
     motor = p.load == "motor"
     warm = warm_start(start, p) if start is not None else None

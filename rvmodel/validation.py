@@ -125,6 +125,8 @@ def validate(
     ConvergenceError, ValueError
         From :func:`rvmodel.simulate` if a case does not run.
     """
+    if not (isinstance(workers, int) and workers >= 1):
+        raise ValueError(f"workers = {workers!r} must be a whole number of threads, at least 1")
     params = Parameters() if params is None else params
     columns = MODEL_COLUMNS if columns is None else list(columns)
     table = load_table3()

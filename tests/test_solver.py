@@ -567,6 +567,11 @@ def test_warm_start_from_a_nearby_point_gives_the_same_state_sooner(cold_runs, n
     assert r.params == p
 
 
+def test_a_start_that_is_not_a_result_is_refused():
+    with pytest.raises(TypeError, match="start must be an rvmodel.Result"):
+        rvmodel.simulate(Parameters(), start="run.csv")
+
+
 def test_warm_start_from_another_state_layout_is_ignored(runs):
     """A Type-II or clearance result cannot seed a Type-I rigid run: it starts cold, and says so."""
     from rvmodel.solver import warm_start

@@ -119,6 +119,12 @@ def test_validate_in_threads_gives_the_same_table():
     pd.testing.assert_frame_equal(two, one)
 
 
+@pytest.mark.parametrize("workers", [0, -1, 1.5])
+def test_validate_refuses_a_bad_thread_count(workers):
+    with pytest.raises(ValueError, match="workers"):
+        validate(workers=workers)
+
+
 def test_calibrated_defaults_reach_the_readme_figures():
     """The README's validation table (calibrated defaults): at least 5 of 6 peaks within ±10 %."""
     df = validate(columns=[MODEL_COLUMNS[0]])
