@@ -42,6 +42,7 @@ I_c from a mass estimate).
 from __future__ import annotations
 
 import contextlib
+import functools
 import itertools
 import math
 import re
@@ -408,8 +409,10 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     ``priors``: {name: Prior or (mean, sd)}; by default :data:`DEFAULT_PRIORS` for the fitted
     names among them (pass ``{}`` for none). ``progress``: an object with ``update(n)``
     (e.g. a tqdm bar), called once per model run (for the leave-one-out fits once per fit,
-    with its runs). ``workers``: processes for the leave-one-out fits (1: in this process;
-    the table is the same either way). Deterministic. See the module docstring.
+    with its runs). ``workers``: cores to use: the cases of one evaluation run in that many
+    threads (the compiled integrator releases the GIL) and the leave-one-out fits in that
+    many processes (1: all in this thread; the report is the same either way).
+    Deterministic. See the module docstring.
     """
     t0 = time.perf_counter()
     if not (isinstance(workers, int) and workers >= 1):
@@ -511,28 +514,19 @@ def _loo_fit(base, names, data: Data, priors, data_sd, u_opt, i):
 
 def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray, workers: int = 1):
     """The leave-one-out table and its RMS error (%); ``workers`` > 1: the fits in a process pool."""
-    args = (prob.base, prob.names, data, prob.priors, prob.data_sd, u_opt)
-    results = []
-    if workers > 1:
-        from .sweeps import process_pool
+    from .sweeps import process_pool
 
-        with process_pool(min(workers, len(data))) as pool:
-            futures = [pool.submit(_loo_fit, *args, i) for i in range(len(data))]
-            for fut in futures:  # in case order; the progress bar moves as each one ends
-                results.append(fut.result())
-                _count(prob, results[-1][1])
-    else:
-        for i in range(len(data)):
-            results.append(_loo_fit(*args, i))
-            _count(prob, results[-1][1])
-    table = pd.DataFrame([row for row, _ in results])
+    fit_case = functools.partial(_loo_fit, prob.base, prob.names, data, prob.priors, prob.data_sd, u_opt)
+    rows = []
+    with process_pool(min(workers, len(data))) if workers > 1 else contextlib.nullcontext() as pool:
+        # in case order; the progress bar moves as each fit ends
+        for row, runs in (pool.map if pool is not None else map)(fit_case, range(len(data))):
+            rows.append(row)
+            prob.runs += runs
+            if prob.progress is not None:
+                prob.progress.update(runs)
+    table = pd.DataFrame(rows)
     return table, float(np.sqrt(np.nanmean(table["error_pct"] ** 2)))
-
-
-def _count(prob: _Problem, runs: int):
-    prob.runs += runs
-    if prob.progress is not None:
-        prob.progress.update(runs)
 
 
 def main(argv=None) -> int:

@@ -216,19 +216,14 @@ def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, jac, work):
 
 
 @jit
-def _shifted_factor(jac, shift, nd, lu, piv):
-    """Factorise shift·I − J over the dynamic block (``shift`` and ``lu`` real or complex)."""
+def _iteration_matrix(jac, h, gamma, nd, lu, piv):
+    """Factorise I/(hγ) − J over the dynamic block."""
+    inv = 1.0 / (h * gamma)
     for i in range(nd):
         for c in range(nd):
             lu[i, c] = -jac[i, c]
-        lu[i, i] += shift
+        lu[i, i] += inv
     _lu_factor(lu, piv, nd)
-
-
-@jit
-def _iteration_matrix(jac, h, gamma, nd, lu, piv):
-    """Factorise I/(hγ) − J over the dynamic block."""
-    _shifted_factor(jac, 1.0 / (h * gamma), nd, lu, piv)
 
 
 @jit

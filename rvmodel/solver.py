@@ -156,10 +156,16 @@ class Setup:
         return v_s, v_d
 
 
-def _initial_state(s: Setup):
-    v_s, v_d = s.volumes_at_zero()
-    y = np.zeros(N_STATE)
+def _newborn_pocket(s: Setup, y):
+    """The hand-over rule at θ = 0: the new suction pocket holds inlet gas in its volume (PHYSICS.md §2)."""
+    v_s, _ = s.volumes_at_zero()
     y[STATE.MS], y[STATE.TS] = s.rho_in * v_s, s.t_in
+
+
+def _initial_state(s: Setup):
+    _, v_d = s.volumes_at_zero()
+    y = np.zeros(N_STATE)
+    _newborn_pocket(s, y)
     y[STATE.MD], y[STATE.TD] = s.rho_out * v_d, s.t_in  # first guess: an expanded pocket at the outlet
     y[STATE.W] = s.omega_start
     y[STATE.WC] = s.omega_start * s.k0
@@ -169,9 +175,8 @@ def _initial_state(s: Setup):
 
 def _next_state(s: Setup, y_end):
     """Start of the next revolution: the suction pocket becomes the discharge chamber."""
-    v_s, _ = s.volumes_at_zero()
     y = np.zeros(N_STATE)
-    y[STATE.MS], y[STATE.TS] = s.rho_in * v_s, s.t_in
+    _newborn_pocket(s, y)
     y[STATE.MD], y[STATE.TD] = y_end[STATE.MS], y_end[STATE.TS]
     y[STATE.W] = y_end[STATE.W]
     y[STATE.PHI], y[STATE.WC] = y_end[STATE.PHI], y_end[STATE.WC]
@@ -516,8 +521,7 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     steps = rejected = rhs_calls = warmup = 0
     if warm is not None:
         y0, omega_zero = warm
-        # the newborn pocket holds this run's inlet gas (the hand-over rule, _next_state)
-        y0[STATE.MS], y0[STATE.TS] = _initial_state(s)[[STATE.MS, STATE.TS]]
+        _newborn_pocket(s, y0)  # this run's inlet gas, not the earlier run's
     else:
         # omega_zero: the frequency controller's setting, the motor's zero-torque speed
         y0, omega_zero, warmup, steps, rhs_calls = _warm_up(s, _initial_state(s), s.omega_set, stop)

@@ -22,6 +22,7 @@ References
 
 from __future__ import annotations
 
+import contextlib
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -140,11 +141,9 @@ def validate(
     def peak(p):
         return (simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"]
 
-    if workers > 1:  # threads: the compiled integrator releases the GIL
-        with ThreadPoolExecutor(workers) as pool:
-            peaks = list(pool.map(peak, runs))
-    else:
-        peaks = [peak(p) for p in runs]
+    # threads: the compiled integrator releases the GIL
+    with ThreadPoolExecutor(workers) if workers > 1 else contextlib.nullcontext() as pool:
+        peaks = list((pool.map if pool is not None else map)(peak, runs))
     n = len(table)
     for k, col in enumerate(columns):
         out[col.peak_column] = peaks[k * n : (k + 1) * n]
