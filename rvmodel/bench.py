@@ -107,7 +107,7 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> d
 
     import rvmodel
     from rvmodel import fluid
-    from rvmodel.kernel import rhs
+    from rvmodel.kernel import FREE, rhs
     from rvmodel.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
     from rvmodel.solver import run_revolution
 
@@ -118,7 +118,7 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> d
     st_s, st_d = np.empty(fluid.NQ), np.empty(fluid.NQ)
 
     def f(theta, y):
-        rhs(float(theta), np.ascontiguousarray(y), P, tab.grid, tab.props, tab.transport, dy, aux, st_s, st_d)
+        rhs(float(theta), np.ascontiguousarray(y), P, tab.grid, tab.props, tab.transport, dy, aux, st_s, st_d, FREE)
         return dy.copy()
 
     atol = 1e-3 * rtol * np.maximum(np.abs(run.y).max(axis=0), 1e-30)

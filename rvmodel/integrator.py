@@ -31,6 +31,23 @@ output rows come from the method's dense output; the steps are clipped only at t
 angles where a port schedule has a corner (``breaks``), where the right-hand side is not
 smooth.
 
+**Flow reversals.** Where a port flow or the leakage changes sign, the enthalpy it carries
+switches to the other side's (kernel.rhs): a kink, continuous but with a slope jump of
+dṁ/dp · Δh, which is large at an open port (the discharge chamber sits within about 1 Pa
+of p_out, the suction chamber within a few Pa of p_in while the inlet is open). The stages
+of a stiff step overshoot such a reversal even where the solution never reaches it, and
+the step control, which assumes a smooth function, then rejects step after step: before
+this, 300 of 1 450 attempted steps of a default revolution, most of them at 300-360°.
+Each step therefore holds every flow in the direction its pressure difference has at the
+step's start (``hold``; kernel.rhs ``lock``); outputs and step ends are evaluated free.
+A reversal on the solution itself falls inside one step, which integrates its remainder
+with the held enthalpy: since the flow is zero at the reversal, that costs an error of
+second order in the step (measured: no change against LSODA at rtol 1e-8, whose steps
+follow the kinks, tests/test_reference.py; ending such steps at the reversal by a secant
+retry was tried, saved 4 % of the right-hand sides at rtol 1e-5 and chattered in the
+loose warm-up, where the flows' signs are within the integration noise). A default
+revolution: 9 300 right-hand sides and 35 rejections instead of 15 300 and 320.
+
 scipy's LSODA on the same right-hand side is the slow reference (tests/test_reference.py,
 ``python -m rvmodel.bench``).
 """
@@ -42,8 +59,8 @@ import numpy as np
 from . import fluid
 from ._jit import jit
 from .contact import KNOCK_SPEED_MIN
-from .kernel import contact_state, rhs
-from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, STATUS
+from .kernel import FREE, contact_state, rhs
+from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, PARAM, STATUS
 
 # --- step-size control (Hairer & Wanner II, §IV.8) ----------------------------------------
 #: Safety factor on the optimal step from the error estimate.
@@ -198,7 +215,7 @@ def _lu_solve(lu, piv, b, n):
 
 # --- pieces of a step ---------------------------------------------------------------------
 @jit
-def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, jac, work):
+def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work):
     """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ."""
     ytmp, f1, aux, st_s, st_d = work
     n = y.shape[0]
@@ -207,10 +224,10 @@ def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, jac, work):
         if c < nd:
             dlt = JAC_EPS * max(abs(y[c]), floor[c])
             ytmp[c] += dlt
-            rhs(theta, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
+            rhs(theta, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
         else:
             dlt = JAC_EPS * max(h_theta, 1e-3)
-            rhs(theta + dlt, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
+            rhs(theta + dlt, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
 
@@ -236,7 +253,7 @@ def _physical(y):
 
 
 @jit
-def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, m, U, ynew, err_vec, work):
+def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew, err_vec, work):
     """One step of the method with coefficients ``m``; U[i] the stage increments.
 
     Returns False if a stage left the physical range (the step is then rejected).
@@ -258,7 +275,7 @@ def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, m, U, ynew, err_
                 ytmp[k] = acc
             if not _physical(ytmp):
                 return False
-            rhs(theta + c[i] * h, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d)
+            rhs(theta + c[i] * h, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
             fi = f1
         ui = U[i]
         for k in range(n):
@@ -357,7 +374,7 @@ def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, d
             _write_output(j_out, y1, aux_end, out_y, out_aux)
         else:
             _dense_state((t_out - theta) / h, y0, y1, f0, f1, h, U, dense, ydense)
-            rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4])
+            rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], FREE)
             counts[COUNT.RHS] += 1
             out_y[j_out, :] = ydense
             extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
@@ -377,7 +394,7 @@ def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense,
     for q in range(1, N_INSIDE + 1):
         t = q / (N_INSIDE + 1.0)
         _dense_state(t, y0, y1, f0, f1, h, U, dense, ydense)
-        rhs(theta + t * h, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4])
+        rhs(theta + t * h, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], FREE)
         extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
         extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
         extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
@@ -421,7 +438,7 @@ def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
 def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work):
     """The first row at θ = 0: f₀, the outputs, the extremes and the contact state; returns the
     index of the first corner after θ = 0."""
-    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4])
+    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4], FREE)
     counts[COUNT.RHS] += 1
     extremes[EXTREME.F_MAX] = 0.0
     extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
@@ -442,7 +459,7 @@ def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knock
 
     Returns (θ_new, the next output row, the index of the next corner).
     """
-    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4])
+    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], FREE)
     counts[COUNT.RHS] += 1
     j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
                           out_y, out_aux, extremes, counts, ydense, dy, work)  # fmt: skip
@@ -460,7 +477,18 @@ def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knock
 
 
 @jit
-def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, stop,
+def _hold_directions(y_aux, P, lock):
+    """Hold each port flow and the leakage in the direction its pressure difference has at the
+    step's start (outputs ``y_aux`` there): the stages of the step then see one smooth
+    right-hand side (kernel.rhs, ``lock``)."""
+    p_s, p_d = y_aux[AUX.PS], y_aux[AUX.PD]
+    lock[LOCK.INLET] = FLOW.FORWARD if P[PARAM.PIN] >= p_s else FLOW.BACKWARD
+    lock[LOCK.OUTLET] = FLOW.FORWARD if p_d >= P[PARAM.POUT] else FLOW.BACKWARD
+    lock[LOCK.LEAK] = FLOW.FORWARD if p_s >= p_d else FLOW.BACKWARD
+
+
+@jit
+def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, hold, stop,
               out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
     """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 equally spaced rows.
 
@@ -472,6 +500,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
     nd : leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
     h_init : first step (rad)                 method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse)
     breaks : sorted angles (rad) where the right-hand side has a corner: steps end there
+    hold : bool, hold the flows' directions over each step (the default; see the module
+        docstring, "Flow reversals"); False gives every stage the free right-hand side
     stop : int64 array (1,), checked once per step: non-zero stops the run (status STOPPED)
     out_y : (n_out + 1, N_STATE), out_aux : (n_out + 1, N_AUX) outputs
     events : (max_events, 2) output: angle (rad) and approach speed (m/s) of each vane knock
@@ -497,6 +527,7 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
     ydense = np.empty(n)
     U = np.empty((s, n))
     aux = np.empty(N_AUX)
+    lock = FREE.copy()
     work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
     jac = np.empty((n, N_DYN + 1))
     lu = np.empty((N_DYN, N_DYN))
@@ -508,6 +539,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
 
     theta = 0.0
     i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work)
+    if hold:
+        _hold_directions(aux, P, lock)
     j_out = 1
     h = min(h_init, d_out)
     jac_age = jac_reuse
@@ -518,7 +551,7 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
             return STATUS.STOPPED
         h, t_next, hit = _clip_step(theta, h, breaks, i_break, theta_end, d_out)
         if jac_age >= jac_reuse:
-            _jacobian(theta, y, f0, nd, floor, d_out, P, tab, jac, work)
+            _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work)
             counts[COUNT.JACOBIANS] += 1
             counts[COUNT.RHS] += nd + 1
             jac_age = 0
@@ -526,7 +559,7 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
         if h != h_lu:
             _iteration_matrix(jac, h, gamma, nd, lu, piv)
             h_lu = h
-        ok = _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, coeffs, U, ynew, err_vec, work)
+        ok = _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, coeffs, U, ynew, err_vec, work)
         counts[COUNT.RHS] += s - 1
         err = _error_norm(err_vec, y, ynew, rtol, floor, nd) if ok else np.inf
         n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
@@ -548,6 +581,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
         theta, j_out, i_break = _accept(theta, h, t_next if hit else theta + h, y, ynew, f0, fnew, U, dense, aux, P,
                                         tab, knocks, j_out, n_out, d_out, breaks, i_break, out_y, out_aux, extremes,
                                         counts, events, contact_prev, ydense, err_vec, work)  # fmt: skip
+        if hold:
+            _hold_directions(aux, P, lock)
         jac_age += 1
         h = h * _step_factor(err, err_order, rejected)
         rejected = False

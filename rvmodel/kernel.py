@@ -8,6 +8,8 @@ SI units. The slots of all three vectors (y, P, aux) are declared in :mod:`rvmod
 
 from __future__ import annotations
 
+import numpy as np
+
 from . import fluid
 from ._jit import jit
 from .chambers import temperature_rate
@@ -23,10 +25,22 @@ from .geometry import (
     vane_length_derivative,
 )
 from .heat import heat_flow
-from .layout import AUX, FRICTION, LEAK, LOAD, N_MOTOR, PARAM, STATE, SWITCH, VARIANT
+from .layout import AUX, FLOW, FRICTION, LEAK, LOAD, LOCK, N_MOTOR, PARAM, STATE, SWITCH, VARIANT
 from .loads import friction_torque, motor_torque
 
 # Every slot of y (state), P (parameters) and aux (outputs) is declared in rvmodel.layout.
+
+#: The lock that holds nothing: every flow carries its upstream's enthalpy (layout.FLOW.FREE).
+FREE = np.zeros(LOCK.N, dtype=np.int64)
+
+
+@jit
+def forward(lock, path, free_forward):
+    """Whether the flow ``path`` (layout.LOCK) counts as forward: as locked, or as its sign says."""
+    code = lock[path]
+    if code == FLOW.FREE:
+        return free_forward
+    return code == FLOW.FORWARD
 
 
 @jit
@@ -39,11 +53,22 @@ def contact_state(theta, y, P):
 
 
 @jit
-def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
+def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     """dy/dθ at rotor angle θ (rad, 0..2π of the current revolution) into ``dy``.
 
     ``aux`` receives pressures, volumes, torques and flows (layout.AUX); ``st_s`` and
     ``st_d`` are work arrays (fluid.NQ,) for the two chamber property sets.
+
+    ``lock`` (int64, layout.LOCK) says, for each port and the leakage, which enthalpy its
+    flow carries: the upstream one, as the pressure difference says (FLOW.FREE, the
+    physics: pass :data:`FREE`), or that of the direction the integrator holds over one
+    step (FLOW.FORWARD / BACKWARD). Where a flow changes sign the carried enthalpy switches:
+    the right-hand side is continuous there (the flow is zero) but its slope jumps by
+    dṁ/dp · Δh, which near an open port (large dṁ/dp) is a kink the step control trips
+    over. The step control sees a smooth function if each step holds the directions of its
+    start (integrator, "Flow reversals"). A held direction differs from the free one only
+    where a stage, or the step's own end, is past a reversal; outputs and step ends are
+    evaluated free.
     """
     rr, rc, length = P[PARAM.RR], P[PARAM.RC], P[PARAM.L]
     m_s, t_s, m_d, t_d, w = y[STATE.MS], y[STATE.TS], y[STATE.MD], y[STATE.TD], y[STATE.W]
@@ -66,7 +91,11 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     m_in = nozzle_flow(a_in, P[PARAM.PIN], P[PARAM.TIN], p_s, t_s)
     m_out = nozzle_flow(a_out, p_d, t_d, P[PARAM.POUT], P[PARAM.TOUT])
     kind = int(P[PARAM.LEAK])
-    mu_leak = fluid.transport_at(transport, t_s if p_s >= p_d else t_d)[0] if kind == LEAK.FANNO else 0.0
+    # the direction of each flow (its sign): down its pressure difference, or as held
+    fwd_in = forward(lock, LOCK.INLET, P[PARAM.PIN] >= p_s)
+    fwd_out = forward(lock, LOCK.OUTLET, p_d >= P[PARAM.POUT])
+    fwd_leak = forward(lock, LOCK.LEAK, p_s >= p_d)
+    mu_leak = fluid.transport_at(transport, t_s if fwd_leak else t_d)[0] if kind == LEAK.FANNO else 0.0
     m_leak = internal_leakage(kind, p_s, t_s, p_d, t_d, rrc - rr, length, P[PARAM.TV], P[PARAM.GAPR], P[PARAM.GAPE],
                               P[PARAM.LTAN], P[PARAM.CDLEAK], mu_leak)  # fmt: skip
 
@@ -86,13 +115,13 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     # energy balances (Σ ṁ_in (h_in − h) over inflows only)
     ex_s = 0.0
     ex_d = 0.0
-    if m_in > 0.0:
+    if fwd_in:
         ex_s += m_in * (P[PARAM.HIN] - h_s)
-    if m_leak < 0.0:
-        ex_s += -m_leak * (h_d - h_s)
-    else:
+    if fwd_leak:
         ex_d += m_leak * (h_s - h_d)
-    if m_out < 0.0:
+    else:
+        ex_s += -m_leak * (h_d - h_s)
+    if not fwd_out:
         ex_d += -m_out * (P[PARAM.HOUT] - h_d)
     dm_s = m_in - m_leak
     dm_d = m_leak - m_out
@@ -143,8 +172,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d):
     dy[STATE.T] = inv_w
     dy[STATE.M_IN] = m_in * inv_w
     dy[STATE.M_OUT] = m_out * inv_w
-    dy[STATE.H_IN] = m_in * (P[PARAM.HIN] if m_in > 0.0 else h_s) * inv_w
-    dy[STATE.H_OUT] = m_out * (h_d if m_out > 0.0 else P[PARAM.HOUT]) * inv_w
+    dy[STATE.H_IN] = m_in * (P[PARAM.HIN] if fwd_in else h_s) * inv_w
+    dy[STATE.H_OUT] = m_out * (h_d if fwd_out else P[PARAM.HOUT]) * inv_w
     dy[STATE.W_GAS] = w_ind  # the chambers' indicated work (the first law's W)
     dy[STATE.Q] = (q_s + q_d) * inv_w
     dy[STATE.W_FRIC] = m_f

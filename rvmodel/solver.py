@@ -191,12 +191,14 @@ MAX_TRACE = 20000
 
 
 def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rtol=None, method=None,
-                   stop=None) -> Run:  # fmt: skip
+                   stop=None, hold_flows=True) -> Run:  # fmt: skip
     """Integrate one revolution from ``y0`` (state at θ = 0) and return its record.
 
     ``omega_zero``: the motor's zero-torque speed for this revolution (rad/s; default the set
     speed); ``rtol`` and ``method`` default to the parameters' and DEFAULT_METHOD; ``stop``:
-    an int64 array (1,) checked once per step, non-zero stops the integration (RunStopped).
+    an int64 array (1,) checked once per step, non-zero stops the integration (RunStopped);
+    ``hold_flows``: hold the flows' directions over each step (integrator, "Flow reversals";
+    False only to compare).
     """
     P = s.P.copy()
     P[PARAM.W0] = s.omega_set if omega_zero is None else omega_zero
@@ -212,7 +214,8 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     y0 = np.array(y0, dtype=float)
     status = I.integrate(
         y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
-        I.method_args(I.METHOD_NAMES[name]), s.breaks(), stop, out_y, out_aux, events, counts, extremes, trace,
+        I.method_args(I.METHOD_NAMES[name]), s.breaks(), bool(hold_flows), stop, out_y, out_aux, events, counts,
+        extremes, trace,
     )  # fmt: skip
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
@@ -280,20 +283,23 @@ def _advance(s: Setup, run: Run, omega_zero: float):
 
 
 #: Warm-up: a cold start under the motor load first runs revolutions with a cheap, loose
-#: method (ROS2, a W-method that keeps its Jacobian for a few steps, at rtol 1e-3: about a
-#: third of the right-hand sides of a Rodas4 revolution at 1e-5) until the mean speed of one
+#: method (ROS2, a W-method that keeps its Jacobian for a few steps, at rtol 1e-3: about
+#: 70 % of the right-hand sides of a Rodas4 revolution at 1e-5) until the mean speed of one
 #: is within WARMUP_TOL of the set speed, at most WARMUP_MAX. They bring the speed level
 #: and the motor's setting, the slowest marks, close to the periodic state; the stopping
 #: rule then judges only the revolutions at the requested method and rtol, so the result is
 #: that of a run without warm-up to within steady_tol (tests/test_solver.py). Measured at
-#: the Table-3 points, the prototype, Type-II and a flywheel (README, "Benchmark"): 3
-#: accurate revolutions instead of 4-5, 12-30 % fewer right-hand sides. At constant speed
-#: (no speed or motor state to settle) the accurate revolutions converge in two anyway: no
-#: warm-up there.
+#: the prototype, Type-II at 2 bar(g) and 120 rpm, a 0.01 kg·m² flywheel, 120 rpm, 360 rpm
+#: at 2 bar(g) and a 20 µm clearance, right-hand sides with no / one / two warm-up
+#: revolutions (with flows held over each step, integrator "Flow reversals"): 344 k /
+#: 307 k / 325 k in all; one is best in four of the six (a second one paid before the flows
+#: were held, when a Rodas4 revolution cost 2.4 times a ROS2 one; now 1.4 times). At
+#: constant speed (no speed or motor state to settle) the accurate revolutions converge in
+#: two anyway: no warm-up there.
 WARMUP_METHOD = "ros2"
 WARMUP_RTOL = 1e-3
 WARMUP_TOL = 1e-3
-WARMUP_MAX = 2
+WARMUP_MAX = 1
 
 
 def _warm_up(s: Setup, y0, omega_zero: float, stop):

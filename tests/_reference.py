@@ -65,7 +65,8 @@ def reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, n_out=360, scale=N
     st_d = np.empty(fluid.NQ)
 
     def f(theta, y):
-        K.rhs(float(theta), np.ascontiguousarray(y, dtype=float), P, grid, props, transport, dy, aux, st_s, st_d)
+        y = np.ascontiguousarray(y, dtype=float)
+        K.rhs(float(theta), y, P, grid, props, transport, dy, aux, st_s, st_d, K.FREE)
         return dy.copy()
 
     theta = np.linspace(0.0, 2.0 * np.pi, n_out + 1)
