@@ -4,9 +4,11 @@ Prints
 
 - warm: the median wall time of one operating point (default parameters, real gas) over
   ``--repeats`` calls in this process, after one warm-up call, for the default integrator
-  (Rodas4) with and without the solver's cheap warm-up revolutions and, side by side in
-  the same run, the methods it is compared with (ROS2, the integrator before it, and
-  Rodas5P); and started from a nearby result (``simulate(p, start=res)``);
+  (Rodas4) with and without the solver's cheap warm-up revolutions, and with the flows'
+  directions free in every stage (the solver before they were held over each step, with
+  its two warm-up revolutions) and, side by side in the same run, the methods it is
+  compared with (BDF, ROS2, the integrator before Rodas4, and Rodas5P); and started from a
+  nearby result (``simulate(p, start=res)``);
 - scipy's LSODA on the same compiled right-hand side (``kernel.rhs``) over the last
   revolution of the default point, from the same start state (``res.run``), against the
   compiled integrator: wall time, right-hand-side evaluations and the ratio;
@@ -66,18 +68,22 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, **changes):
+def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
+              **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
     ``warmup=False``: without the solver's cheap warm-up revolutions (the solver before
-    issue 8's warm-up, ``solver.WARMUP_MAX = 0``). Returns (times, summary of the last call).
+    issue 8's warm-up, ``solver.WARMUP_MAX = 0``); ``hold=False``: without holding the flows'
+    directions over each step (the solver before, ``solver.HOLD_FLOWS = False``, with the
+    two warm-up revolutions it had then). Returns (times, summary of the last call).
     """
     import rvmodel
     from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    saved = solver.WARMUP_MAX
-    solver.WARMUP_MAX = saved if warmup else 0
+    saved = solver.WARMUP_MAX, solver.HOLD_FLOWS
+    solver.WARMUP_MAX = (saved[0] if hold else 2) if warmup else 0
+    solver.HOLD_FLOWS = hold
     try:
         rvmodel.simulate(p, method=method, start=start)
         times = []
@@ -86,7 +92,7 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
             res = rvmodel.simulate(p, method=method, start=start)
             times.append(time.perf_counter() - t)
     finally:
-        solver.WARMUP_MAX = saved
+        solver.WARMUP_MAX, solver.HOLD_FLOWS = saved
     return times, res.summary
 
 
@@ -95,7 +101,7 @@ def _revolutions(summary) -> str:
             f"{summary['rhs_evaluations']} rhs")  # fmt: skip
 
 
-def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> dict:
+def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, method: str | None = None, **changes) -> dict:
     """One revolution of the periodic state, scipy LSODA against the compiled integrator.
 
     Both integrate ``kernel.rhs`` (compiled) from the start state of the last revolution of
@@ -129,7 +135,7 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, **changes) -> d
         sol = solve_ivp(f, (0.0, 2 * np.pi), y0, method="LSODA", rtol=rtol, atol=atol, first_step=1e-6)
         best_l = min(best_l, time.perf_counter() - t)
         t = time.perf_counter()
-        again = run_revolution(s, y0, P[PARAM.W0], rtol=rtol)
+        again = run_revolution(s, y0, P[PARAM.W0], rtol=rtol, method=method)
         best_c = min(best_c, time.perf_counter() - t)
     return dict(lsoda_s=best_l, lsoda_rhs=int(sol.nfev), lsoda_work_J=float(sol.y[STATE.W_GAS, -1]),
                 compiled_s=best_c, compiled_rhs=again.counts["rhs"], compiled_work_J=float(again.y[-1, STATE.W_GAS]),
@@ -177,16 +183,17 @@ def main(argv=None) -> int:
         )
     from .solver import DEFAULT_METHOD
 
-    methods = [DEFAULT_METHOD] + [m for m in ("ros2", "rodas5p") if m != DEFAULT_METHOD]
+    methods = [DEFAULT_METHOD] + [m for m in ("bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
     cases = [("one operating point (default, real gas)", {}, "10"),
              ("20 µm slot clearance (120 rpm, 2 bar g)", dict(slot_clearance_mm=0.02, speed_rpm=120.0,
                                                             inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
     for label, changes, target in cases:
-        for m, warmup in [(DEFAULT_METHOD, True), (DEFAULT_METHOD, False)] + [(x, True) for x in methods[1:]]:
+        runs = [(DEFAULT_METHOD, True, True), (DEFAULT_METHOD, False, True), (DEFAULT_METHOD, True, False)]
+        for m, warmup, hold in runs + [(x, True, True) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
-            times, summary = warm_time(repeats, method=m, warmup=warmup, **changes)
-            tag = f"{m}{'' if warmup else ', no warm-up'}"
+            times, summary = warm_time(repeats, method=m, warmup=warmup, hold=hold, **changes)
+            tag = f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
             print(
                 f"warm, {label}, {tag:19s}: median {statistics.median(times) * 1e3:.1f} ms over {repeats} "
                 f"(min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
@@ -199,13 +206,14 @@ def main(argv=None) -> int:
         f"warm, one operating point started from the 250 rpm result (simulate(p, start=res)): median "
         f"{statistics.median(times) * 1e3:.1f} ms (min {min(times) * 1e3:.1f}; {_revolutions(summary)})"
     )
-    cmp = lsoda_against_compiled()
-    print(
-        f"one revolution, rtol 1e-5: scipy LSODA on the compiled rhs {cmp['lsoda_s'] * 1e3:.1f} ms "
-        f"({cmp['lsoda_rhs']} rhs), compiled {cmp['method']} {cmp['compiled_s'] * 1e3:.1f} ms "
-        f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
-        f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
-    )
+    for m in (DEFAULT_METHOD, "bdf"):
+        cmp = lsoda_against_compiled(method=m)
+        print(
+            f"one revolution, rtol 1e-5: scipy LSODA on the compiled rhs {cmp['lsoda_s'] * 1e3:.1f} ms "
+            f"({cmp['lsoda_rhs']} rhs), compiled {cmp['method']} {cmp['compiled_s'] * 1e3:.1f} ms "
+            f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
+            f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
+        )
     cores = os.cpu_count() or 1
     for workers in sorted({1, cores}):
         vt = validate_time(rigid_only=True, workers=workers)

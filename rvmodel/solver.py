@@ -19,6 +19,7 @@ import numpy as np
 
 from . import fluid
 from . import integrator as I
+from .bdf import integrate_bdf
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .contact import damping_ratio
 from .flows import tangency_seal_length
@@ -48,9 +49,15 @@ from .run import Run
 
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
-#: The integration method (integrator.METHOD_NAMES): Rodas4, chosen on the measurements in
-#: the README ("Why numba"); "ros2" is the method before it, kept for the benchmark.
+#: The integration method: Rodas4, chosen on the measurements in the README ("Why numba");
+#: "bdf" (rvmodel.bdf, variable order 1-5) takes half its right-hand sides a revolution but
+#: its revolutions repeat only to about 2e-5, too coarse for steady_tol below 1e-4 (README);
+#: "ros2" is the method before Rodas4, kept for the benchmark.
 DEFAULT_METHOD = "rodas4"
+METHODS = ("rodas4", "bdf", "rodas5p", "ros2")
+#: Hold the flows' directions over each step (integrator, "Flow reversals"); False only to
+#: compare (the benchmark's "free flows" line).
+HOLD_FLOWS = True
 
 
 class ConvergenceError(RuntimeError):
@@ -191,19 +198,22 @@ MAX_TRACE = 20000
 
 
 def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rtol=None, method=None,
-                   stop=None, hold_flows=True) -> Run:  # fmt: skip
+                   stop=None, hold_flows=None) -> Run:  # fmt: skip
     """Integrate one revolution from ``y0`` (state at θ = 0) and return its record.
 
     ``omega_zero``: the motor's zero-torque speed for this revolution (rad/s; default the set
     speed); ``rtol`` and ``method`` default to the parameters' and DEFAULT_METHOD; ``stop``:
     an int64 array (1,) checked once per step, non-zero stops the integration (RunStopped);
     ``hold_flows``: hold the flows' directions over each step (integrator, "Flow reversals";
-    False only to compare).
+    default HOLD_FLOWS).
     """
     P = s.P.copy()
     P[PARAM.W0] = s.omega_set if omega_zero is None else omega_zero
     rtol = s.params.rtol if rtol is None else rtol
     name = method or DEFAULT_METHOD
+    if name not in METHODS:
+        raise ValueError(f"unknown integration method {name!r} (one of {', '.join(METHODS)})")
+    hold_flows = HOLD_FLOWS if hold_flows is None else hold_flows
     out_y = np.empty((N_OUT + 1, N_STATE))
     out_aux = np.empty((N_OUT + 1, N_AUX))
     events = np.zeros((MAX_EVENTS, 2))
@@ -212,10 +222,11 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     trace = np.full((MAX_TRACE, 4), np.nan)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     y0 = np.array(y0, dtype=float)
-    status = I.integrate(
+    integrate = integrate_bdf if name == "bdf" else I.integrate  # (BDF takes, and ignores, a tableau)
+    status = integrate(
         y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
-        I.method_args(I.METHOD_NAMES[name]), s.breaks(), bool(hold_flows), stop, out_y, out_aux, events, counts,
-        extremes, trace,
+        I.method_args(I.METHOD_NAMES.get(name, I.METHOD_RODAS4)), s.breaks(), bool(hold_flows), stop, out_y,
+        out_aux, events, counts, extremes, trace,
     )  # fmt: skip
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
@@ -451,8 +462,9 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     whose revolutions do not repeat at an ``rtol`` too coarse for ``steady_tol`` (above
     RTOL_NOISE_FACTOR × steady_tol). Other errors are not retried.
 
-    ``method``: the integration method (``"rodas4"``, the default; ``"rodas5p"``; ``"ros2"``,
-    the method before, for comparisons). ``stop``: an int64 array (1,) the integrator
+    ``method``: the integration method (``"rodas4"``, the default; ``"bdf"``, variable-order
+    BDF, about twice as fast a revolution at the default steady_tol; ``"rodas5p"``;
+    ``"ros2"``, the method before, for comparisons). ``stop``: an int64 array (1,) the integrator
     checks once per step; setting it non-zero from another thread stops the run
     (:class:`RunStopped`). The result's ``run`` attribute is the record of the last
     revolution (:class:`rvmodel.run.Run`).
