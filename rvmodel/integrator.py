@@ -17,6 +17,9 @@ Methods (one step loop, the method is a tableau; README, "Why numba", for the co
   2 stages, a W-method (its order holds for any matrix in place of J, so the Jacobian is
   reused for a few steps); cubic Hermite dense output. The integrator before this one.
 
+(``rvmodel.bdf`` is the variable-order BDF alternative, ``method="bdf"``, built from this
+module's pieces: README, "Benchmark".)
+
 All are written in the transformed form of Hairer & Wanner (§IV.7, Eq. 7.25):
 
     (I/(hγ) − J) U_i = f(θ + c_i h, y + Σ_j a_ij U_j) + Σ_j (c_ij/h) U_j + h d_i ∂f/∂θ,

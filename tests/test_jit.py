@@ -13,23 +13,25 @@ from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 
 _ONE_REV = """
-import json
+import json, sys
 from rvmodel.layout import STATE
 from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 s = Setup(Parameters())
-r = run_revolution(s, _initial_state(s))
+r = run_revolution(s, _initial_state(s), method=sys.argv[1])
 print(json.dumps({"work": r.y[-1, STATE.W_GAS], "mass": r.y[-1, STATE.M_IN], "steps": r.counts["steps"]}))
 """
 
 
 @pytest.mark.slow
-def test_plain_python_path_matches_compiled():
+@pytest.mark.parametrize("method", ["rodas4", "bdf"])
+def test_plain_python_path_matches_compiled(method):
     env = dict(os.environ, NUMBA_DISABLE_JIT="1")
-    out = subprocess.run([sys.executable, "-c", _ONE_REV], env=env, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", _ONE_REV, method], env=env, capture_output=True, text=True,
+                         check=True)  # fmt: skip
     plain = json.loads(out.stdout.strip().splitlines()[-1])
     s = Setup(Parameters())
-    r = run_revolution(s, _initial_state(s))
+    r = run_revolution(s, _initial_state(s), method=method)
     # not bit-identical (LLVM contracts multiply-adds, libm differs), so the step control
     # takes other steps; the answers agree to the integration tolerance
     assert abs(plain["steps"] - r.counts["steps"]) < 0.1 * r.counts["steps"]
