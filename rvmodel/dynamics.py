@@ -18,6 +18,7 @@ import numpy as np
 
 from ._jit import jit
 from .contact import contact_force, effective_mass
+from .fluid import inline_jit
 from .loads import motor_torque
 
 
@@ -35,7 +36,7 @@ def rigid_acceleration(drive, load_theta, omega, k, kp, i_rotor, i_cyl):
     return (drive - load_theta - i_cyl * k * kp * omega * omega) / (i_rotor + i_cyl * k * k)
 
 
-@jit
+@inline_jit
 def rigid_dynamics(drive, omega, k, kp, i_rotor, i_cyl, type2, constant_speed, coeffs, omega_zero):
     """Rigid vane: accelerations and load for the motor or the ideal speed controller.
 
@@ -49,13 +50,16 @@ def rigid_dynamics(drive, omega, k, kp, i_rotor, i_cyl, type2, constant_speed, c
     load_shaft : N·m, torque delivered to the load at the shaft (= −M_m)
     load_theta : N·m, the same referred to θ (virtual work: × k for Type-II)
     """
+    # the motor's torque at every call, also where the speed controller holds the shaft (then
+    # unused): the array ``coeffs`` is last used outside the branches, which lets numba drop
+    # its reference count once inlined into kernel.rhs (fluid.inline_jit)
+    motor = motor_torque(k * omega if type2 else omega, omega_zero, coeffs)
     if constant_speed:
         alpha = -kp * omega * omega / k if type2 else 0.0
         load_theta = drive - (i_rotor + i_cyl * k * k) * alpha - i_cyl * k * kp * omega * omega
         load_shaft = load_theta / k if type2 else load_theta
     else:
-        w_shaft = k * omega if type2 else omega
-        load_shaft = -motor_torque(w_shaft, omega_zero, coeffs)
+        load_shaft = -motor
         load_theta = k * load_shaft if type2 else load_shaft
         alpha = rigid_acceleration(drive, load_theta, omega, k, kp, i_rotor, i_cyl)
     return alpha, k * alpha + kp * omega * omega, load_shaft, load_theta
@@ -76,7 +80,7 @@ def slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl):
     return d * phi, d * (omega_c - k * omega) + dd * omega * phi
 
 
-@jit
+@inline_jit
 def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl, type2,
                        constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta, coupled=False,
                        coupling_torque=0.0):  # fmt: skip
@@ -96,6 +100,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
     contact : N, signed by the slot wall (+ for s > 0)      phi_dot : rad/s
     """
     s_n, s_dot = slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl)
+    motor = motor_torque(omega_c if type2 else omega, omega_zero, coeffs)  # at every call: see rigid_dynamics
     lever_c = np.sqrt(r_cyl * r_cyl - (r_cyl - r_rotor) ** 2 * np.sin(theta) ** 2)
     if constant_speed:  # the drive holds the shaft member: only the free one moves at the contact
         m_eff = i_rotor / (r_rc * r_rc) if type2 else i_cyl / (lever_c * lever_c)
@@ -111,7 +116,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
             alpha_c = 0.0
             load_shaft = q_c
         else:
-            load_shaft = coupling_torque if coupled else -motor_torque(omega_c, omega_zero, coeffs)
+            load_shaft = coupling_torque if coupled else -motor
             alpha_c = (q_c - load_shaft) / i_cyl
         alpha = (drive + q_r) / i_rotor
         load_theta = load_shaft * omega_c / omega
@@ -120,7 +125,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
             alpha = 0.0
             load_shaft = drive + q_r
         else:
-            load_shaft = coupling_torque if coupled else -motor_torque(omega, omega_zero, coeffs)
+            load_shaft = coupling_torque if coupled else -motor
             alpha = (drive - load_shaft + q_r) / i_rotor
         alpha_c = q_c / i_cyl
         load_theta = load_shaft

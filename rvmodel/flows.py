@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._jit import jit
-from .fluid import KAPPA_AIR, R_AIR
+from .fluid import KAPPA_AIR, R_AIR, inline_jit
 from .layout import LEAK
 
 #: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).
@@ -21,7 +21,7 @@ _PSI_LIN = R_LINEAR ** (2.0 / _K) - R_LINEAR ** ((_K + 1.0) / _K)
 C_CHOKED = np.sqrt(_K / R_AIR) * (2.0 / (_K + 1.0)) ** ((_K + 1.0) / (2.0 * (_K - 1.0)))
 
 
-@jit
+@inline_jit
 def _nozzle_forward(area, p_u, t_u, p_d):
     """Isentropic compressible nozzle flow p_u → p_d ≥ 0 (kg/s), choked or unchoked."""
     r = p_d / p_u
@@ -39,7 +39,7 @@ def _nozzle_forward(area, p_u, t_u, p_d):
     return area * p_u * np.sqrt(_C_NOZZLE / t_u * (x * x - r * x))
 
 
-@jit
+@inline_jit
 def nozzle_flow(area, p1, t1, p2, t2):
     """Signed isentropic nozzle flow from side 1 to side 2 (kg/s); backflow is negative.
 
@@ -75,7 +75,7 @@ def ramp(x, open_at, close_at, width):
 RE_CROSS = (24.0 / 0.079) ** (4.0 / 3.0)
 
 
-@jit
+@inline_jit
 def channel_flow(p1, t1, p2, t2, gap, width, length, mu):
     """Signed leakage through a narrow channel from side 1 to 2 (kg/s): Fanno-type flow.
 
@@ -105,7 +105,10 @@ def channel_flow(p1, t1, p2, t2, gap, width, length, mu):
     if g * dh / mu > RE_CROSS:
         # Blasius: G^(7/4) = dp2 D_h^(5/4) / (4 · 0.079 R T L μ^(1/4)); it has the larger
         # friction factor exactly when the laminar flux's Re exceeds RE_CROSS
-        g_turb = (dp2 * dh**1.25 / (4.0 * 0.079 * R_AIR * tu * length * mu**0.25)) ** (1.0 / 1.75)
+        # dh^1.25 as dh·√√dh and μ^0.25 as √√μ: two sqrt instead of two pow
+        g_turb = (dp2 * (dh * np.sqrt(np.sqrt(dh))) / (4.0 * 0.079 * R_AIR * tu * length * np.sqrt(np.sqrt(mu)))) ** (
+            1.0 / 1.75
+        )
         g = min(g, g_turb)
     g_choke = pu * C_CHOKED / np.sqrt(tu)
     return sign * min(g, g_choke) * area
@@ -123,7 +126,7 @@ def tangency_seal_length(gap, r_rotor, r_cyl):
     return 3.0 * np.pi / 8.0 * np.sqrt(2.0 * r_eq * max(gap, 1e-9))
 
 
-@jit
+@inline_jit
 def internal_leakage(kind, p_s, t_s, p_d, t_d, vane_out, length, vane_thickness, gap_r, gap_e, seal_length, cd, mu):
     """Internal leakage suction → discharge (kg/s; negative back), paper §2.2.
 

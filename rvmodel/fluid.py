@@ -22,9 +22,18 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 
-from ._jit import jit
+from ._jit import CACHE_DIR, jit
+
+#: ``jit`` (the same options) for the functions kernel.rhs calls that take or pass arrays,
+#: inlined into their callers by numba (not left to LLVM, which keeps them as calls). Every
+#: array argument of rhs is reference-counted (an atomic increment and decrement, ~5 ns each,
+#: ~10 arrays) unless numba's pruning pass can pair them up, and it cannot across a call that
+#: may raise (its error exit skips the decrements); inlined, nothing is left to raise. The
+#: functions stay ordinary dispatchers when called from Python.
+inline_jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy", inline="always")
 
 #: Specific gas constant of air, J/(kg K) (CoolProp: R/M with M = 28.9586 g/mol).
 R_AIR = 8.314462618 / 0.0289586
@@ -248,7 +257,7 @@ def isentropic_enthalpy_drop(tab: FluidTables, p_in, t_in, p_out) -> float:
     return float(h1 - state(tab, rho2, t2)[IH])
 
 
-@jit
+@inline_jit
 def _cell(grid, rho, T):
     """Grid cell (i, j) and fractions (fx, fy) of (ρ kg/m³, T K); the edge cell outside the grid."""
     x = (rho - grid[0]) / grid[1]
@@ -267,7 +276,7 @@ def interp2(grid, table, rho, T):
     )
 
 
-@jit
+@inline_jit
 def props_at(grid, props, rho, T, out):
     """Bilinear interpolation of the property tables at (ρ kg/m³, T K) into ``out`` (NQ,).
 

@@ -21,6 +21,18 @@ TWO_PI = 2.0 * np.pi
 
 
 @jit
+def trig(theta, r_rotor, r_cyl):
+    """ε = R_c − R_r, sin θ, cos θ and D = √(R_c² − ε² sin²θ) = R_c cos γ (m).
+
+    The terms all of the kinematics below share: :func:`rvmodel.kernel.rhs` computes them
+    once per call (a sin/cos pair costs ~10 ns and rhs needs them for six functions).
+    """
+    eps = r_cyl - r_rotor
+    s, c = np.sin(theta), np.cos(theta)
+    return eps, s, c, np.sqrt(r_cyl**2 - (eps * s) ** 2)
+
+
+@jit
 def vane_length(theta, r_rotor, r_cyl):
     """Distance from the rotor centre to the cylinder wall along the vane, R_rc (m).
 
@@ -32,17 +44,20 @@ def vane_length(theta, r_rotor, r_cyl):
     theta : numeric, rad
     r_rotor, r_cyl : float, m
     """
-    eps = r_cyl - r_rotor
-    s = np.sin(theta)
-    return np.sqrt(r_cyl**2 - (eps * s) ** 2) - eps * np.cos(theta)
+    eps, _, c, root = trig(theta, r_rotor, r_cyl)
+    return root - eps * c
 
 
 @jit
 def vane_length_derivative(theta, r_rotor, r_cyl):
     """dR_rc/dθ (m/rad), analytic derivative of :func:`vane_length`."""
-    eps = r_cyl - r_rotor
-    s, c = np.sin(theta), np.cos(theta)
-    return -(eps**2) * s * c / np.sqrt(r_cyl**2 - (eps * s) ** 2) + eps * s
+    eps, s, c, root = trig(theta, r_rotor, r_cyl)
+    return _vane_length_derivative(eps, s, c, root)
+
+
+@jit
+def _vane_length_derivative(eps, s, c, root):
+    return -(eps**2) * s * c / root + eps * s
 
 
 @jit
@@ -53,6 +68,12 @@ def gamma(theta, r_rotor, r_cyl):
     """
     eps = r_cyl - r_rotor
     return np.arcsin(eps * np.sin(theta) / r_cyl)
+
+
+@jit
+def _gamma(eps, s, r_cyl):
+    """γ (rad) of :func:`gamma` from ε and sin θ."""
+    return np.arcsin(eps * s / r_cyl)
 
 
 @jit
@@ -68,9 +89,12 @@ def kinematic_ratio(theta, r_rotor, r_cyl):
     The factor in the paper's Eq. 20. For the prototype k runs from R_r/R_c = 0.829 at
     θ = 0 to (R_c + ε)/R_c = 1.171 at θ = π.
     """
-    eps = r_cyl - r_rotor
-    s, c = np.sin(theta), np.cos(theta)
-    root = np.sqrt(r_cyl**2 - (eps * s) ** 2)  # = R_c cos γ
+    eps, _, c, root = trig(theta, r_rotor, r_cyl)  # root = R_c cos γ
+    return _kinematic_ratio(eps, c, root)
+
+
+@jit
+def _kinematic_ratio(eps, c, root):
     return 1.0 - eps * c / root
 
 
@@ -81,9 +105,12 @@ def kinematic_ratio_derivative(theta, r_rotor, r_cyl):
     With D = √(R_c² − ε² sin²θ) = R_c cos γ and k = 1 − ε cos θ / D:
     k' = ε sin θ / D − ε³ cos²θ sin θ / D³.
     """
-    eps = r_cyl - r_rotor
-    s, c = np.sin(theta), np.cos(theta)
-    d = np.sqrt(r_cyl**2 - (eps * s) ** 2)
+    eps, s, c, d = trig(theta, r_rotor, r_cyl)
+    return _kinematic_ratio_derivative(eps, s, c, d)
+
+
+@jit
+def _kinematic_ratio_derivative(eps, s, c, d):
     return eps * s / d - eps**3 * c * c * s / d**3
 
 
@@ -97,13 +124,18 @@ def swept_area_integral(theta, r_rotor, r_cyl, length):
     ∫ R_rc² dφ = ∫ (R_c² − ε² sin²φ + ε² cos²φ − 2ε cos φ √(R_c² − ε² sin²φ)) dφ, and
     ∫ cos φ √(R_c² − ε² sin²φ) dφ is elementary in u = ε sin φ.
     """
-    eps = r_cyl - r_rotor
-    u = eps * np.sin(theta)
-    root = np.sqrt(r_cyl**2 - u**2)
+    eps, s, c, root = trig(theta, r_rotor, r_cyl)
+    return _swept_area_integral(theta, eps, s, c, root, _gamma(eps, s, r_cyl), r_rotor, r_cyl, length)
+
+
+@jit
+def _swept_area_integral(theta, eps, s, c, root, gam, r_rotor, r_cyl, length):
+    """S(θ) of :func:`swept_area_integral` from :func:`trig`'s terms and γ = asin(ε sin θ / R_c)."""
+    u = eps * s
     # ∫₀^θ (R_c² − ε² sin²φ + ε² cos²φ) dφ = R_c² θ + ε² sin θ cos θ
-    a = r_cyl**2 * theta + eps**2 * np.sin(theta) * np.cos(theta)
+    a = r_cyl**2 * theta + eps**2 * s * c
     # ∫₀^θ 2ε cos φ √(R_c² − ε² sin²φ) dφ = u√(R_c² − u²) + R_c² asin(u/R_c)
-    b = u * root + r_cyl**2 * np.arcsin(u / r_cyl)
+    b = u * root + r_cyl**2 * gam
     return 0.5 * length * (a - b - r_rotor**2 * theta)
 
 
@@ -138,15 +170,23 @@ def chamber_volumes(theta, r_rotor, r_cyl, length, vane_thickness, dead_volume):
     -------
     v_s, dv_s, v_d, dv_d : m³, m³/rad, m³, m³/rad
     """
-    rrc = vane_length(theta, r_rotor, r_cyl)
-    drrc = vane_length_derivative(theta, r_rotor, r_cyl)
-    s = swept_area_integral(theta, r_rotor, r_cyl, length)
+    eps, s, c, root = trig(theta, r_rotor, r_cyl)
+    gam = _gamma(eps, s, r_cyl)
+    return _chamber_volumes(theta, eps, s, c, root, gam, r_rotor, r_cyl, length, vane_thickness, dead_volume)
+
+
+@jit
+def _chamber_volumes(theta, eps, s, c, root, gam, r_rotor, r_cyl, length, vane_thickness, dead_volume):
+    """:func:`chamber_volumes` from :func:`trig`'s terms and γ (shared with the kernel's other kinematics)."""
+    rrc = root - eps * c
+    drrc = _vane_length_derivative(eps, s, c, root)
+    swept = _swept_area_integral(theta, eps, s, c, root, gam, r_rotor, r_cyl, length)
     ds = 0.5 * length * (rrc**2 - r_rotor**2)
     vane = 0.5 * vane_thickness * length * (rrc - r_rotor)
     dvane = 0.5 * vane_thickness * length * drrc
     total = crescent_volume(r_rotor, r_cyl, length)
-    v_s = dead_volume + s - vane
-    v_d = dead_volume + total - s - vane
+    v_s = dead_volume + swept - vane
+    v_d = dead_volume + total - swept - vane
     return v_s, ds - dvane, v_d, -ds - dvane
 
 
@@ -160,8 +200,15 @@ def chamber_wall_areas(theta, v_s, v_d, r_rotor, r_cyl, length):
 
     Parameters: theta in rad; v_s, v_d in m³; r_rotor, r_cyl, length in m.
     """
-    th_c = theta - gamma(theta, r_rotor, r_cyl)
-    side = vane_length(theta, r_rotor, r_cyl) - r_rotor
+    return _chamber_wall_areas(theta, gamma(theta, r_rotor, r_cyl), vane_length(theta, r_rotor, r_cyl), v_s, v_d,
+                               r_rotor, r_cyl, length)  # fmt: skip
+
+
+@jit
+def _chamber_wall_areas(theta, gam, rrc, v_s, v_d, r_rotor, r_cyl, length):
+    """:func:`chamber_wall_areas` from γ and R_rc (computed once in the kernel)."""
+    th_c = theta - gam
+    side = rrc - r_rotor
     a_s = 2.0 * v_s / length + length * (r_rotor * theta + r_cyl * th_c + side)
     a_d = 2.0 * v_d / length + length * (r_rotor * (TWO_PI - theta) + r_cyl * (TWO_PI - th_c) + side)
     return a_s, a_d

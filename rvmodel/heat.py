@@ -26,5 +26,6 @@ def heat_flow(rho, T, volume, wall_area, omega, t_wall, mu, k_gas, r_mean, cp):
     u = abs(omega) * dh / 2.0
     re = rho * u * dh / mu
     pr = cp * mu / k_gas
-    h = 0.025 * (k_gas / dh) * re**0.8 * pr**0.4 * (1.0 + 1.77 * dh / r_mean)
+    # Re^0.8 Pr^0.4 as (Re² Pr)^0.4: one pow instead of two (a pow costs ~10-20 ns)
+    h = 0.025 * (k_gas / dh) * (re * re * pr) ** 0.4 * (1.0 + 1.77 * dh / r_mean)
     return h * wall_area * (t_wall - T)

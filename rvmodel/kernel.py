@@ -17,12 +17,13 @@ from .dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
 from .flows import internal_leakage, nozzle_flow, ramp
 from .geometry import (
     TWO_PI,
-    chamber_volumes,
-    chamber_wall_areas,
-    kinematic_ratio,
-    kinematic_ratio_derivative,
-    vane_length,
-    vane_length_derivative,
+    _chamber_volumes,
+    _chamber_wall_areas,
+    _gamma,
+    _kinematic_ratio,
+    _kinematic_ratio_derivative,
+    _vane_length_derivative,
+    trig,
 )
 from .heat import heat_flow
 from .layout import AUX, FLOW, FRICTION, LEAK, LOAD, LOCK, N_MOTOR, PARAM, STATE, SWITCH, VARIANT
@@ -72,18 +73,29 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     """
     rr, rc, length = P[PARAM.RR], P[PARAM.RC], P[PARAM.L]
     m_s, t_s, m_d, t_d, w = y[STATE.MS], y[STATE.TS], y[STATE.MD], y[STATE.TD], y[STATE.W]
+    # Every element of y and P used below is read here, and st_s/st_d right after props_at, so
+    # that each array's last use is on the main line, not in a branch: numba reference-counts
+    # array arguments (atomic, ~5 ns each) and its pruning pass removes the count only where
+    # the release is not spread over branches (fluid.inline_jit).
+    phi, w_c, psi, w_m = y[STATE.PHI], y[STATE.WC], y[STATE.PSI], y[STATE.WM]
+    t_wall, h_in, h_out, j_m = P[PARAM.TWALL], P[PARAM.HIN], P[PARAM.HOUT], P[PARAM.JM]
+    i_r, i_c, w_0 = P[PARAM.IR], P[PARAM.IC], P[PARAM.W0]
 
-    # geometry and kinematics
-    v_s, dv_s, v_d, dv_d = chamber_volumes(theta, rr, rc, length, P[PARAM.TV], P[PARAM.V0])
-    rrc = vane_length(theta, rr, rc)
-    k = kinematic_ratio(theta, rr, rc)
-    kp = kinematic_ratio_derivative(theta, rr, rc)
+    # geometry and kinematics: sin θ, cos θ, √(R_c² − ε² sin²θ) and γ once for all of them
+    # (the same expressions as geometry.chamber_volumes, vane_length, kinematic_ratio, … each
+    # of which would compute them again: a sin/cos pair costs ~10 ns)
+    eps, sn, cs, root = trig(theta, rr, rc)
+    gam = _gamma(eps, sn, rc)
+    v_s, dv_s, v_d, dv_d = _chamber_volumes(theta, eps, sn, cs, root, gam, rr, rc, length, P[PARAM.TV], P[PARAM.V0])
+    rrc = root - eps * cs  # geometry.vane_length
+    k = _kinematic_ratio(eps, cs, root)
+    kp = _kinematic_ratio_derivative(eps, sn, cs, root)
 
     # chamber states
     fluid.props_at(grid, props, m_s / v_s, t_s, st_s)
     fluid.props_at(grid, props, m_d / v_d, t_d, st_d)
-    p_s, h_s = st_s[fluid.IP], st_s[fluid.IH]
-    p_d, h_d = st_d[fluid.IP], st_d[fluid.IH]
+    p_s, h_s, cv_s, tdpdt_s = st_s[fluid.IP], st_s[fluid.IH], st_s[fluid.ICV], st_s[fluid.ITDPDT]
+    p_d, h_d, cv_d, tdpdt_d = st_d[fluid.IP], st_d[fluid.IH], st_d[fluid.ICV], st_d[fluid.ITDPDT]
 
     # flows (kg/s): inlet → s, d → outlet, s → d
     a_in = P[PARAM.AIN] * ramp(theta, P[PARAM.THIO], P[PARAM.THIC], P[PARAM.RAMP])
@@ -95,67 +107,74 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     fwd_in = forward(lock, LOCK.INLET, P[PARAM.PIN] >= p_s)
     fwd_out = forward(lock, LOCK.OUTLET, p_d >= P[PARAM.POUT])
     fwd_leak = forward(lock, LOCK.LEAK, p_s >= p_d)
-    mu_leak = fluid.transport_at(transport, t_s if fwd_leak else t_d)[0] if kind == LEAK.FANNO else 0.0
+    heat = int(P[PARAM.HT]) == SWITCH.ON
+    # both chambers' μ, k once, for the leakage and the heat transfer
+    mu_s, kg_s = fluid.transport_at(transport, t_s)
+    mu_d, kg_d = fluid.transport_at(transport, t_d)
+    mu_leak = (mu_s if fwd_leak else mu_d) if kind == LEAK.FANNO else 0.0
     m_leak = internal_leakage(kind, p_s, t_s, p_d, t_d, rrc - rr, length, P[PARAM.TV], P[PARAM.GAPR], P[PARAM.GAPE],
                               P[PARAM.LTAN], P[PARAM.CDLEAK], mu_leak)  # fmt: skip
 
     # heat (W)
     q_s = 0.0
     q_d = 0.0
-    if int(P[PARAM.HT]) == SWITCH.ON:
-        a_s, a_d = chamber_wall_areas(theta, v_s, v_d, rr, rc, length)
+    if heat:
+        a_s, a_d = _chamber_wall_areas(theta, gam, rrc, v_s, v_d, rr, rc, length)
         r_mean = 0.5 * (rr + rc)
-        mu_s, kg_s = fluid.transport_at(transport, t_s)
-        mu_d, kg_d = fluid.transport_at(transport, t_d)
-        cp_s = st_s[fluid.ICV] * fluid.KAPPA_AIR
-        cp_d = st_d[fluid.ICV] * fluid.KAPPA_AIR
-        q_s = heat_flow(m_s / v_s, t_s, v_s, a_s, w, P[PARAM.TWALL], mu_s, kg_s, r_mean, cp_s)
-        q_d = heat_flow(m_d / v_d, t_d, v_d, a_d, w, P[PARAM.TWALL], mu_d, kg_d, r_mean, cp_d)
+        cp_s = cv_s * fluid.KAPPA_AIR
+        cp_d = cv_d * fluid.KAPPA_AIR
+        q_s = heat_flow(m_s / v_s, t_s, v_s, a_s, w, t_wall, mu_s, kg_s, r_mean, cp_s)
+        q_d = heat_flow(m_d / v_d, t_d, v_d, a_d, w, t_wall, mu_d, kg_d, r_mean, cp_d)
 
     # energy balances (Σ ṁ_in (h_in − h) over inflows only)
     ex_s = 0.0
     ex_d = 0.0
     if fwd_in:
-        ex_s += m_in * (P[PARAM.HIN] - h_s)
+        ex_s += m_in * (h_in - h_s)
     if fwd_leak:
         ex_d += m_leak * (h_s - h_d)
     else:
         ex_s += -m_leak * (h_d - h_s)
     if not fwd_out:
-        ex_d += -m_out * (P[PARAM.HOUT] - h_d)
+        ex_d += -m_out * (h_out - h_d)
     dm_s = m_in - m_leak
     dm_d = m_leak - m_out
-    dt_s = temperature_rate(m_s, v_s, st_s[fluid.ICV], st_s[fluid.ITDPDT], dv_s * w, dm_s, q_s, ex_s)
-    dt_d = temperature_rate(m_d, v_d, st_d[fluid.ICV], st_d[fluid.ITDPDT], dv_d * w, dm_d, q_d, ex_d)
+    dt_s = temperature_rate(m_s, v_s, cv_s, tdpdt_s, dv_s * w, dm_s, q_s, ex_s)
+    dt_d = temperature_rate(m_d, v_d, cv_d, tdpdt_d, dv_d * w, dm_d, q_d, ex_d)
 
     # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor.
     # The chambers' p dV work (w_ind) plus the slot back space's: the vane leaves in the back
     # space the volume t l dR_rc it takes from the chambers (PHYSICS.md §5), so the vane
     # term is −(p_s + p_d − 2 p_back)(t l / 2) dR_rc/dθ. Over a revolution it does no work.
     w_ind = p_s * dv_s + p_d * dv_d
-    m_g = w_ind + P[PARAM.PBACK] * P[PARAM.TV] * length * vane_length_derivative(theta, rr, rc)
+    m_g = w_ind + P[PARAM.PBACK] * P[PARAM.TV] * length * _vane_length_derivative(eps, sn, cs, root)
     m_f = friction_torque(m_g, w, P[PARAM.XI], P[PARAM.ZETA], int(P[PARAM.FRICTION]) == FRICTION.PAPER)
     type2 = int(P[PARAM.VARIANT]) == VARIANT.II
     constant_speed = int(P[PARAM.LOAD]) == LOAD.CONSTANT_SPEED
-    coeffs = P[PARAM.A1 : PARAM.A1 + N_MOTOR]
     coupled = int(P[PARAM.COUPLED]) == SWITCH.ON
+    clear, k_t, c_t, k_c, zeta_c = P[PARAM.CLEAR], P[PARAM.KT], P[PARAM.CT], P[PARAM.KC], P[PARAM.ZETAC]
     psi_dot = 0.0
     alpha_m = 0.0
     motor_load = 0.0
-    if P[PARAM.CLEAR] > 0.0:
-        w_shaft = y[STATE.WC] if type2 else w
-        coupling = P[PARAM.KT] * y[STATE.PSI] + P[PARAM.CT] * (w_shaft - y[STATE.WM]) if coupled else 0.0
+    # (the motor's coefficients are taken from P in each branch and used there on its main
+    # line, and P is read once after the branches: refcount pruning, see the top)
+    if clear > 0.0:
+        coeffs = P[PARAM.A1 : PARAM.A1 + N_MOTOR]
+        motor_m = motor_torque(w_m, w_0, coeffs)  # used if coupled
+        w_shaft = w_c if type2 else w
+        coupling = k_t * psi + c_t * (w_shaft - w_m) if coupled else 0.0
         alpha, alpha_c, load_shaft, load_theta, contact, phi_dot = clearance_dynamics(
-            theta, m_g - m_f, w, y[STATE.PHI], y[STATE.WC], rr, rc, rrc, k, P[PARAM.IR], P[PARAM.IC], type2,
-            constant_speed, coeffs, P[PARAM.W0], P[PARAM.CLEAR], P[PARAM.KC], P[PARAM.ZETAC], coupled, coupling,
+            theta, m_g - m_f, w, phi, w_c, rr, rc, rrc, k, i_r, i_c, type2,
+            constant_speed, coeffs, w_0, clear, k_c, zeta_c, coupled, coupling,
         )  # fmt: skip
         if coupled:  # the motor rotor behind the coupling: J_m ω̇_m = T − (−M_m(ω_m))
-            motor_load = -motor_torque(y[STATE.WM], P[PARAM.W0], coeffs)
-            alpha_m = (coupling - motor_load) / P[PARAM.JM]
-            psi_dot = w_shaft - y[STATE.WM]
+            motor_load = -motor_m
+            alpha_m = (coupling - motor_load) / j_m
+            psi_dot = w_shaft - w_m
     else:
+        coeffs = P[PARAM.A1 : PARAM.A1 + N_MOTOR]
         alpha, alpha_c, load_shaft, load_theta = rigid_dynamics(
-            m_g - m_f, w, k, kp, P[PARAM.IR], P[PARAM.IC], type2, constant_speed, coeffs, P[PARAM.W0])  # fmt: skip
+            m_g - m_f, w, k, kp, i_r, i_c, type2, constant_speed, coeffs, w_0)  # fmt: skip
         contact = 0.0
         phi_dot = 0.0
 
@@ -172,8 +191,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     dy[STATE.T] = inv_w
     dy[STATE.M_IN] = m_in * inv_w
     dy[STATE.M_OUT] = m_out * inv_w
-    dy[STATE.H_IN] = m_in * (P[PARAM.HIN] if fwd_in else h_s) * inv_w
-    dy[STATE.H_OUT] = m_out * (h_d if fwd_out else P[PARAM.HOUT]) * inv_w
+    dy[STATE.H_IN] = m_in * (h_in if fwd_in else h_s) * inv_w
+    dy[STATE.H_OUT] = m_out * (h_d if fwd_out else h_out) * inv_w
     dy[STATE.W_GAS] = w_ind  # the chambers' indicated work (the first law's W)
     dy[STATE.Q] = (q_s + q_d) * inv_w
     dy[STATE.W_FRIC] = m_f
@@ -189,11 +208,12 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     # the transducer between expander and motor carries the motor's torque plus what
     # accelerates the motor rotor: T = J_m ω̇ − M_m (zero extra at constant speed). Rigidly
     # coupled (rigid vane): ω̇ of the shaft; through the coupling: T is the coupling's torque.
+    j_m_alpha = P[PARAM.JM] * (alpha_c if type2 else alpha)
     if coupled:  # (set only with a slot clearance, solver.Setup)
         aux[AUX.LOAD] = load_shaft
         aux[AUX.MOTOR] = motor_load
     else:
-        aux[AUX.LOAD] = load_shaft + P[PARAM.JM] * (alpha_c if type2 else alpha)
+        aux[AUX.LOAD] = load_shaft + j_m_alpha
         aux[AUX.MOTOR] = load_shaft
     aux[AUX.ALPHA] = alpha
     aux[AUX.K] = k
