@@ -141,3 +141,11 @@ CACHE_BASE = os.path.dirname(CACHE_DIR) if CACHE_DIR else None
 # nogil: the dashboard runs the model on worker threads; without it each revolution would
 # hold the GIL and the server's event loop would wait on it
 jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy")
+
+#: ``jit`` (the same options) for the functions kernel.rhs calls that take or pass arrays,
+#: inlined into their callers by numba (not left to LLVM, which keeps them as calls). Every
+#: array argument of rhs is reference-counted (an atomic increment and decrement, ~5 ns each,
+#: ~10 arrays) unless numba's pruning pass can pair them up, and it cannot across a call that
+#: may raise (its error exit skips the decrements); inlined, nothing is left to raise. The
+#: functions stay ordinary dispatchers when called from Python.
+inline_jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy", inline="always")

@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import inline_jit, jit
 from .contact import contact_force, effective_mass
-from .fluid import inline_jit
 from .loads import motor_torque
 
 
@@ -52,7 +51,7 @@ def rigid_dynamics(drive, omega, k, kp, i_rotor, i_cyl, type2, constant_speed, c
     """
     # the motor's torque at every call, also where the speed controller holds the shaft (then
     # unused): the array ``coeffs`` is last used outside the branches, which lets numba drop
-    # its reference count once inlined into kernel.rhs (fluid.inline_jit)
+    # its reference count once inlined into kernel.rhs (_jit.inline_jit)
     motor = motor_torque(k * omega if type2 else omega, omega_zero, coeffs)
     if constant_speed:
         alpha = -kp * omega * omega / k if type2 else 0.0

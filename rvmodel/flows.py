@@ -7,8 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
-from .fluid import KAPPA_AIR, R_AIR, inline_jit
+from ._jit import inline_jit, jit
+from .fluid import KAPPA_AIR, R_AIR
 from .layout import LEAK
 
 #: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).

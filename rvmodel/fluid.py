@@ -22,18 +22,9 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-import numba
 import numpy as np
 
-from ._jit import CACHE_DIR, jit
-
-#: ``jit`` (the same options) for the functions kernel.rhs calls that take or pass arrays,
-#: inlined into their callers by numba (not left to LLVM, which keeps them as calls). Every
-#: array argument of rhs is reference-counted (an atomic increment and decrement, ~5 ns each,
-#: ~10 arrays) unless numba's pruning pass can pair them up, and it cannot across a call that
-#: may raise (its error exit skips the decrements); inlined, nothing is left to raise. The
-#: functions stay ordinary dispatchers when called from Python.
-inline_jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy", inline="always")
+from ._jit import inline_jit, jit
 
 #: Specific gas constant of air, J/(kg K) (CoolProp: R/M with M = 28.9586 g/mol).
 R_AIR = 8.314462618 / 0.0289586

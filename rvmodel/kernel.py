@@ -76,7 +76,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     # Every element of y and P used below is read here, and st_s/st_d right after props_at, so
     # that each array's last use is on the main line, not in a branch: numba reference-counts
     # array arguments (atomic, ~5 ns each) and its pruning pass removes the count only where
-    # the release is not spread over branches (fluid.inline_jit).
+    # the release is not spread over branches (_jit.inline_jit).
     phi, w_c, psi, w_m = y[STATE.PHI], y[STATE.WC], y[STATE.PSI], y[STATE.WM]
     t_wall, h_in, h_out, j_m = P[PARAM.TWALL], P[PARAM.HIN], P[PARAM.HOUT], P[PARAM.JM]
     i_r, i_c, w_0 = P[PARAM.IR], P[PARAM.IC], P[PARAM.W0]
