@@ -16,9 +16,15 @@ converge.
 
 Why here: a BDF method has stage order = order, so it keeps its order on the stiff chamber
 equations, where a Rosenbrock method drops to about order 2-3 (measured: Rodas4's local
-error there grows as h³, integrator.py); and it needs one to three right-hand sides a step
-and a Jacobian only every 20 steps instead of Rodas4's 12 a step. On the same right-hand side
-scipy's LSODA takes about 700 steps a revolution to Rodas4's 730 (README, "Why numba").
+error there grows as h³, integrator.py); and a step costs one to six Newton right-hand sides
+plus one free one at its end, with a Jacobian every few steps, instead of Rodas4's 12. A
+default revolution: 670 steps, 185 Jacobians (most after an iteration that did not converge
+on an older one), 4 672 right-hand sides against Rodas4's 9 247 (README, "Benchmark").
+LSODE's other rules were tried: carrying the convergence rate over steps (4 879) and a new
+Jacobian once h l₀ has changed by 30 % (4 908). Holding the flows does not change its cost
+(4 711 free) but keeps its stages on the same smooth function as Rodas4's. Starting each
+revolution at a tenth of the last step (its order-1 restart fails its first attempts at the
+full one) changed a whole point's right-hand sides by −0.6 to +2.3 %: not kept.
 
 As in integrator.integrate: the Newton iteration runs over the ``nd`` leading states; the
 trailing ones (time and the books) are integrals, corrected explicitly; every step holds the
@@ -60,10 +66,12 @@ MAX_ORDER = 5
 MAX_NEWTON = 6
 #: Steps a Jacobian is kept for.
 JAC_AGE_MAX = 8
-#: Step ratio after an iteration that did not converge with a fresh Jacobian.
+# Step ratios (new step / old step, dimensionless):
+#: after an iteration that did not converge with a fresh Jacobian;
 NEWTON_FAIL_FACTOR = 0.25
-#: Largest step ratio at an order/step change, and after a rejection.
+#: the largest at an order/step change;
 MAX_GROWTH = 10.0
+#: the largest and the smallest after a failed error test.
 MAX_AFTER_REJECT = 0.9
 MIN_FACTOR = 0.2
 #: Error test failures in a row after which the method restarts at order 1.
@@ -131,8 +139,8 @@ def _nordsieck_state(s, z, q, out):
 def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, floor, counts, work):
     """The Newton iteration of one step; returns (converged, its last update's norm).
 
-    On return ``y`` = z₀ + l₀ e is the corrected state, ``f`` the right-hand side at the last
-    iterate. The integrals take the same linearised update as the dynamic states
+    On return ``y`` = z₀ + l₀ e is the corrected state, ``f`` the right-hand side at the
+    iterate before the last correction. The integrals take the same linearised update as the dynamic states
     (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as the mass books hold to
     round-off whether or not the iteration has fully converged.
     """
@@ -249,7 +257,11 @@ def _trace_row(trace, n_try, theta, h, err):
 @jit
 def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, hold, stop,
                   out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
-    """As integrator.integrate (same arguments and outputs; ``method`` is ignored), by BDF."""
+    """As integrator.integrate (same arguments and outputs; ``method`` is ignored), by BDF.
+
+    In ``trace`` an error of inf marks a step whose Newton iteration did not converge (or
+    left the physical range); the worst-state column is -1 throughout.
+    """
     rtol = rtol * RTOL_FACTOR
     n = N_STATE
     z = np.zeros((MAX_ORDER + 2, n))
@@ -329,8 +341,8 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
                 _rescale(z, q, NEWTON_FAIL_FACTOR, n)
                 h *= NEWTON_FAIL_FACTOR
                 steps_at = 0
-            if h < H_MIN:
-                return STATUS.RANGE
+            if h < H_MIN:  # did not converge down to the smallest step
+                return STATUS.STEP_UNDERFLOW if _physical(ynew) else STATUS.RANGE
             continue
         dsm = _norm(e, ynew, rtol, floor, nd) * EL[q, 0] / (q + 1)
         _trace_row(trace, n_try, theta, h, dsm)

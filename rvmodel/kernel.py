@@ -63,7 +63,10 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     ``lock`` (int64, layout.LOCK) says, for each port and the leakage, which enthalpy its
     flow carries: the upstream one, as the pressure difference says (FLOW.FREE, the
     physics: pass :data:`FREE`), or that of the direction the integrator holds over one
-    step (FLOW.FORWARD / BACKWARD). Where a flow changes sign the carried enthalpy switches:
+    step (FLOW.FORWARD / BACKWARD); for the leakage the held direction also picks the side
+    whose viscosity the channel law uses (so the leak flow changes too, but only in a stage
+    past a reversal, where Δp and the flow are small). Where a flow changes sign the
+    carried enthalpy switches:
     the right-hand side is continuous there (the flow is zero) but its slope jumps by
     dṁ/dp · Δh, which near an open port (large dṁ/dp) is a kink the step control trips
     over. The step control sees a smooth function if each step holds the directions of its

@@ -72,12 +72,13 @@ LOAD = codes("LOAD", ["MOTOR", "CONSTANT_SPEED"])
 VARIANT = codes("VARIANT", ["I", "II"])
 FRICTION = codes("FRICTION", ["ABS", "PAPER"])
 SWITCH = codes("SWITCH", ["OFF", "ON"])
-#: Flow directions the right-hand side may be told to hold (integrator, "discontinuity
-#: locking"): FREE takes each flow's direction from its sign, FORWARD / BACKWARD hold it.
+#: Flow directions the right-hand side may be told to hold (integrator, "Flow
+#: reversals"): FREE takes each flow's direction from its sign, FORWARD / BACKWARD hold it.
 FLOW = codes("FLOW", ["FREE", "FORWARD", "BACKWARD"])
-#: The flows whose direction decides which enthalpy they carry (a kink in the right-hand
-#: side where they change sign): forward is inlet → s, d → outlet, s → d, i.e. down the
-#: pressure differences p_in − p_s, p_d − p_out, p_s − p_d.
+#: The flows whose direction decides which enthalpy they carry (and, for the leakage, whose
+#: viscosity the channel law takes): a kink in the right-hand side where they change sign.
+#: Forward is inlet → s, d → outlet, s → d, i.e. down the pressure differences
+#: p_in − p_s, p_d − p_out, p_s − p_d.
 LOCK = slots("LOCK", ["INLET", "OUTLET", "LEAK"])
 
 # --- the parameter vector P (SI, built once per run by the solver) ---------------------------

@@ -197,6 +197,14 @@ MAX_EVENTS = 256
 MAX_TRACE = 20000
 
 
+def _method_name(method):
+    """The method's name (DEFAULT_METHOD for None); ValueError for a name not in METHODS."""
+    name = DEFAULT_METHOD if method is None else method
+    if name not in METHODS:
+        raise ValueError(f"unknown integration method {name!r} (one of {', '.join(METHODS)})")
+    return name
+
+
 def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rtol=None, method=None,
                    stop=None, hold_flows=None) -> Run:  # fmt: skip
     """Integrate one revolution from ``y0`` (state at θ = 0) and return its record.
@@ -210,9 +218,7 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     P = s.P.copy()
     P[PARAM.W0] = s.omega_set if omega_zero is None else omega_zero
     rtol = s.params.rtol if rtol is None else rtol
-    name = method or DEFAULT_METHOD
-    if name not in METHODS:
-        raise ValueError(f"unknown integration method {name!r} (one of {', '.join(METHODS)})")
+    name = _method_name(method)
     hold_flows = HOLD_FLOWS if hold_flows is None else hold_flows
     out_y = np.empty((N_OUT + 1, N_STATE))
     out_aux = np.empty((N_OUT + 1, N_AUX))
@@ -463,8 +469,10 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     RTOL_NOISE_FACTOR × steady_tol). Other errors are not retried.
 
     ``method``: the integration method (``"rodas4"``, the default; ``"bdf"``, variable-order
-    BDF, about twice as fast a revolution at the default steady_tol; ``"rodas5p"``;
-    ``"ros2"``, the method before, for comparisons). ``stop``: an int64 array (1,) the integrator
+    BDF, about twice as fast a revolution, for the default steady_tol only: its revolutions
+    repeat to 1-5e-5, and under a constant-speed load its shaft speed drifts by ~1e-5, where
+    Rodas4's holds to 1e-8; ``"rodas5p"``; ``"ros2"``, the method before, for comparisons).
+    An unknown name raises ValueError before anything runs. ``stop``: an int64 array (1,) the integrator
     checks once per step; setting it non-zero from another thread stops the run
     (:class:`RunStopped`). The result's ``run`` attribute is the record of the last
     revolution (:class:`rvmodel.run.Run`).
@@ -472,6 +480,7 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     p = params if params is not None else Parameters()
     if not isinstance(p, Parameters):
         raise TypeError("simulate() takes an rvmodel.Parameters")
+    _method_name(method)
     t0 = time.perf_counter()
     rtol = p.rtol
     for retry in range(RTOL_RETRIES + 1):

@@ -84,6 +84,12 @@ def test_bdf_with_a_slot_clearance_knocks_as_the_default_method():
     assert b.summary["max_contact_force_N"] == pytest.approx(a.summary["max_contact_force_N"], rel=0.05)
 
 
-def test_an_unknown_method_is_refused():
-    with pytest.raises(ValueError, match="unknown integration method 'euler'"):
-        rvmodel.simulate(rvmodel.Parameters(), method="euler")
+@pytest.mark.parametrize("name", ["euler", "", "BDF"])
+def test_an_unknown_method_is_refused_before_anything_runs(name, monkeypatch):
+    from rvmodel import solver
+
+    ran = []
+    monkeypatch.setattr(solver, "_warm_up", lambda *a: ran.append(1))
+    with pytest.raises(ValueError, match=f"unknown integration method '{name}'"):
+        rvmodel.simulate(rvmodel.Parameters(), method=name)
+    assert not ran
