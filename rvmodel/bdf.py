@@ -38,23 +38,25 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fluid
 from ._jit import jit
 from .integrator import (
     H_MIN,
     N_INSIDE,
     _begin,
     _clip_step,
+    _dense_row,
+    _finish_step,
     _hold_directions,
     _iteration_matrix,
     _jacobian,
     _lu_solve,
     _physical,
-    _record_step_end,
+    _sample_point,
+    _workspace,
     _write_output,
 )
 from .kernel import FREE, rhs
-from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN, N_DYN_RIGID, N_STATE, STATUS
+from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN_RIGID, N_STATE, STATUS
 
 #: The error test's tolerance is this times ``rtol``: BDF's local error estimate at a given
 #: rtol leaves a larger global error here than Rodas4's (measured against LSODA at 1e-8, at
@@ -194,11 +196,7 @@ def _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux_end, ynew, P, tab,
             _write_output(j_out, ynew, aux_end, out_y, out_aux)
         else:
             _nordsieck_state((t_out - theta_new) / h, z, q, ydense)
-            rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], FREE)
-            counts[COUNT.RHS] += 1
-            out_y[j_out, :] = ydense
-            extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
-            extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
+            _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work)
         j_out += 1
     return j_out
 
@@ -206,14 +204,10 @@ def _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux_end, ynew, P, tab,
 @jit
 def _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work):
     """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
-    aux = work[2]
     for k in range(1, N_INSIDE + 1):
         s = k / (N_INSIDE + 1.0) - 1.0
         _nordsieck_state(s, z, q, ydense)
-        rhs(theta_new + s * h, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], FREE)
-        extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
-        extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
-        extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
+        _sample_point(theta_new + s * h, ydense, P, tab, extremes, dy, work)
 
 
 @jit
@@ -277,19 +271,14 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
     dy = np.empty(n)
     aux = np.empty(N_AUX)
     lock = FREE.copy()
-    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
-    jac = np.empty((n, N_DYN + 1))
-    lu = np.empty((N_DYN, N_DYN))
-    piv = np.empty(N_DYN, dtype=np.int64)
+    work, jac, lu, piv = _workspace(n)
     contact_prev = np.zeros(2)
-    counts[:] = 0
     knocks = nd > N_DYN_RIGID
     d_out = theta_end / n_out
 
     theta = 0.0
-    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work)
-    if hold:
-        _hold_directions(aux, P, lock)
+    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work,
+                     hold, lock)  # fmt: skip
     j_out = 1
     h = min(h_init, d_out)
     q = 1
@@ -378,13 +367,9 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
         if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
             _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work)
             counts[COUNT.RHS] += N_INSIDE
-        y[:] = ynew
-        f0[:] = fnew
+        i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,
+                               events, contact_prev)  # fmt: skip
         theta = theta_new
-        while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
-            i_break += 1
-        counts[COUNT.STEPS] += 1
-        _record_step_end(theta_new, y, aux, P, knocks, extremes, counts, events, contact_prev)
         jac_age += 1
         jac_fresh = False
         if hold:

@@ -377,13 +377,20 @@ def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, d
             _write_output(j_out, y1, aux_end, out_y, out_aux)
         else:
             _dense_state((t_out - theta) / h, y0, y1, f0, f1, h, U, dense, ydense)
-            rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], FREE)
-            counts[COUNT.RHS] += 1
-            out_y[j_out, :] = ydense
-            extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
-            extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
+            _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work)
         j_out += 1
     return j_out
+
+
+@jit
+def _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work):
+    """Output row j_out at t_out (rad) from an interpolated state: its outputs from one free
+    right-hand side there, and the torque extremes."""
+    rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], FREE)
+    counts[COUNT.RHS] += 1
+    out_y[j_out, :] = ydense
+    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
+    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
 
 
 #: Points inside a step in contact where the force and torque are sampled (dense output).
@@ -393,14 +400,20 @@ N_INSIDE = 3
 @jit
 def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense, dy, work):
     """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
-    aux = work[2]
     for q in range(1, N_INSIDE + 1):
         t = q / (N_INSIDE + 1.0)
         _dense_state(t, y0, y1, f0, f1, h, U, dense, ydense)
-        rhs(theta + t * h, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], FREE)
-        extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
-        extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
-        extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
+        _sample_point(theta + t * h, ydense, P, tab, extremes, dy, work)
+
+
+@jit
+def _sample_point(theta, ydense, P, tab, extremes, dy, work):
+    """Largest |contact force| and the torque extremes at one interpolated state at θ (rad)."""
+    aux = work[2]
+    rhs(theta, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], FREE)
+    extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
+    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
+    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
 
 
 @jit
@@ -438,11 +451,23 @@ def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
 
 
 @jit
-def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work):
-    """The first row at θ = 0: f₀, the outputs, the extremes and the contact state; returns the
-    index of the first corner after θ = 0."""
+def _workspace(n):
+    """A revolution's work arrays: (the right-hand side's, the Jacobian, its LU factors, pivots)."""
+    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
+    return work, np.empty((n, N_DYN + 1)), np.empty((N_DYN, N_DYN)), np.empty(N_DYN, dtype=np.int64)
+
+
+@jit
+def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work, hold,
+           lock):  # fmt: skip
+    """The first row at θ = 0: the counts from zero, f₀, the outputs, the extremes, the contact
+    state and (if ``hold``) the first step's flow directions; returns the index of the first
+    corner after θ = 0."""
+    counts[:] = 0
     rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4], FREE)
     counts[COUNT.RHS] += 1
+    if hold:
+        _hold_directions(aux, P, lock)
     extremes[EXTREME.F_MAX] = 0.0
     extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
     extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
@@ -470,13 +495,23 @@ def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knock
         # in contact at either end: the force peaks inside the step; sample the dense output
         _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, dy, work)
         counts[COUNT.RHS] += N_INSIDE
+    i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,
+                           events, contact_prev)  # fmt: skip
+    return theta_new, j_out, i_break
+
+
+@jit
+def _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts, events,
+                 contact_prev):  # fmt: skip
+    """After an accepted step's outputs: y and f₀ become the end's, the corners passed are
+    counted off (returns the next one's index), and the step end's extremes and knock."""
     y[:] = ynew
     f0[:] = fnew
     while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
         i_break += 1
     counts[COUNT.STEPS] += 1
     _record_step_end(theta_new, y, aux, P, knocks, extremes, counts, events, contact_prev)
-    return theta_new, j_out, i_break
+    return i_break
 
 
 @jit
@@ -531,19 +566,14 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
     U = np.empty((s, n))
     aux = np.empty(N_AUX)
     lock = FREE.copy()
-    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
-    jac = np.empty((n, N_DYN + 1))
-    lu = np.empty((N_DYN, N_DYN))
-    piv = np.empty(N_DYN, dtype=np.int64)
+    work, jac, lu, piv = _workspace(n)
     contact_prev = np.zeros(2)
-    counts[:] = 0
     knocks = nd > N_DYN_RIGID
     d_out = theta_end / n_out
 
     theta = 0.0
-    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work)
-    if hold:
-        _hold_directions(aux, P, lock)
+    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work,
+                     hold, lock)  # fmt: skip
     j_out = 1
     h = min(h_init, d_out)
     jac_age = jac_reuse
