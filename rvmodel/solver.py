@@ -49,11 +49,15 @@ from .run import Run
 
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
-#: The integration method: Rodas4, chosen on the measurements in the README ("Why numba");
-#: "bdf" (rvmodel.bdf, variable order 1-5) takes half its right-hand sides a revolution but
-#: its revolutions repeat only to about 2e-5, too coarse for steady_tol below 1e-4 (README);
-#: "ros2" is the method before Rodas4, kept for the benchmark.
-DEFAULT_METHOD = "rodas4"
+#: The integration method: the variable-order BDF (rvmodel.bdf), chosen on the measurements
+#: in the README ("Benchmark", "Why numba"): a default revolution takes 4 700 right-hand sides
+#: against Rodas4's 9 250 (2.4 against 4.4 ms), within the same bounds of the LSODA reference
+#: (tests/test_bdf.py). Its revolutions repeat only to 1-5e-5 in the cycle's marks (Rodas4's
+#: to 1e-6-1e-5), a factor 2-5 below the default steady_tol; a tighter steady_tol is reached
+#: by tightening rtol (simulate's noise retry). "rodas4" (the default before) is as accurate
+#: and repeats better; "ros2" is the method before Rodas4, kept for the warm-up and the
+#: benchmark; "rodas5p" for comparisons.
+DEFAULT_METHOD = "bdf"
 METHODS = ("rodas4", "bdf", "rodas5p", "ros2")
 #: Hold the flows' directions over each step (integrator, "Flow reversals"); False only to
 #: compare (the benchmark's "free flows" line).
@@ -188,6 +192,10 @@ def _next_state(s: Setup, y_end):
     y[STATE.W] = y_end[STATE.W]
     y[STATE.PHI], y[STATE.WC] = y_end[STATE.PHI], y_end[STATE.WC]
     y[STATE.PSI], y[STATE.WM] = y_end[STATE.PSI], y_end[STATE.WM]
+    if s.params.load == "constant_speed" and not s.clearance:
+        # the ideal controller holds the shaft speed exactly: the integration's drift of the
+        # rotor speed over a revolution (to the step tolerance) is not carried into the next
+        y[STATE.W] = s.omega_start
     return y
 
 
@@ -300,21 +308,29 @@ def _advance(s: Setup, run: Run, omega_zero: float):
 
 
 #: Warm-up: a cold start under the motor load first runs revolutions with a cheap, loose
-#: method (ROS2, a W-method that keeps its Jacobian for a few steps, at rtol 1e-3: about
-#: 70 % of the right-hand sides of a Rodas4 revolution at 1e-5) until the mean speed of one
-#: is within WARMUP_TOL of the set speed, at most WARMUP_MAX. They bring the speed level
+#: method (ROS2, a W-method that keeps its Jacobian for a few steps) until the mean speed of
+#: one is within WARMUP_TOL of the set speed, at most WARMUP_MAX. They bring the speed level
 #: and the motor's setting, the slowest marks, close to the periodic state; the stopping
 #: rule then judges only the revolutions at the requested method and rtol, so the result is
-#: that of a run without warm-up to within steady_tol (tests/test_solver.py). Measured at
-#: the prototype, Type-II at 2 bar(g) and 120 rpm, a 0.01 kg·m² flywheel, 120 rpm, 360 rpm
-#: at 2 bar(g) and a 20 µm clearance, right-hand sides with no / one / two warm-up
-#: revolutions (with flows held over each step, integrator "Flow reversals"): 344 k /
-#: 307 k / 325 k in all; one is best in four of the six (a second one paid before the flows
-#: were held, when a Rodas4 revolution cost 2.4 times a ROS2 one; now 1.4 times). At
-#: constant speed (no speed or motor state to settle) the accurate revolutions converge in
-#: two anyway: no warm-up there.
+#: that of a run without warm-up to within steady_tol (tests/test_solver.py). One warm-up
+#: revolution is best (measured with Rodas4 at the prototype, Type-II at 2 bar(g) and
+#: 120 rpm, a 0.01 kg·m² flywheel, 120 rpm, 360 rpm at 2 bar(g) and a 20 µm clearance:
+#: 344 k / 307 k / 325 k right-hand sides in all with no / one / two). Its tolerance
+#: matters little to where the accurate revolutions start (its mean speed is 6 % off the set
+#: one from a cold start at any of them) but much to what it costs: ROS2 from a cold start
+#: takes 6 400 right-hand sides at rtol 1e-3, 4 200 at 3e-3 and 1 450 at 1e-2. Whole points
+#: with BDF (right-hand sides at WARMUP_RTOL 1e-3 / 3e-3 / 1e-2): prototype 20 816 / 18 741 /
+#: 15 628, Type-II 2 bar(g) 120 rpm 22 182 / 20 455 / 20 286, flywheel 24 699 / 20 832 /
+#: 20 029, 120 rpm 26 632 / 24 402 / 20 069, 360 rpm 2 bar(g) 16 077 / 14 853 / 14 459.
+#: With a slot clearance a start from the loosest warm-up can cost the accurate revolutions
+#: more knocks before the pattern settles (20 µm, 120 rpm, 2 bar(g): 89 942 / 77 862 /
+#: 113 902; 20 µm at the prototype's point, 50 µm at 120 rpm 2 bar(g), 10 µm at 360 rpm:
+#: within 4 % of each other at 3e-3 and 1e-2), hence WARMUP_RTOL_CLEARANCE. At constant
+#: speed (no speed or motor state to settle) the accurate revolutions converge in two
+#: anyway: no warm-up there.
 WARMUP_METHOD = "ros2"
-WARMUP_RTOL = 1e-3
+WARMUP_RTOL = 1e-2
+WARMUP_RTOL_CLEARANCE = 3e-3
 WARMUP_TOL = 1e-3
 WARMUP_MAX = 1
 
@@ -326,11 +342,12 @@ def _warm_up(s: Setup, y0, omega_zero: float, stop):
     warm-up: the accurate revolutions then start from the last good state.
     """
     n = steps = rhs_calls = 0
-    if s.params.load != "motor" or s.params.rtol >= WARMUP_RTOL:  # nothing to settle, or nothing cheaper
+    rtol = WARMUP_RTOL_CLEARANCE if s.clearance else WARMUP_RTOL
+    if s.params.load != "motor" or s.params.rtol >= rtol:  # nothing to settle, or nothing cheaper
         return y0, omega_zero, 0, 0, 0
     for n in range(1, WARMUP_MAX + 1):
         try:
-            run = run_revolution(s, y0, omega_zero, 1e-3, n, rtol=WARMUP_RTOL, method=WARMUP_METHOD, stop=stop)
+            run = run_revolution(s, y0, omega_zero, 1e-3, n, rtol=rtol, method=WARMUP_METHOD, stop=stop)
         except ConvergenceError:
             return y0, omega_zero, n - 1, steps, rhs_calls
         steps += run.counts["steps"]
@@ -405,10 +422,12 @@ RTOL_TIGHTEN = 10.0
 RTOL_FLOOR = 1e-8
 RTOL_RETRIES = 6
 #: A run that does not reach the periodic state at an rtol above RTOL_NOISE_FACTOR ×
-#: steady_tol, with a residual below rtol (its step noise exceeds the cycle-to-cycle change
-#: it is judged by), is also retried tighter; at the defaults (rtol 1e-5, steady_tol 1e-4)
-#: it is refused as before.
+#: steady_tol, with a residual below RTOL_NOISE_RESIDUAL × rtol (its step noise exceeds the
+#: cycle-to-cycle change it is judged by), is also retried tighter; at the defaults (rtol
+#: 1e-5, steady_tol 1e-4) it is refused as before. BDF's revolutions repeat to 1-5 × rtol
+#: (measured at 1e-5 in six cases, and 2.2 × at rtol 1e-2).
 RTOL_NOISE_FACTOR = 0.1
+RTOL_NOISE_RESIDUAL = 10.0
 
 
 def simulate(
@@ -468,10 +487,11 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     whose revolutions do not repeat at an ``rtol`` too coarse for ``steady_tol`` (above
     RTOL_NOISE_FACTOR × steady_tol). Other errors are not retried.
 
-    ``method``: the integration method (``"rodas4"``, the default; ``"bdf"``, variable-order
-    BDF, about twice as fast a revolution, for the default steady_tol only: its revolutions
-    repeat to 1-5e-5, and under a constant-speed load its shaft speed drifts by ~1e-5, where
-    Rodas4's holds to 1e-8; ``"rodas5p"``; ``"ros2"``, the method before, for comparisons).
+    ``method``: the integration method (``"bdf"``, variable-order BDF, the default; ``"rodas4"``,
+    the default before, half as fast a revolution, whose revolutions repeat to 1e-6-1e-5
+    where BDF's repeat to 1-5e-5 and whose shaft speed under a constant-speed load holds to
+    1e-8 within a revolution where BDF's drifts by ~1e-5; ``"rodas5p"``; ``"ros2"``, the
+    method before Rodas4, for comparisons).
     An unknown name raises ValueError before anything runs. ``stop``: an int64 array (1,) the integrator
     checks once per step; setting it non-zero from another thread stops the run
     (:class:`RunStopped`). The result's ``run`` attribute is the record of the last
@@ -495,7 +515,7 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
             # revolutions that do not repeat, at a tolerance coarser than steady_tol allows and
             # with a residual at the level of that tolerance: the integration noise, not the
             # machine, keeps them apart; tighten and retry
-            noisy = rtol > RTOL_NOISE_FACTOR * p.steady_tol and exc.residual < rtol
+            noisy = rtol > RTOL_NOISE_FACTOR * p.steady_tol and exc.residual < RTOL_NOISE_RESIDUAL * rtol
             if not noisy or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
                 raise
             rtol /= RTOL_TIGHTEN

@@ -50,9 +50,9 @@ CASES = {
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES), ids=list(CASES))
 def test_bdf_revolution_against_lsoda(case):
-    """From the periodic start state, one BDF revolution meets the bounds the default method meets
+    """From the periodic start state, one BDF revolution meets the bounds Rodas4 meets
     (tests/test_reference.py); measured 3e-6-1.4e-5 p_in, 5e-6-2e-5 and 1e-5-5e-5."""
-    run = rvmodel.simulate(rvmodel.Parameters(**CASES[case])).run
+    run = rvmodel.simulate(rvmodel.Parameters(**CASES[case]), method="rodas4").run
     s, y0, P = run.setup, run.y0, run.P
     r = run_revolution(s, y0, P[L.PARAM.W0], method="bdf")
     _, Y, AUX, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=np.abs(r.y).max(axis=0))
@@ -68,18 +68,18 @@ def test_bdf_revolution_against_lsoda(case):
     assert r.counts["rhs"] < run.counts["rhs"]  # fewer right-hand sides than Rodas4's revolution
 
 
-def test_bdf_operating_point_agrees_with_the_default_method():
+def test_bdf_operating_point_agrees_with_rodas4():
     p = rvmodel.Parameters()
-    a, b = rvmodel.simulate(p), rvmodel.simulate(p, method="bdf")
+    a, b = rvmodel.simulate(p, method="rodas4"), rvmodel.simulate(p, method="bdf")
     assert b.summary["integration_method"] == "bdf"
     for k in ("peak_output_torque_Nm", "indicated_work_J", "mass_per_rev_g", "mean_speed_rpm"):
         assert b.summary[k] == pytest.approx(a.summary[k], rel=3 * p.steady_tol), k
     assert b.summary["rhs_evaluations"] < 0.8 * a.summary["rhs_evaluations"]
 
 
-def test_bdf_with_a_slot_clearance_knocks_as_the_default_method():
+def test_bdf_with_a_slot_clearance_knocks_as_rodas4():
     p = rvmodel.Parameters(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
-    a, b = rvmodel.simulate(p), rvmodel.simulate(p, method="bdf")
+    a, b = rvmodel.simulate(p, method="rodas4"), rvmodel.simulate(p, method="bdf")
     assert b.summary["knocks_per_rev"] == a.summary["knocks_per_rev"]
     assert b.summary["max_contact_force_N"] == pytest.approx(a.summary["max_contact_force_N"], rel=0.05)
 

@@ -17,7 +17,7 @@ from rvmodel.solver import run_revolution
 
 @pytest.fixture(scope="module")
 def prototype():
-    return rvmodel.simulate(rvmodel.Parameters()).run
+    return rvmodel.simulate(rvmodel.Parameters(), method="rodas4").run  # the start the bounds were measured from
 
 
 def _eval(run, theta, y, lock):
@@ -76,14 +76,14 @@ def test_a_held_outflow_carries_the_chamber_enthalpy_into_a_backflow(prototype):
 
 
 def test_holding_flows_is_the_same_solution_with_fewer_steps(prototype):
-    """One revolution from the periodic start, held and free: the same books and pressures to the
-    integration tolerance, and the held one needs at least a quarter fewer right-hand sides
-    (measured: 9 300 against 15 300, the free one's step control rejecting steps at every
-    stage that crosses a reversal)."""
+    """One Rodas4 revolution from the periodic start, held and free: the same books and pressures
+    to the integration tolerance, and the held one needs at least a quarter fewer right-hand
+    sides (measured: 9 300 against 15 300, the free one's step control rejecting steps at
+    every stage that crosses a reversal). BDF's cost does not change (4 700 either way)."""
     run = prototype
     s, y0, w0 = run.setup, run.y0, run.P[L.PARAM.W0]
-    held = run_revolution(s, y0, w0, hold_flows=True)
-    free = run_revolution(s, y0, w0, hold_flows=False)
+    held = run_revolution(s, y0, w0, method="rodas4", hold_flows=True)
+    free = run_revolution(s, y0, w0, method="rodas4", hold_flows=False)
     for i in (L.STATE.W_GAS, L.STATE.M_IN, L.STATE.M_OUT, L.STATE.H_IN, L.STATE.H_OUT, L.STATE.W_LOAD):
         assert held.y[-1, i] == pytest.approx(free.y[-1, i], rel=2e-5), L.STATE_TABLE[i][0]
     p_in = run.P[L.PARAM.PIN]

@@ -7,6 +7,7 @@ import pytest
 
 import rvmodel
 from rvmodel import layout as L
+from rvmodel import solver
 from rvmodel.solver import RunStopped, Setup
 
 
@@ -60,11 +61,11 @@ def test_run_record_is_the_last_revolution(base):
     assert run.counts["steps"] > 0 and run.counts["rhs"] > run.counts["steps"]
     assert len(run.trace) == run.counts["steps"] + run.counts["rejected"]
     assert (run.trace[:, 2] <= 1.0).sum() == run.counts["steps"]  # accepted steps have error ≤ 1
-    assert s["integration_method"] == run.method == "rodas4"
+    assert s["integration_method"] == run.method == solver.DEFAULT_METHOD
 
 
 def test_old_and_new_integrators_agree(base):
-    """ROS2 (the integrator before) and Rodas4 give the same operating point to the tolerance."""
+    """ROS2 (the integrator before Rodas4) and the default method give the same operating point to the tolerance."""
     old = rvmodel.simulate(rvmodel.Parameters(), method="ros2").summary
     new = base.summary
     for key in ("indicated_work_J", "peak_output_torque_Nm"):

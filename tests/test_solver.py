@@ -347,11 +347,14 @@ def test_constant_speed_load_holds_rotor_speed(runs):
 def test_constant_speed_load_holds_shaft_speed_type2(runs):
     """PHYSICS.md §5: the ideal speed controller holds the shaft speed; the Type-II shaft is the cylinder.
 
-    (The rotor speed is integrated from θ̈ = −k'ω²/k, so the cylinder speed is constant to the step tolerance.)
+    (The rotor speed is integrated from θ̈ = −k'ω²/k, so the cylinder speed is constant to the
+    integration tolerance: measured 1.1e-5 with BDF, 1e-8 with Rodas4; each revolution starts on
+    the set speed.)
     """
     r = runs(load="constant_speed", variant="II")
     f = r.frame
-    np.testing.assert_allclose(f.cylinder_speed_rpm, r.params.speed_rpm, rtol=1e-5)
+    assert f.cylinder_speed_rpm.iloc[0] == pytest.approx(r.params.speed_rpm, rel=1e-12)
+    np.testing.assert_allclose(f.cylinder_speed_rpm, r.params.speed_rpm, rtol=2e-5)
     assert f.rotor_speed_rpm.max() / f.rotor_speed_rpm.min() > 1.3  # the rotor swings by 1/k
     assert r.summary["mean_speed_rpm"] == pytest.approx(r.params.speed_rpm, rel=1e-4)
     assert (f.cylinder_inertia_torque_Nm.abs() < 1e-3 * f.gas_torque_Nm.abs().max()).all()
@@ -478,8 +481,8 @@ def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
     from rvmodel.result import PhysicsError
 
     p = Parameters(rtol=1e-2)
-    # the single-tolerance run is refused (Rodas4 at rtol 1e-2: its revolutions do not repeat
-    # to steady_tol; ROS2 repeated but its books did not close) ...
+    # the single-tolerance run is refused (Rodas4 and BDF at rtol 1e-2: their revolutions do not
+    # repeat to steady_tol, BDF's to 2.2e-2; ROS2 repeated but its books did not close) ...
     with pytest.raises((PhysicsError, solver.ConvergenceError), match="books do not close|no periodic"):
         solver.simulate_at_rtol(p)
     r = rvmodel.simulate(p)  # ... the public one tightens and retries
@@ -532,7 +535,8 @@ def cold_runs(runs):
             plain = rvmodel.simulate(Parameters(**kw))
         finally:
             solver.WARMUP_MAX = saved
-        tight = rvmodel.simulate(Parameters(**kw, steady_tol=1e-6, max_revolutions=80))
+        # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
+        tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
         out[name] = (runs(**kw), plain, tight)
     return out
 
