@@ -69,21 +69,32 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
 
 
 def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
-              **changes):  # fmt: skip
+              warmup_rtol: float | None = None, **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
     ``warmup=False``: without the solver's cheap warm-up revolutions (the solver before
-    issue 8's warm-up, ``solver.WARMUP_MAX = 0``); ``hold=False``: without holding the flows'
-    directions over each step (the solver before, ``solver.HOLD_FLOWS = False``, with the
-    two warm-up revolutions it had then). Returns (times, summary of the last call).
+    issue 8's warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
+    without holding the flows' directions over each step (the solver before,
+    ``solver.HOLD_FLOWS = False``, with the two warm-up revolutions it had then);
+    ``warmup_rtol``: the warm-up's tolerance instead of the solver's, and one warm-up
+    revolution (1e-3: the solver before the loose warm-up). Returns (times, summary of the
+    last call).
     """
     import rvmodel
     from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    saved = solver.WARMUP_MAX, solver.HOLD_FLOWS
-    solver.WARMUP_MAX = (saved[0] if hold else 2) if warmup else 0
+    names = ("WARMUP_MAX", "WARMUP_MAX_CLEARANCE", "HOLD_FLOWS", "WARMUP_RTOL", "WARMUP_RTOL_CLEARANCE")
+    saved = {n: getattr(solver, n) for n in names}
+    if not warmup:
+        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
+    elif not hold:
+        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 2
     solver.HOLD_FLOWS = hold
+    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol
+        solver.WARMUP_RTOL = solver.WARMUP_RTOL_CLEARANCE = warmup_rtol
+        if hold:
+            solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 1
     try:
         rvmodel.simulate(p, method=method, start=start)
         times = []
@@ -92,7 +103,8 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
             res = rvmodel.simulate(p, method=method, start=start)
             times.append(time.perf_counter() - t)
     finally:
-        solver.WARMUP_MAX, solver.HOLD_FLOWS = saved
+        for n, v in saved.items():
+            setattr(solver, n, v)
     return times, res.summary
 
 
@@ -183,19 +195,24 @@ def main(argv=None) -> int:
         )
     from .solver import DEFAULT_METHOD
 
-    methods = [DEFAULT_METHOD] + [m for m in ("bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
+    methods = [DEFAULT_METHOD] + [m for m in ("rodas4", "bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
     cases = [("one operating point (default, real gas)", {}, "10"),
              ("20 µm slot clearance (120 rpm, 2 bar g)", dict(slot_clearance_mm=0.02, speed_rpm=120.0,
                                                             inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
     for label, changes, target in cases:
-        runs = [(DEFAULT_METHOD, True, True), (DEFAULT_METHOD, False, True), (DEFAULT_METHOD, True, False)]
-        for m, warmup, hold in runs + [(x, True, True) for x in methods[1:]]:
+        # (method, warm-up, held flows, warm-up rtol): the default, without its warm-up, then
+        # the solver before this stop (Rodas4 after a warm-up at rtol 1e-3) and before the held
+        # flows, then each other method with today's warm-up
+        runs = [(DEFAULT_METHOD, True, True, None), (DEFAULT_METHOD, False, True, None),
+                ("rodas4", True, True, 1e-3), ("rodas4", True, False, 1e-3)]  # fmt: skip
+        for m, warmup, hold, w_rtol in runs + [(x, True, True, None) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
-            times, summary = warm_time(repeats, method=m, warmup=warmup, hold=hold, **changes)
-            tag = f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
+            times, summary = warm_time(repeats, method=m, warmup=warmup, hold=hold, warmup_rtol=w_rtol, **changes)
+            tag = (f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
+                   f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
             print(
-                f"warm, {label}, {tag:19s}: median {statistics.median(times) * 1e3:.1f} ms over {repeats} "
+                f"warm, {label}, {tag:33s}: median {statistics.median(times) * 1e3:.1f} ms over {repeats} "
                 f"(min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
             )
     import rvmodel
@@ -206,7 +223,7 @@ def main(argv=None) -> int:
         f"warm, one operating point started from the 250 rpm result (simulate(p, start=res)): median "
         f"{statistics.median(times) * 1e3:.1f} ms (min {min(times) * 1e3:.1f}; {_revolutions(summary)})"
     )
-    for m in (DEFAULT_METHOD, "bdf"):
+    for m in dict.fromkeys((DEFAULT_METHOD, "rodas4", "bdf")):
         cmp = lsoda_against_compiled(method=m)
         print(
             f"one revolution, rtol 1e-5: scipy LSODA on the compiled rhs {cmp['lsoda_s'] * 1e3:.1f} ms "

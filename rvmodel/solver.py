@@ -325,14 +325,18 @@ def _advance(s: Setup, run: Run, omega_zero: float):
 #: With a slot clearance a start from the loosest warm-up can cost the accurate revolutions
 #: more knocks before the pattern settles (20 µm, 120 rpm, 2 bar(g): 89 942 / 77 862 /
 #: 113 902; 20 µm at the prototype's point, 50 µm at 120 rpm 2 bar(g), 10 µm at 360 rpm:
-#: within 4 % of each other at 3e-3 and 1e-2), hence WARMUP_RTOL_CLEARANCE. At constant
-#: speed (no speed or motor state to settle) the accurate revolutions converge in two
-#: anyway: no warm-up there.
+#: within 4 % of each other at 3e-3 and 1e-2), hence WARMUP_RTOL_CLEARANCE; there a second
+#: warm-up revolution saves an accurate one (five clearance cases, WARMUP_MAX_CLEARANCE 1 / 2:
+#: 369 k / 312 k right-hand sides in all, fewer in each; at 1e-2 with two: 417 k), where
+#: for the rigid vane it does not (2 costs 1 300-2 700 more in four of the six cases above).
+#: At constant speed (no speed or motor state to settle) the accurate revolutions converge
+#: in two anyway: no warm-up there.
 WARMUP_METHOD = "ros2"
 WARMUP_RTOL = 1e-2
 WARMUP_RTOL_CLEARANCE = 3e-3
 WARMUP_TOL = 1e-3
 WARMUP_MAX = 1
+WARMUP_MAX_CLEARANCE = 2
 
 
 def _warm_up(s: Setup, y0, omega_zero: float, stop):
@@ -342,10 +346,10 @@ def _warm_up(s: Setup, y0, omega_zero: float, stop):
     warm-up: the accurate revolutions then start from the last good state.
     """
     n = steps = rhs_calls = 0
-    rtol = WARMUP_RTOL_CLEARANCE if s.clearance else WARMUP_RTOL
+    rtol, n_max = (WARMUP_RTOL_CLEARANCE, WARMUP_MAX_CLEARANCE) if s.clearance else (WARMUP_RTOL, WARMUP_MAX)
     if s.params.load != "motor" or s.params.rtol >= rtol:  # nothing to settle, or nothing cheaper
         return y0, omega_zero, 0, 0, 0
-    for n in range(1, WARMUP_MAX + 1):
+    for n in range(1, n_max + 1):
         try:
             run = run_revolution(s, y0, omega_zero, 1e-3, n, rtol=rtol, method=WARMUP_METHOD, stop=stop)
         except ConvergenceError:
