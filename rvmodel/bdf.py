@@ -55,7 +55,7 @@ from .integrator import (
     _workspace,
     _write_output,
 )
-from .kernel import FREE, rhs
+from .kernel import FREE, contact_state, rhs
 from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN_RIGID, N_STATE, STATUS
 
 #: The error test's tolerance is this times ``rtol``: BDF's local error estimate at a given
@@ -82,6 +82,15 @@ RESTART_AFTER = 3
 SAFETY_DOWN, SAFETY_SAME, SAFETY_UP = 1.3, 1.2, 1.4
 #: A step ratio below this at an order/step decision keeps h (not worth a new matrix).
 MIN_CHANGE = 1.1
+#: A step in contact is sampled inside (integrator.N_INSIDE right-hand sides, for the force
+#: and torque extremes) only where the penetration δ at its middle is off the chord of δ at
+#: its ends by more than this fraction of δ (dimensionless): only there can a force peak
+#: lie between the ends by about as much; elsewhere the step ends resolve the force. BDF's
+#: steps in contact are short (mean 0.005° at 20 µm, 120 rpm, 2 bar(g), against a ringing
+#: period of ~0.7°), and sampling all 1 760 of them a revolution cost 5 280 of its 17 350
+#: right-hand sides. Measured there: 13 640 right-hand sides a revolution, the largest contact
+#: force unchanged (14.552 N; 14.510 N with no samples inside; 14.548 N at rtol 1e-7).
+PEAK_BULGE = 1e-3
 
 
 def _coefficients():
@@ -208,6 +217,19 @@ def _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work):
         s = k / (N_INSIDE + 1.0) - 1.0
         _nordsieck_state(s, z, q, ydense)
         _sample_point(theta_new + s * h, ydense, P, tab, extremes, dy, work)
+
+
+@jit
+def _peak_inside(theta_new, h, z, q, P, d_start, ydense):
+    """Whether the contact force may peak between a step's ends: the penetration δ (m) at the
+    step's middle (from the step's polynomial z, no right-hand side) is off the chord of δ
+    at its ends (d_start at θ_new − h, rad) by more than PEAK_BULGE of the largest of the
+    three."""
+    d_end, _ = contact_state(theta_new, z[0], P)
+    _nordsieck_state(-0.5, z, q, ydense)
+    d_mid, _ = contact_state(theta_new - 0.5 * h, ydense, P)
+    scale = max(abs(d_start), abs(d_end), abs(d_mid))
+    return abs(d_mid - 0.5 * (d_start + d_end)) > PEAK_BULGE * scale
 
 
 @jit
@@ -364,7 +386,8 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
         counts[COUNT.RHS] += 1
         j_out = _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux, ynew, P, tab, out_y, out_aux, extremes,
                              counts, ydense, dy, work)  # fmt: skip
-        if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
+        if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0) and _peak_inside(theta_new, h, z, q, P,
+                                                                                  contact_prev[0], ydense):
             _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work)
             counts[COUNT.RHS] += N_INSIDE
         i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,
