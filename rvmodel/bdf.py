@@ -17,9 +17,24 @@ converge.
 Why here: a BDF method has stage order = order, so it keeps its order on the stiff chamber
 equations, where a Rosenbrock method drops to about order 2-3 (measured: Rodas4's local
 error there grows as h³, integrator.py); and a step costs one to six Newton right-hand sides
-plus one free one at its end, with a Jacobian every few steps, instead of Rodas4's 12. A
-default revolution: 670 steps, 185 Jacobians (most after an iteration that did not converge
-on an older one), 4 672 right-hand sides against Rodas4's 9 247 (README, "Benchmark").
+plus one free one at its end, with a Jacobian every few steps (nd right-hand sides: the
+Newton iteration needs no ∂f/∂θ, which a Rosenbrock step does), instead of Rodas4's 12. A
+default revolution: 656 steps, 184 Jacobians (most after an iteration that did not converge
+on an older one), 4 596 right-hand sides against Rodas4's 9 232 (README, "Benchmark").
+The default integrator (solver.DEFAULT_METHOD).
+
+Why its iterations fail: at an open port a chamber sits within 5-40 Pa of the reservoir,
+where the regularised nozzle law (flows.R_LINEAR) changes its slope threefold; the stiff
+eigenvalue (h λ ≈ 3 000-5 600 at 0.5°) then changes by 15-20 % between the predicted and
+the corrected state, and a modified Newton iteration on a Jacobian one step old diverges
+(the iteration matrix's eigenvalues measured 1.05 ± 1.02i at 42.3° of a default
+revolution; 0.13 ± 0.47i on a fresh one). Tried against it, with the Jacobian's forward
+differences at 1e-9 (h J's error 0.013 instead of JAC_EPS's 1.3 at 0.5°, but no fewer
+right-hand sides by itself: 4 701): halving a correction that reverses the last one (5 268),
+a Jacobian every 1 / 2 / 4 steps instead of JAC_AGE_MAX (5 626 / 5 033 / 4 514; at 1e-7 and
+over four cases, 4 steps saved 3 % at the defaults and cost 4 % with a clearance). A wider
+linear band of the nozzle law would cut the cost by a third (R_LINEAR 0.99: 3 032) but
+changes the physics (PHYSICS.md §9's 0.9999).
 LSODE's other rules were tried: carrying the convergence rate over steps (4 879) and a new
 Jacobian once h l₀ has changed by 30 % (4 908). Holding the flows does not change its cost
 (4 711 free) but keeps its stages on the same smooth function as Rodas4's. Starting each
@@ -326,9 +341,8 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
             h = h_clip
             steps_at = 0
         if jac_age >= JAC_AGE_MAX:
-            _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work)
+            counts[COUNT.RHS] += _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work, False)
             counts[COUNT.JACOBIANS] += 1
-            counts[COUNT.RHS] += nd + 1
             jac_age = 0
             jac_fresh = True
             hl_lu = -1.0
@@ -386,8 +400,11 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
         counts[COUNT.RHS] += 1
         j_out = _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux, ynew, P, tab, out_y, out_aux, extremes,
                              counts, ydense, dy, work)  # fmt: skip
-        if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0) and _peak_inside(theta_new, h, z, q, P,
-                                                                                  contact_prev[0], ydense):
+        if (
+            knocks
+            and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0)
+            and _peak_inside(theta_new, h, z, q, P, contact_prev[0], ydense)
+        ):
             _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work)
             counts[COUNT.RHS] += N_INSIDE
         i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,

@@ -76,23 +76,25 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
     issue 8's warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
     without holding the flows' directions over each step (the solver before,
     ``solver.HOLD_FLOWS = False``, with the two warm-up revolutions it had then);
-    ``warmup_rtol``: the warm-up's tolerance instead of the solver's, and one warm-up
-    revolution (1e-3: the solver before the loose warm-up). Returns (times, summary of the
+    ``warmup_rtol``: the warm-up's tolerance instead of the solver's, one warm-up
+    revolution, with a clearance on the clearance model (1e-3: the solver before the loose
+    warm-up). Returns (times, summary of the
     last call).
     """
     import rvmodel
     from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    names = ("WARMUP_MAX", "WARMUP_MAX_CLEARANCE", "HOLD_FLOWS", "WARMUP_RTOL", "WARMUP_RTOL_CLEARANCE")
+    names = ("WARMUP_MAX", "WARMUP_MAX_CLEARANCE", "HOLD_FLOWS", "WARMUP_RTOL", "WARMUP_ON_RIGID_VANE")
     saved = {n: getattr(solver, n) for n in names}
     if not warmup:
         solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
     elif not hold:
         solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 2
     solver.HOLD_FLOWS = hold
-    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol
-        solver.WARMUP_RTOL = solver.WARMUP_RTOL_CLEARANCE = warmup_rtol
+    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
+        solver.WARMUP_RTOL = warmup_rtol
+        solver.WARMUP_ON_RIGID_VANE = False
         if hold:
             solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 1
     try:

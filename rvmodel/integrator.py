@@ -9,16 +9,18 @@ I/(hγ) − J, factorised once per step, and needs no Newton iteration.
 Methods (one step loop, the method is a tableau; README, "Why numba", for the comparison):
 
 - **Rodas4** (Hairer & Wanner, Solving ODEs II, §VI.4): order 4, 6 stages, L-stable and
-  stiffly accurate, embedded order-3 solution, a stiff-aware order-3 dense output. The
-  default: on this model the fastest of the three at rtol 1e-5 (README, "Why numba").
+  stiffly accurate, embedded order-3 solution, a stiff-aware order-3 dense output. On this
+  model the fastest of the three at rtol 1e-5 (README, "Why numba"), ``method="rodas4"``
+  (the default before the BDF).
 - **Rodas5P** (Steinebach 2023, BIT 63, 27): order 5, 8 stages, the same properties one
   order higher; more accurate per step, but slower here.
 - **ROS2** (Verwer, Spee, Blom, Hundsdorfer 1999, SIAM J. Sci. Comput. 20, 1456): order 2,
   2 stages, a W-method (its order holds for any matrix in place of J, so the Jacobian is
-  reused for a few steps); cubic Hermite dense output. The integrator before this one.
+  reused for a few steps); cubic Hermite dense output. The integrator before Rodas4, and
+  the loose warm-up's (solver.WARMUP_METHOD).
 
-(``rvmodel.bdf`` is the variable-order BDF alternative, ``method="bdf"``, built from this
-module's pieces: README, "Benchmark".)
+(``rvmodel.bdf``, the variable-order BDF built from this module's pieces, is the default
+integrator: README, "Benchmark".)
 
 All are written in the transformed form of Hairer & Wanner (§IV.7, Eq. 7.25):
 
@@ -218,11 +220,14 @@ def _lu_solve(lu, piv, b, n):
 
 # --- pieces of a step ---------------------------------------------------------------------
 @jit
-def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work):
-    """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ."""
+def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work, with_theta=True):
+    """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ
+    (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton iteration does not).
+    Returns the number of right-hand sides it took."""
     ytmp, f1, aux, st_s, st_d = work
     n = y.shape[0]
-    for c in range(nd + 1):
+    n_col = nd + 1 if with_theta else nd
+    for c in range(n_col):
         ytmp[:] = y
         if c < nd:
             dlt = JAC_EPS * max(abs(y[c]), floor[c])
@@ -233,6 +238,7 @@ def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work):
             rhs(theta + dlt, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
+    return n_col
 
 
 @jit
@@ -584,9 +590,8 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
             return STATUS.STOPPED
         h, t_next, hit = _clip_step(theta, h, breaks, i_break, theta_end, d_out)
         if jac_age >= jac_reuse:
-            _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work)
+            counts[COUNT.RHS] += _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work)
             counts[COUNT.JACOBIANS] += 1
-            counts[COUNT.RHS] += nd + 1
             jac_age = 0
             h_lu = -1.0
         if h != h_lu:

@@ -25,6 +25,7 @@ from .contact import damping_ratio
 from .flows import tangency_seal_length
 from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .layout import (
+    AUX,
     COUNT,
     EXTREME,
     FRICTION,
@@ -322,44 +323,74 @@ def _advance(s: Setup, run: Run, omega_zero: float):
 #: with BDF (right-hand sides at WARMUP_RTOL 1e-3 / 3e-3 / 1e-2): prototype 20 816 / 18 741 /
 #: 15 628, Type-II 2 bar(g) 120 rpm 22 182 / 20 455 / 20 286, flywheel 24 699 / 20 832 /
 #: 20 029, 120 rpm 26 632 / 24 402 / 20 069, 360 rpm 2 bar(g) 16 077 / 14 853 / 14 459.
-#: With a slot clearance a start from the loosest warm-up can cost the accurate revolutions
-#: more knocks before the pattern settles (20 µm, 120 rpm, 2 bar(g): 89 942 / 77 862 /
-#: 113 902; 20 µm at the prototype's point, 50 µm at 120 rpm 2 bar(g), 10 µm at 360 rpm:
-#: within 4 % of each other at 3e-3 and 1e-2), hence WARMUP_RTOL_CLEARANCE; there a second
-#: warm-up revolution saves an accurate one (five clearance cases, WARMUP_MAX_CLEARANCE 1 / 2:
-#: 369 k / 312 k right-hand sides in all, fewer in each; at 1e-2 with two: 417 k), where
-#: for the rigid vane it does not (2 costs 1 300-2 700 more in four of the six cases above).
-#: At constant speed (no speed or motor state to settle) the accurate revolutions converge
-#: in two anyway: no warm-up there.
+#: With a slot clearance the warm-up runs on the rigid vane (the same machine with no slot
+#: gap) and hands its state over with the vane centred in its slot (:func:`_clearance_start`):
+#: ROS2 resolves the contact ringing poorly and dearly (4 000-7 000 right-hand sides a
+#: revolution at rtol 3e-3, and at 1e-2 a start that costs the accurate revolutions more
+#: knocks), and the knock pattern is the accurate revolutions' to settle anyway. There a
+#: second warm-up revolution saves an accurate one (WARMUP_MAX_CLEARANCE). Five clearance
+#: cases (20 µm at 120 rpm 2 bar(g), at the prototype's point and Type-II; 50 µm at 120 rpm
+#: 2 bar(g); 10 µm at 360 rpm), right-hand sides a point: clearance warm-up at 3e-3, one /
+#: two revolutions 77 862 / 65 561, 56 706 / 48 891, 59 780 / 54 255, 123 660 / 98 320,
+#: 51 286 / 45 148; two rigid ones 42 811, 31 715, 34 474, 75 108, 29 680, each a
+#: revolution fewer or cheaper (213 788 against 312 175 in all). For the rigid vane a second
+#: warm-up revolution does not pay (1 300-2 700 more in four of the six cases above). At
+#: constant speed (no speed or motor state to settle) the accurate revolutions converge in
+#: two anyway: no warm-up there.
 WARMUP_METHOD = "ros2"
 WARMUP_RTOL = 1e-2
-WARMUP_RTOL_CLEARANCE = 3e-3
 WARMUP_TOL = 1e-3
 WARMUP_MAX = 1
 WARMUP_MAX_CLEARANCE = 2
+#: False: a clearance run warms up on its own model (the solver before; for the benchmark).
+WARMUP_ON_RIGID_VANE = True
 
 
 def _warm_up(s: Setup, y0, omega_zero: float, stop):
     """Cheap revolutions from a cold start (see WARMUP_METHOD); returns (y0, omega_zero, revolutions, steps, rhs).
 
-    A warm-up revolution that fails (a loose step can leave the physical range) ends the
-    warm-up: the accurate revolutions then start from the last good state.
+    With a slot clearance they run on the rigid vane and ``y0`` is replaced by its cold
+    start. A warm-up revolution that fails (a loose step can leave the physical range) ends
+    the warm-up: the accurate revolutions then start from the last good state.
     """
     n = steps = rhs_calls = 0
-    rtol, n_max = (WARMUP_RTOL_CLEARANCE, WARMUP_MAX_CLEARANCE) if s.clearance else (WARMUP_RTOL, WARMUP_MAX)
-    if s.params.load != "motor" or s.params.rtol >= rtol:  # nothing to settle, or nothing cheaper
+    if s.params.load != "motor" or s.params.rtol >= WARMUP_RTOL:  # nothing to settle, or nothing cheaper
         return y0, omega_zero, 0, 0, 0
-    for n in range(1, n_max + 1):
+    rigid = s.clearance and WARMUP_ON_RIGID_VANE
+    sw = Setup(s.params.replace(slot_clearance_mm=0.0)) if rigid else s
+    y = _initial_state(sw) if rigid else y0
+    run = None
+    for n in range(1, (WARMUP_MAX_CLEARANCE if s.clearance else WARMUP_MAX) + 1):
         try:
-            run = run_revolution(s, y0, omega_zero, 1e-3, n, rtol=rtol, method=WARMUP_METHOD, stop=stop)
+            last = run_revolution(sw, y, omega_zero, 1e-3, n, rtol=WARMUP_RTOL, method=WARMUP_METHOD, stop=stop)
         except ConvergenceError:
-            return y0, omega_zero, n - 1, steps, rhs_calls
+            n -= 1
+            break
+        run = last
         steps += run.counts["steps"]
         rhs_calls += run.counts["rhs"]
-        y0, omega_zero, omega_mean = _advance(s, run, omega_zero)
+        y, omega_zero, omega_mean = _advance(sw, run, omega_zero)
         if abs(omega_mean - s.omega_set) < WARMUP_TOL * s.omega_set:
             break
-    return y0, omega_zero, n, steps, rhs_calls
+    if rigid:
+        y = _clearance_start(s, y, run)
+    return y, omega_zero, n, steps, rhs_calls
+
+
+def _clearance_start(s: Setup, y_rigid, run):
+    """The slot-clearance model's start from a rigid-vane state ``y_rigid`` at θ = 0.
+
+    The gas and the rotor speed as they are; the vane centred in its slot (φ = 0); the
+    cylinder at the rigid kinematics' speed k(0) ω; the motor rotor at the shaft's speed; the
+    transducer coupling twisted to carry the transducer torque of the rigid revolution
+    ``run`` at its end (ψ = M_t / K_t; untwisted without it or without a coupling).
+    """
+    y = np.array(y_rigid, dtype=float)
+    y[STATE.PHI] = 0.0
+    y[STATE.WC] = y[STATE.W] * s.k0
+    y[STATE.WM] = y[STATE.WC] if s.params.variant == "II" else y[STATE.W]
+    y[STATE.PSI] = run.aux[-1, AUX.LOAD] / s.P[PARAM.KT] if (s.coupled and run is not None) else 0.0
+    return y
 
 
 def warm_start(result: Result, params: Parameters):
