@@ -3,12 +3,17 @@
 Prints
 
 - warm: the median wall time of one operating point (default parameters, real gas) over
-  ``--repeats`` calls in this process, after one warm-up call, for the default integrator
-  (Rodas4) with and without the solver's cheap warm-up revolutions, and with the flows'
-  directions free in every stage (the solver before they were held over each step, with
-  its two warm-up revolutions) and, side by side in the same run, the methods it is
-  compared with (BDF, ROS2, the integrator before Rodas4, and Rodas5P); and started from a
-  nearby result (``simulate(p, start=res)``);
+  ``--repeats`` calls, after one warm-up call, each line in ``--processes`` fresh processes
+  (subprocesses, one after the other; the median over all their calls and the range of
+  the processes' medians: on this shared machine one process can run a third slower than
+  the next, and a long one was seen to slow by a third after some hundred runs, 25 → 33 ms
+  a clearance point), for the default integrator (BDF) with and without
+  the solver's cheap warm-up revolutions, the solver before this stop (Rodas4 after one
+  warm-up revolution at rtol 1e-3), the same with the flows' directions free in every stage
+  (the solver before they were held over each step, with its two warm-up revolutions) and,
+  side by side in the same run, the methods it is compared with (Rodas4, ROS2, the
+  integrator before Rodas4, and Rodas5P); and started from a nearby result
+  (``simulate(p, start=res)``);
 - scipy's LSODA on the same compiled right-hand side (``kernel.rhs``) over the last
   revolution of the default point, from the same start state (``res.run``), against the
   compiled integrator: wall time, right-hand-side evaluations and the ratio;
@@ -110,6 +115,25 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
     return times, res.summary
 
 
+_WARM = """
+import json
+from rvmodel.bench import warm_time
+times, s = warm_time(**json.loads({kwargs!r}))
+print(json.dumps([times, {{k: s[k] for k in ("warmup_revolutions", "revolutions", "rhs_evaluations")}}]))
+"""
+
+
+def warm_time_fresh(repeats: int, processes: int = 3, **kwargs):
+    """:func:`warm_time` in ``processes`` fresh processes one after the other (the numba cache
+    warm): (all times, the per-process medians, the summary's counts of the last)."""
+    times, medians = [], []
+    for _ in range(processes):
+        out, _ = _subprocess(_WARM.format(kwargs=json.dumps(dict(repeats=repeats, **kwargs))))
+        times += out[0]
+        medians.append(statistics.median(out[0]))
+    return times, medians, out[1]
+
+
 def _revolutions(summary) -> str:
     return (f"{summary['warmup_revolutions']} warm-up + {summary['revolutions']} revolutions, "
             f"{summary['rhs_evaluations']} rhs")  # fmt: skip
@@ -174,6 +198,7 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=20, help="warm repeats (at least 10; default 20)")
     ap.add_argument("--no-empty-cache", action="store_true", help="skip the cold run with empty caches")
     ap.add_argument("--nojit", action="store_true", help="also time one revolution with NUMBA_DISABLE_JIT=1")
+    ap.add_argument("--processes", type=int, default=3, help="fresh processes for each warm line (default 3)")
     args = ap.parse_args(argv)
     repeats = max(10, args.repeats)
 
@@ -210,12 +235,14 @@ def main(argv=None) -> int:
         for m, warmup, hold, w_rtol in runs + [(x, True, True, None) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
-            times, summary = warm_time(repeats, method=m, warmup=warmup, hold=hold, warmup_rtol=w_rtol, **changes)
+            times, medians, summary = warm_time_fresh(repeats, args.processes, method=m, warmup=warmup, hold=hold,
+                                                      warmup_rtol=w_rtol, **changes)  # fmt: skip
             tag = (f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
                    f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
             print(
-                f"warm, {label}, {tag:33s}: median {statistics.median(times) * 1e3:.1f} ms over {repeats} "
-                f"(min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
+                f"warm, {label}, {tag:33s}: median {statistics.median(times) * 1e3:.1f} ms over "
+                f"{len(medians)} x {repeats} (per process {min(medians) * 1e3:.1f}-{max(medians) * 1e3:.1f}; "
+                f"min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
             )
     import rvmodel
 

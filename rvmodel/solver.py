@@ -330,10 +330,10 @@ def _advance(s: Setup, run: Run, omega_zero: float):
 #: knocks), and the knock pattern is the accurate revolutions' to settle anyway. There a
 #: second warm-up revolution saves an accurate one (WARMUP_MAX_CLEARANCE). Five clearance
 #: cases (20 µm at 120 rpm 2 bar(g), at the prototype's point and Type-II; 50 µm at 120 rpm
-#: 2 bar(g); 10 µm at 360 rpm), right-hand sides a point: clearance warm-up at 3e-3, one /
-#: two revolutions 77 862 / 65 561, 56 706 / 48 891, 59 780 / 54 255, 123 660 / 98 320,
-#: 51 286 / 45 148; two rigid ones 42 811, 31 715, 34 474, 75 108, 29 680, each a
-#: revolution fewer or cheaper (213 788 against 312 175 in all). For the rigid vane a second
+#: 2 bar(g); 10 µm at 360 rpm), right-hand sides a point: two warm-up revolutions on the
+#: clearance model at 3e-3 53 221, 38 873, 46 523, 78 948, 35 031 (252 596 in all; they had
+#: beaten one, 312 175 against 369 294, before bdf.PEAK_BULGE); two on the rigid vane
+#: 42 811, 31 715, 34 474, 75 108, 29 680 (213 788). For the rigid vane a second
 #: warm-up revolution does not pay (1 300-2 700 more in four of the six cases above). At
 #: constant speed (no speed or motor state to settle) the accurate revolutions converge in
 #: two anyway: no warm-up there.
