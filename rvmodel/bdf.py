@@ -103,8 +103,9 @@ MIN_CHANGE = 1.1
 #: lie between the ends by about as much; elsewhere the step ends resolve the force. BDF's
 #: steps in contact are short (mean 0.005° at 20 µm, 120 rpm, 2 bar(g), against a ringing
 #: period of ~0.7°), and sampling all 1 760 of them a revolution cost 5 280 of its 17 350
-#: right-hand sides. Measured there: 13 640 right-hand sides a revolution, the largest contact
-#: force unchanged (14.552 N; 14.510 N with no samples inside; 14.548 N at rtol 1e-7).
+#: right-hand sides. Measured there (before the solver's rigid-vane warm-up): 13 640
+#: right-hand sides a revolution, the largest contact force unchanged (14.552 N; 14.510 N
+#: with no samples inside; 14.548 N at rtol 1e-7).
 PEAK_BULGE = 1e-3
 
 

@@ -8,7 +8,7 @@ Prints
   the processes' medians: on this shared machine one process can run a third slower than
   the next, and a long one was seen to slow by a third after some hundred runs, 25 → 33 ms
   a clearance point), for the default integrator (BDF) with and without
-  the solver's cheap warm-up revolutions, the solver before this stop (Rodas4 after one
+  the solver's cheap warm-up revolutions, the solver before this session (Rodas4 after one
   warm-up revolution at rtol 1e-3), the same with the flows' directions free in every stage
   (the solver before they were held over each step, with its two warm-up revolutions) and,
   side by side in the same run, the methods it is compared with (Rodas4, ROS2, the
@@ -64,7 +64,8 @@ print(json.dumps({"revolution_s": time.perf_counter() - t}))
 """
 
 
-def _subprocess(code: str, env_extra: dict | None = None) -> tuple[dict, float]:
+def _subprocess(code: str, env_extra: dict | None = None) -> tuple[object, float]:
+    """Run ``code`` in a fresh interpreter; (the JSON of its last output line, the wall time in s)."""
     env = dict(os.environ)
     env.update(env_extra or {})
     t = time.perf_counter()
@@ -100,7 +101,7 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
     if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
         solver.WARMUP_RTOL = warmup_rtol
         solver.WARMUP_ON_RIGID_VANE = False
-        if hold:
+        if hold and warmup:
             solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 1
     try:
         rvmodel.simulate(p, method=method, start=start)
@@ -201,6 +202,7 @@ def main(argv=None) -> int:
     ap.add_argument("--processes", type=int, default=3, help="fresh processes for each warm line (default 3)")
     args = ap.parse_args(argv)
     repeats = max(10, args.repeats)
+    args.processes = max(1, args.processes)
 
     load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure)")
@@ -228,7 +230,7 @@ def main(argv=None) -> int:
                                                             inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
     for label, changes, target in cases:
         # (method, warm-up, held flows, warm-up rtol): the default, without its warm-up, then
-        # the solver before this stop (Rodas4 after a warm-up at rtol 1e-3) and before the held
+        # the solver before this session (Rodas4 after a warm-up at rtol 1e-3) and before the held
         # flows, then each other method with today's warm-up
         runs = [(DEFAULT_METHOD, True, True, None), (DEFAULT_METHOD, False, True, None),
                 ("rodas4", True, True, 1e-3), ("rodas4", True, False, 1e-3)]  # fmt: skip

@@ -51,8 +51,8 @@ from .run import Run
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
 #: The integration method: the variable-order BDF (rvmodel.bdf), chosen on the measurements
-#: in the README ("Benchmark", "Why numba"): a default revolution takes 4 700 right-hand sides
-#: against Rodas4's 9 250 (2.4 against 4.4 ms), within the same bounds of the LSODA reference
+#: in the README ("Benchmark", "Why numba"): a default revolution takes 4 508 right-hand sides
+#: against Rodas4's 9 232 (about half the time), within the same bounds of the LSODA reference
 #: (tests/test_bdf.py). Its revolutions repeat only to 1-5e-5 in the cycle's marks (Rodas4's
 #: to 1e-6-1e-5), a factor 2-5 below the default steady_tol; a tighter steady_tol is reached
 #: by tightening rtol (simulate's noise retry). "rodas4" (the default before) is as accurate
@@ -69,13 +69,17 @@ class ConvergenceError(RuntimeError):
     """The periodic steady state was not reached (or the integration failed).
 
     Attributes: ``residual`` (estimated distance to the periodic state when it stopped),
-    ``revolutions``.
+    ``revolutions``, ``noise_limited`` (the revolutions repeated only to the integration
+    noise of a tolerance too coarse for ``steady_tol``: a tighter ``rtol`` can reach it) and
+    ``rhs_evaluations`` (what the run had cost when it stopped).
     """
 
-    def __init__(self, message, residual=float("nan"), revolutions=0):
+    def __init__(self, message, residual=float("nan"), revolutions=0, noise_limited=False, rhs_evaluations=0):
         super().__init__(message)
         self.residual = residual
         self.revolutions = revolutions
+        self.noise_limited = noise_limited
+        self.rhs_evaluations = rhs_evaluations
 
 
 class RunStopped(RuntimeError):
@@ -460,9 +464,13 @@ RTOL_RETRIES = 6
 #: steady_tol, with a residual below RTOL_NOISE_RESIDUAL × rtol (its step noise exceeds the
 #: cycle-to-cycle change it is judged by), is also retried tighter; at the defaults (rtol
 #: 1e-5, steady_tol 1e-4) it is refused as before. BDF's revolutions repeat to 1-5 × rtol
-#: (measured at 1e-5 in six cases, and 2.2 × at rtol 1e-2).
+#: (measured at 1e-5 in six cases, and 2.2 × at rtol 1e-2). Such a run stops once its
+#: residual has stayed in that band for NOISE_STALL revolutions in a row rather than after
+#: max_revolutions (steady_tol 1e-6 at the defaults: 7 revolutions at rtol 1e-5, then the
+#: run at 1e-6, instead of 40 first).
 RTOL_NOISE_FACTOR = 0.1
 RTOL_NOISE_RESIDUAL = 10.0
+NOISE_STALL = 5
 
 
 def simulate(
@@ -519,8 +527,10 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     :meth:`Result.check` about the mass or energy books), the run is repeated with a tighter
     tolerance (``rtol / 10`` each time, down to 1e-8) before it is refused; ``summary["rtol_used"]``
     and ``summary["accuracy_retries"]`` (also ``"retries"``) say what was needed. So is a run
-    whose revolutions do not repeat at an ``rtol`` too coarse for ``steady_tol`` (above
-    RTOL_NOISE_FACTOR × steady_tol). Other errors are not retried.
+    whose revolutions repeat only to the integration noise of an ``rtol`` too coarse for
+    ``steady_tol`` (above RTOL_NOISE_FACTOR × steady_tol; ConvergenceError.noise_limited);
+    ``summary["rhs_evaluations"]`` then includes the revolutions given up. Other errors (a
+    failed integration among them) are not retried.
 
     ``method``: the integration method (``"bdf"``, variable-order BDF, the default; ``"rodas4"``,
     the default before, half as fast a revolution, whose revolutions repeat to 1e-6-1e-5
@@ -538,6 +548,7 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     _method_name(method)
     t0 = time.perf_counter()
     rtol = p.rtol
+    spent = 0
     for retry in range(RTOL_RETRIES + 1):
         try:
             res = simulate_at_rtol(p if rtol == p.rtol else p.replace(rtol=rtol), method=method, stop=stop, start=start)
@@ -549,15 +560,16 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
         except ConvergenceError as exc:
             # revolutions that do not repeat, at a tolerance coarser than steady_tol allows and
             # with a residual at the level of that tolerance: the integration noise, not the
-            # machine, keeps them apart; tighten and retry
-            noisy = rtol > RTOL_NOISE_FACTOR * p.steady_tol and exc.residual < RTOL_NOISE_RESIDUAL * rtol
-            if not noisy or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
+            # machine, keeps them apart; tighten and retry (not a failed integration)
+            if not exc.noise_limited or retry == RTOL_RETRIES or rtol / RTOL_TIGHTEN < RTOL_FLOOR:
                 raise
+            spent += exc.rhs_evaluations
             rtol /= RTOL_TIGHTEN
             continue
         res.params = p
         res.summary.update(rtol_used=float(rtol), accuracy_retries=retry, retries=retry,
                            runtime_s=time.perf_counter() - t0)  # fmt: skip
+        res.summary["rhs_evaluations"] += spent  # with the runs given up at a coarser rtol
         return res
     raise AssertionError("unreachable")
 
@@ -612,6 +624,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     last_change = None
     h = 1e-3
     peaks = []
+    coarse = p.rtol > RTOL_NOISE_FACTOR * p.steady_tol  # its noise may exceed steady_tol
+    in_noise = 0  # revolutions in a row whose residual is at the integration noise
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         try:
             run = run_revolution(s, y0, omega_zero, h, rev, method=method, stop=stop)
@@ -633,6 +647,14 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
             res_knocks = _change(knocks, prev[1]) if knocks is not None else 0.0
         if max(res_books, res_knocks) < p.steady_tol:
             break
+        noise = coarse and res_knocks < p.steady_tol and res_books < RTOL_NOISE_RESIDUAL * p.rtol
+        in_noise = in_noise + 1 if noise else 0
+        if in_noise >= NOISE_STALL:
+            raise ConvergenceError(
+                f"the revolutions repeat only to the integration noise of rtol {p.rtol:g} (residual "
+                f"{res_books:.3g} > steady_tol {p.steady_tol:g} for {in_noise} revolutions)",
+                residual=res_books, revolutions=rev, noise_limited=True, rhs_evaluations=rhs_calls,
+            )  # fmt: skip
         prev = (books, knocks)
         y0, omega_zero, _ = _advance(s, run, omega_zero)
     periodic = max(res_books, res_knocks) < p.steady_tol
@@ -641,13 +663,14 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
             f"no periodic steady state after {p.max_revolutions} revolutions "
             f"(residual {res_books:.3g} > steady_tol {p.steady_tol:g})",
             residual=res_books, revolutions=p.max_revolutions,
+            noise_limited=coarse and res_books < RTOL_NOISE_RESIDUAL * p.rtol, rhs_evaluations=rhs_calls,
         )  # fmt: skip
     tail = peaks[-5:]
     extra = dict(
         periodic=bool(periodic),
         peak_output_torque_spread_Nm=float(max(tail) - min(tail)) if not periodic else 0.0,
         rejected_steps=int(rejected),  # over all revolutions, as "steps"
-        rhs_evaluations=int(rhs_calls),  # with the warm-up's
+        rhs_evaluations=int(rhs_calls),  # with the warm-up's (simulate adds those of runs it retried)
         warmup_revolutions=int(warmup),
         warm_started=warm is not None,
     )

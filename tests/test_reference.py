@@ -11,10 +11,11 @@ degrees of discharge) and the integration tolerance. Measured at 120 rpm (rtol 1
 ramp width (−0.15 % at 2°, 240 rpm) and with speed, as throttling does, and always has the sign
 of a loss. The test tolerance is 0.3 %.
 
-Slow reference. The compiled Rodas4 path (rtol 1e-5) against scipy LSODA (rtol 1e-8) on
-rvmodel.kernel.rhs from the same start state (res.run): measured pressure-trace RMS
-0.6-1.3e-5 p_in, indicated work 0.8-1.1e-5, mass per revolution 0.6-1.1e-4 (the three
-REF_CASES); the bounds are those the ROS2 integrator met before (issue 8).
+Slow reference. The compiled default path (BDF, rtol 1e-5) against scipy LSODA (rtol 1e-8)
+on rvmodel.kernel.rhs from the same start state (res.run): measured pressure-trace RMS
+0.9-1.4e-5 p_in, indicated work 0.3-0.7e-5, mass per revolution 0.7-3.5e-5 (the three
+REF_CASES; Rodas4, the default before: 0.6-1.3e-5, 0.8-1.1e-5, 0.6-1.1e-4); the bounds are
+those the ROS2 integrator met before (issue 8).
 """
 
 import numpy as np
@@ -111,7 +112,7 @@ def test_physics_md_magnitudes_for_12_cm3_intake(ideal_runs, p_gauge, torque):
 # --- the slow reference: scipy on the same right-hand side ------------------------------------------
 
 #: Fast path (rtol 1e-5) against LSODA (rtol 1e-8): the bounds the ROS2 integrator met before
-#: Rodas4 replaced it (issue 8); measured with Rodas4 in the module docstring.
+#: Rodas4 replaced it (issue 8); measured with BDF and Rodas4 in the module docstring.
 PRESSURE_RMS_TOL = 1.5e-4  # of p_in
 WORK_TOL = 6e-5  # indicated work per revolution, relative
 MASS_TOL = 4e-4  # mass per revolution, relative

@@ -102,11 +102,12 @@ def test_mass_balance_from_frame(base):
 def test_energy_balance_summary(base):
     """The first law closes to a few times what the integrator leaves at rtol 1e-5.
 
-    Measured with Rodas4 (issue 8): 5.6e-4 at the defaults, 2.0e-4 Type-II, 3.9e-4 with a
-    20 µm clearance; a 1 % error put into the energy equation's flow-work term
-    T(∂p/∂T)(dV/dt − v dm/dt) (chambers.temperature_rate) gives 1.0-1.1 % and fails here.
+    Measured with BDF (the default): 3.1e-5 at the defaults, 6.1e-5 Type-II, 7.8e-5 with a
+    20 µm clearance (Rodas4: 5.6e-4, 2.0e-4, 3.9e-4); a 1 % error put into the energy
+    equation's flow-work term T(∂p/∂T)(dV/dt − v dm/dt) (chambers.temperature_rate) gives
+    1.0-1.1 % and fails here.
     """
-    assert abs(base.summary["energy_balance_error"]) < 2e-3
+    assert abs(base.summary["energy_balance_error"]) < 2.5e-4
 
 
 @pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
@@ -354,7 +355,9 @@ def test_constant_speed_load_holds_shaft_speed_type2(runs):
     r = runs(load="constant_speed", variant="II")
     f = r.frame
     assert f.cylinder_speed_rpm.iloc[0] == pytest.approx(r.params.speed_rpm, rel=1e-12)
-    np.testing.assert_allclose(f.cylinder_speed_rpm, r.params.speed_rpm, rtol=2e-5)
+    np.testing.assert_allclose(f.cylinder_speed_rpm, r.params.speed_rpm, rtol=2 * r.params.rtol)
+    tight = rvmodel.simulate(r.params, method="rodas4").frame  # the Rosenbrock method holds it closer
+    np.testing.assert_allclose(tight.cylinder_speed_rpm, r.params.speed_rpm, rtol=1e-6)
     assert f.rotor_speed_rpm.max() / f.rotor_speed_rpm.min() > 1.3  # the rotor swings by 1/k
     assert r.summary["mean_speed_rpm"] == pytest.approx(r.params.speed_rpm, rel=1e-4)
     assert (f.cylinder_inertia_torque_Nm.abs() < 1e-3 * f.gas_torque_Nm.abs().max()).all()
@@ -483,7 +486,8 @@ def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
     p = Parameters(rtol=1e-2)
     # the single-tolerance run is refused (Rodas4 and BDF at rtol 1e-2: their revolutions do not
     # repeat to steady_tol, BDF's to 2.2e-2; ROS2 repeated but its books did not close) ...
-    with pytest.raises((PhysicsError, solver.ConvergenceError), match="books do not close|no periodic"):
+    with pytest.raises((PhysicsError, solver.ConvergenceError),
+                       match="books do not close|no periodic|only to the integration noise"):  # fmt: skip
         solver.simulate_at_rtol(p)
     r = rvmodel.simulate(p)  # ... the public one tightens and retries
     assert r.summary["accuracy_retries"] >= 1 and r.summary["rtol_used"] < 1e-2
@@ -508,8 +512,9 @@ def test_step_extremes_agree_with_the_transducer_rows(runs, kw):
 
 # --- warm-up and warm starts (issue 8: fewer revolutions to the periodic state) ----------------
 
-WARM_CASES = [dict(), dict(flywheel_inertia_kgm2=0.01), dict(variant="II", inlet_pressure_bar_g=2.0, speed_rpm=120.0)]
-WARM_IDS = ["prototype", "flywheel", "II-2bar-120rpm"]
+WARM_CASES = [dict(), dict(flywheel_inertia_kgm2=0.01), dict(variant="II", inlet_pressure_bar_g=2.0, speed_rpm=120.0),
+              dict(slot_clearance_mm=0.02, inlet_pressure_bar_g=2.0, speed_rpm=120.0)]  # fmt: skip
+WARM_IDS = ["prototype", "flywheel", "II-2bar-120rpm", "clearance-20um"]
 
 
 def _distance(a, b):
@@ -529,12 +534,12 @@ def cold_runs(runs):
 
     out = {}
     for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
-        saved = solver.WARMUP_MAX
-        solver.WARMUP_MAX = 0
+        saved = solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE
+        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
         try:
             plain = rvmodel.simulate(Parameters(**kw))
         finally:
-            solver.WARMUP_MAX = saved
+            solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE = saved
         # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
         tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
         out[name] = (runs(**kw), plain, tight)
@@ -544,7 +549,8 @@ def cold_runs(runs):
 @pytest.mark.parametrize("name", WARM_IDS)
 def test_warm_up_reaches_the_periodic_state_of_a_tight_run(cold_runs, name):
     """The cheap warm-up revolutions change where the accurate ones start, not where they end:
-    measured 3e-6-1.6e-4 from a run to steady_tol 1e-6, as close as a run without warm-up."""
+    measured 1.3e-5-1.4e-4 from a run at rtol 1e-7 to steady_tol 1e-6 (BDF, the four cases),
+    as close as a run without warm-up (1.9e-5-1.0e-4)."""
     warm, plain, tight = cold_runs[name]
     assert warm.summary["warmup_revolutions"] >= 1 and plain.summary["warmup_revolutions"] == 0
     assert _distance(warm, tight) < 3 * warm.params.steady_tol
@@ -552,6 +558,29 @@ def test_warm_up_reaches_the_periodic_state_of_a_tight_run(cold_runs, name):
     # and it pays: fewer accurate revolutions and fewer right-hand sides in all
     assert warm.summary["revolutions"] < plain.summary["revolutions"]
     assert warm.summary["rhs_evaluations"] < plain.summary["rhs_evaluations"]
+
+
+def test_clearance_warm_up_hands_over_from_the_rigid_vane(cold_runs):
+    """With a slot clearance the warm-up runs on the rigid vane; the hand-over centres the vane
+    in its slot, turns the cylinder and the motor rotor at the rigid kinematics' speeds and
+    twists the coupling to carry the rigid revolution's transducer torque at θ = 0."""
+    from rvmodel import solver
+    from rvmodel.layout import AUX, PARAM, STATE
+
+    warm = cold_runs["clearance-20um"][0]
+    assert warm.summary["warmup_revolutions"] == solver.WARMUP_MAX_CLEARANCE
+    s = solver.Setup(warm.params)
+    rigid = solver.Setup(warm.params.replace(slot_clearance_mm=0.0))
+    run = solver.run_revolution(rigid, solver._initial_state(rigid), rigid.omega_set, rtol=solver.WARMUP_RTOL,
+                                method=solver.WARMUP_METHOD)  # fmt: skip
+    y = solver._clearance_start(s, run.y[-1], run)
+    assert y[STATE.PHI] == 0.0 and y[STATE.WC] == pytest.approx(s.k0 * y[STATE.W], rel=1e-15)
+    assert y[STATE.WM] == y[STATE.W]  # Type-I: the motor turns with the rotor
+    assert s.coupled and s.P[PARAM.KT] * y[STATE.PSI] == pytest.approx(run.aux[-1, AUX.LOAD], rel=1e-12)
+    np.testing.assert_array_equal(y[: STATE.W + 1], run.y[-1][: STATE.W + 1])  # the gas and the rotor as they are
+    # without a rigid revolution (the first warm-up revolution failed): the cold start
+    np.testing.assert_array_equal(solver._clearance_start(s, solver._initial_state(rigid), None),
+                                  solver._initial_state(s))  # fmt: skip
 
 
 def test_no_warm_up_at_constant_speed(runs):
