@@ -105,7 +105,7 @@ def test_energy_balance_summary(base):
     Measured with BDF (the default): 3.1e-5 at the defaults, 6.1e-5 Type-II, 7.8e-5 with a
     20 µm clearance (Rodas4: 5.6e-4, 2.0e-4, 3.9e-4); a 1 % error put into the energy
     equation's flow-work term T(∂p/∂T)(dV/dt − v dm/dt) (chambers.temperature_rate) gives
-    1.0-1.1 % and fails here.
+    0.87 % at the defaults (1.0-1.1 % with Rodas4) and fails here (tried).
     """
     assert abs(base.summary["energy_balance_error"]) < 2.5e-4
 
