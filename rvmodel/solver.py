@@ -533,7 +533,7 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
     failed integration among them) are not retried.
 
     ``method``: the integration method (``"bdf"``, variable-order BDF, the default; ``"rodas4"``,
-    the default before, half as fast a revolution, whose revolutions repeat to 1e-6-1e-5
+    the default before, about twice BDF's time a revolution, whose revolutions repeat to 1e-6-1e-5
     where BDF's repeat to 1-5e-5 and whose shaft speed under a constant-speed load holds to
     1e-8 within a revolution where BDF's drifts by ~1e-5; ``"rodas5p"``; ``"ros2"``, the
     method before Rodas4, for comparisons).
