@@ -363,14 +363,13 @@ def _warm_up(s: Setup, y0, omega_zero: float, stop):
     rigid = s.clearance and WARMUP_ON_RIGID_VANE
     sw = Setup(s.params.replace(slot_clearance_mm=0.0)) if rigid else s
     y = _initial_state(sw) if rigid else y0
-    run = None
+    run = None  # the last warm-up revolution that did not fail
     for n in range(1, (WARMUP_MAX_CLEARANCE if s.clearance else WARMUP_MAX) + 1):
         try:
-            last = run_revolution(sw, y, omega_zero, 1e-3, n, rtol=WARMUP_RTOL, method=WARMUP_METHOD, stop=stop)
+            run = run_revolution(sw, y, omega_zero, 1e-3, n, rtol=WARMUP_RTOL, method=WARMUP_METHOD, stop=stop)
         except ConvergenceError:
             n -= 1
             break
-        run = last
         steps += run.counts["steps"]
         rhs_calls += run.counts["rhs"]
         y, omega_zero, omega_mean = _advance(sw, run, omega_zero)

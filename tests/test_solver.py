@@ -495,6 +495,21 @@ def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
     assert r.params == p  # the result reports the parameters asked for
 
 
+def test_a_run_stuck_at_its_integration_noise_stops_early_and_is_retried_tighter():
+    """steady_tol 1e-6 at rtol 1e-5: the revolutions repeat only to BDF's noise (1-5e-5), so the
+    run gives up after NOISE_STALL revolutions in that band, not after max_revolutions, and
+    simulate retries it at rtol 1e-6, counting the revolutions given up."""
+    from rvmodel import solver
+
+    p = Parameters(steady_tol=1e-6)
+    with pytest.raises(solver.ConvergenceError, match="only to the integration noise") as info:
+        solver.simulate_at_rtol(p)
+    assert info.value.noise_limited and info.value.revolutions < p.max_revolutions
+    r = rvmodel.simulate(p)
+    assert r.summary["accuracy_retries"] == 1 and r.summary["rtol_used"] == pytest.approx(1e-6)
+    assert r.summary["rhs_evaluations"] > info.value.rhs_evaluations
+
+
 def test_a_run_that_closes_is_not_retried(base):
     assert base.summary["accuracy_retries"] == 0 and base.summary["rtol_used"] == Parameters().rtol
 
