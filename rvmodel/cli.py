@@ -29,12 +29,18 @@ import sys
 
 from .cancel import RunTimeout
 from .parameters import Parameters
-from .result import write_files_atomic
+from .result import probe_writable, write_files_atomic
 
 __all__ = ["main", "build_parser", "parse_set"]
 
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
+
+#: A run's time limit when ``--timeout`` is not given (s): a default run takes ≈ 0.1 s, the
+#: slowest allowed ones tens of seconds; a run stuck for longer ends with exit 2, not never.
+DEFAULT_TIMEOUT_S = 600.0
+#: How long ``--dask ADDRESS`` waits for the scheduler's first words (s; ``--dask-timeout``).
+DASK_TIMEOUT_S = 10.0
 
 #: Dedicated ``simulate`` options and the Parameters field each one sets.
 _OPTIONS = {
@@ -138,11 +144,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_params_option(sim)
     sim.add_argument("--csv", metavar="FILE", help="write the per-angle frame as CSV ('-': standard output)")
     sim.add_argument("--json", metavar="FILE", help="write the summary as JSON ('-': standard output)")
-    sim.add_argument("--timeout", type=_seconds, metavar="SECONDS", help="stop a run that takes longer (exit 2)")
+    sim.add_argument("--timeout", type=_seconds, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
+                     help=f"stop a run that takes longer (exit 2; default {DEFAULT_TIMEOUT_S:g})")  # fmt: skip
 
     val = sub.add_parser("validate", help="compare with the paper's Table 3 (six cases, one parameter set)")
     val.add_argument("--json", metavar="FILE", help="write the six cases as a JSON list")
-    val.add_argument("--timeout", type=_seconds, metavar="SECONDS", help="time budget of each of the runs")
+    val.add_argument("--timeout", type=_seconds, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
+                     help=f"time budget of each of the runs (default {DEFAULT_TIMEOUT_S:g})")  # fmt: skip
     _add_params_option(val)
     val.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                      help="change a field of the one parameter set, e.g. --set chamber_length_mm=25")  # fmt: skip
@@ -242,6 +250,33 @@ def _check_writable(path: str):
         raise CliError(f"cannot write {path!r}: folder {folder!r} does not exist")
     if not os.access(folder, os.W_OK) or (os.path.exists(path) and not os.access(path, os.W_OK)):
         raise CliError(f"cannot write {path!r}: permission denied")
+    try:
+        probe_writable(path)  # the temporary file beside it can be made (not so in /proc)
+    except OSError as exc:
+        raise CliError(f"cannot write {path!r}: {exc.strerror or exc}") from None
+
+
+def _check_folder(path: str, option: str) -> None:
+    """Fail before computing if ``path`` cannot be a folder to write files into."""
+    if path == "":
+        raise CliError(f"{option} '': empty folder name")
+    real = os.path.realpath(path)
+    if os.path.exists(real):
+        if not os.path.isdir(real):
+            raise CliError(f"{option} {_shown(path)!r}: not a folder (a file of that name exists)")
+        parent = real
+    else:
+        parent = os.path.dirname(real)
+        while parent and not os.path.exists(parent):
+            parent = os.path.dirname(parent)  # created with its parents: the first that exists
+        if not os.path.isdir(parent):
+            raise CliError(f"{option} {_shown(path)!r}: {parent!r} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise CliError(f"{option} {_shown(path)!r}: permission denied")
+    try:
+        probe_writable(os.path.join(parent, "probe"))
+    except OSError as exc:
+        raise CliError(f"{option} {_shown(path)!r}: {exc.strerror or exc}") from None
 
 
 def _write_all(outputs: list[tuple[str, str]]):
@@ -289,7 +324,7 @@ def _cmd_simulate(args) -> int:
     for path in (args.csv, args.json):
         if path is not None:
             _check_writable(path)
-    res = simulate(p, timeout_s=args.timeout) if args.timeout is not None else simulate(p)
+    res = simulate(p, timeout_s=args.timeout)
     outputs = []
     if args.csv is not None:
         outputs.append((args.csv, res.to_csv(None)))
@@ -352,9 +387,7 @@ def _cmd_calibrate(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise CliError("--workers must be at least 1")
     base = _parameters(args)
-    names = [n.strip() for n in args.fit.split(",") if n.strip()] if args.fit else list(cal.DEFAULT_FIT)
-    for n in names:
-        Parameters.field_type(n)  # unknown names: ValueError
+    names = _fit_names(args.fit) if args.fit is not None else list(cal.DEFAULT_FIT)
     priors = None
     if args.no_priors:
         priors = {}
@@ -391,6 +424,29 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _fit_names(text: str) -> list[str]:
+    """``--fit NAME[,NAME...]``: at least one known field, none twice."""
+    names = [n.strip() for n in text.split(",")]
+    if not any(names):
+        raise CliError("--fit needs at least one field name, e.g. --fit inlet_cutoff_deg,motor_a1")
+    if "" in names:
+        raise CliError(f"--fit {_shown(text)!r}: an empty name between commas")
+    for n in names:
+        try:
+            Parameters.field_type(n)
+        except ValueError as exc:
+            raise CliError(f"--fit: {exc}") from None
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise CliError(f"--fit: {', '.join(twice)} given twice")
+    return names
+
+
+def _shown(text: str, limit: int = 60) -> str:
+    text = str(text)
+    return text if len(text) <= limit else text[: limit - 1] + "…"
+
+
 _COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cmd_params,
              "calibrate": _cmd_calibrate}  # fmt: skip
 
@@ -418,6 +474,10 @@ def _add_study_parsers(sub) -> None:
     sw.add_argument("--out", required=True, metavar="TABLE", help="the table: CSV, or Parquet if it ends in .parquet")
     sw.add_argument("--per-angle", metavar="DIR", help="also write each point's per-angle frame as DIR/point_NNNNN.csv")
     sw.add_argument("--dask", metavar="tcp://HOST:PORT", help="run on this Dask distributed scheduler")
+    sw.add_argument("--dask-timeout", type=_seconds, default=DASK_TIMEOUT_S, metavar="SECONDS",
+                    help=f"how long to wait for the scheduler to answer (default {DASK_TIMEOUT_S:g})")  # fmt: skip
+    sw.add_argument("--max-points", type=int, default=None, metavar="N",
+                    help="refuse a grid of more points (default 100000)")  # fmt: skip
     sw.add_argument(
         "--workers", type=int, metavar="N", help="local processes (default: all cores; 1 = in this process)"
     )
@@ -427,19 +487,27 @@ def _add_study_parsers(sub) -> None:
     pa = sub.add_parser("paper", help="the data and figures behind the paper's Table 3 and Figs. 6-8, 10-12")
     pa.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files, README.md and index.html")
     pa.add_argument("--dask", metavar="tcp://HOST:PORT", help="run the points on this Dask distributed scheduler")
+    pa.add_argument("--dask-timeout", type=_seconds, default=DASK_TIMEOUT_S, metavar="SECONDS",
+                    help=f"how long to wait for the scheduler to answer (default {DASK_TIMEOUT_S:g})")  # fmt: skip
     pa.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
 
 
-def parse_axis(item: str) -> tuple[str, list]:
-    """``FIELD=START:STOP:N`` (N evenly spaced values, both ends included) or ``FIELD=V1,V2,...``."""
+def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
+    """``FIELD=START:STOP:N`` (N evenly spaced values, both ends included) or ``FIELD=V1,V2,...``.
+
+    Every value is checked against its field (finite, in range, an allowed word) and N
+    against ``max_points`` before any value is made: CliError names the axis and the value.
+    """
     import numpy as np
+
+    from .sweeps import MAX_POINTS
 
     if "=" not in item:
         raise CliError(f"{item!r}: expected FIELD=START:STOP:N or FIELD=V1,V2,... (e.g. speed_rpm=120:360:5)")
     name, _, spec = item.partition("=")
     name, spec = name.strip(), spec.strip()
     if ":" not in spec:
-        return name, [parse_set(f"{name}={v}")[1] for v in spec.split(",")]
+        return name, [_axis_value(item, name, v) for v in spec.split(",")]
     parts = spec.split(":")
     if len(parts) != 3:
         raise CliError(f"{item!r}: a range is START:STOP:N, e.g. {name}=1:6:11")
@@ -449,13 +517,15 @@ def parse_axis(item: str) -> tuple[str, list]:
         raise CliError(f"{item!r}: {exc}") from None
     if ftype not in (int, float):
         raise CliError(f"{item!r}: {name} is not a number; give its values as a list V1,V2,...")
-    start, stop = (parse_set(f"{name}={v}")[1] for v in parts[:2])
-    try:
-        n = int(parts[2])
-    except ValueError:
-        n = 0
-    if n < 1 or str(n) != parts[2].strip():
-        raise CliError(f"{item!r}: N must be a whole number of points >= 1")
+    start, stop = (_axis_value(item, name, v) for v in parts[:2])
+    n_text = parts[2].strip()
+    n = int(n_text) if n_text.isascii() and n_text.isdigit() and len(n_text) < 20 else 0
+    if n < 1:
+        raise CliError(f"{_shown(item)!r}: N must be a whole number of points >= 1")
+    cap = MAX_POINTS if max_points is None else max_points
+    if n > cap:
+        raise CliError(f"{_shown(item)!r}: {n} points, more than the {cap} allowed "
+                       "(fewer points, or raise the cap: --max-points N)")  # fmt: skip
     values = np.linspace(start, stop, n) if n > 1 else np.array([start])
     if ftype is int:
         if not np.all(values == np.round(values)):
@@ -464,15 +534,30 @@ def parse_axis(item: str) -> tuple[str, list]:
     return name, [float(v) for v in values]
 
 
-def _sweep_client(address: str | None):
+def _axis_value(item: str, name: str, text: str):
+    """One value of an axis, parsed by the field's type and checked against it."""
+    value = parse_set(f"{name}={text}")[1]
+    try:
+        return Parameters.check_value(name, value)
+    except ValueError as exc:
+        raise CliError(f"{_shown(item)!r}: {_one_line(exc)}") from None
+
+
+def _sweep_client(address: str | None, timeout_s: float = DASK_TIMEOUT_S):
+    """A Client of the scheduler at ``address``, or CliError (one line) within ``timeout_s``."""
     if not address:
         return None
-    from distributed import Client
+    from . import sweeps
 
     try:
-        return Client(address, timeout="10s")
-    except (OSError, TimeoutError) as exc:
-        raise CliError(f"--dask {address}: cannot reach the scheduler ({_one_line(exc)})") from None
+        sweeps.probe_scheduler(address, timeout_s)
+        from distributed import Client
+
+        return Client(address, timeout=f"{timeout_s}s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CliError(f"--dask {_shown(address)}: {_one_line(exc)}") from None
+    except Exception as exc:  # noqa: BLE001 - anything a peer can make distributed raise: one line
+        raise CliError(f"--dask {_shown(address)}: not a Dask scheduler ({type(exc).__name__})") from None
 
 
 def _cmd_sweep(args) -> int:
@@ -489,7 +574,7 @@ def _cmd_sweep(args) -> int:
     else:
         grid = {}
         for item in args.axes:
-            name, values = parse_axis(item)
+            name, values = parse_axis(item, args.max_points)
             if name in grid:
                 raise CliError(f"{item!r}: {name} is given twice")
             grid[name] = values
@@ -505,10 +590,20 @@ def _cmd_sweep(args) -> int:
         raise CliError("--workers must be at least 1")
     if args.batch_size is not None and args.batch_size < 1:
         raise CliError("--batch-size must be at least 1")
+    if args.max_points is not None and args.max_points < 1:
+        raise CliError("--max-points must be at least 1")
+    max_points = args.max_points or sw.MAX_POINTS
+    try:
+        names, points = sw.grid_points(grid, max_points)  # the size before any point is made
+        sw.check_values(names, points)  # NaN, inf, out of range, unknown words: before any point runs
+    except ValueError as exc:
+        raise CliError(_one_line(exc)) from None
     _check_writable(args.out)
+    if args.per_angle is not None:
+        _check_folder(args.per_angle, "--per-angle")
     if args.out.endswith(".parquet") and not sw.parquet_available():
         raise CliError(f"cannot write {args.out!r}: Parquet needs pyarrow (pip install pyarrow), or use .csv")
-    client = _sweep_client(args.dask)
+    client = _sweep_client(args.dask, args.dask_timeout)
     t0 = time.perf_counter()
     try:
         table = sw.sweep(
@@ -519,6 +614,7 @@ def _cmd_sweep(args) -> int:
             batch_size=args.batch_size,
             per_angle=args.per_angle,
             progress=not args.no_progress,
+            max_points=max_points,
         )
     finally:
         if client is not None:
@@ -535,6 +631,10 @@ def _cmd_sweep(args) -> int:
         f"rvmodel sweep: {n} points, {int((status == 'error').sum())} failed, {n - ran} not run, "
         f"{elapsed:.1f} s ({ran / elapsed:.2f} points/s, {where}) -> {args.out}"
     )
+    if table.attrs.get("per_angle_error"):  # e.g. the per-angle folder's disk is full
+        print(f"rvmodel: error: {table.attrs['per_angle_error']}; the table {args.out} lists the files written",
+              file=sys.stderr)  # fmt: skip
+        return EXIT_USAGE
     if table.attrs.get("cancelled"):
         print("rvmodel: sweep interrupted; the table holds the points run so far", file=sys.stderr)
         return 130
@@ -544,9 +644,8 @@ def _cmd_sweep(args) -> int:
 def _cmd_paper(args) -> int:
     from .paper import write_paper
 
-    if os.path.exists(args.out) and not os.path.isdir(args.out):
-        raise CliError(f"--out {args.out!r}: not a folder")
-    client = _sweep_client(args.dask)
+    _check_folder(args.out, "--out")
+    client = _sweep_client(args.dask, args.dask_timeout)
     try:
         written, elapsed = write_paper(args.out, client=client, workers=args.workers)
     finally:
@@ -570,8 +669,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parser.parse_args(argv)
         if args.command is None:
-            parser.print_help(sys.stderr)
-            return EXIT_USAGE
+            raise CliError("no command; usage: rvmodel {simulate,validate,params,calibrate,sweep,paper} "
+                           "[options] (rvmodel --help: what each does)")  # fmt: skip
         return _COMMANDS[args.command](args)
     except BrokenPipeError:  # stdout closed early (e.g. `| head`): not an error of the run
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

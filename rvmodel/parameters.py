@@ -582,6 +582,13 @@ class Parameters:
         raise ValueError(f"unknown parameter {name!r} (see `rvmodel params` for the list)")
 
     @classmethod
+    def check_value(cls, name: str, value):
+        """``value`` as field ``name`` takes it (type, choices, finite, range; not the checks
+        across fields); raises ValueError naming the field and what is allowed."""
+        cls.field_type(name)  # unknown name: ValueError
+        return _check_field(cls.__dataclass_fields__[name], value)
+
+    @classmethod
     def parse_value(cls, name: str, text: str):
         """Parse ``text`` as a value of field ``name`` by the field's type (for the CLI's
         ``--set`` and parameter files): numbers, ``true``/``false``, the listed words, and

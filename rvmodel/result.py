@@ -165,8 +165,8 @@ class Result:
         return text
 
 
-def write_atomic(path, text: str):
-    """Write ``text`` to ``path`` safely (see :func:`write_files_atomic`)."""
+def write_atomic(path, text: str | bytes):
+    """Write ``text`` (str: UTF-8; bytes: as is) to ``path`` safely (see :func:`write_files_atomic`)."""
     write_files_atomic([(path, text)])
 
 
@@ -195,7 +195,7 @@ def _target(path) -> tuple[str, bool]:
     return real, stat.S_ISREG(st.st_mode)
 
 
-def _write_temp(real: str, text: str) -> str:
+def _write_temp(real: str, text: str | bytes) -> str:
     """Write ``text`` to a new temporary file beside ``real`` with ``real``'s mode; return its name.
 
     The name is unique per process, thread and call, so concurrent writers of one path never
@@ -207,9 +207,12 @@ def _write_temp(real: str, text: str) -> str:
         mode = stat.S_IMODE(os.stat(real).st_mode)
     except FileNotFoundError:
         mode = None  # a new file: 0o666 less the umask, as open() gives
-    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
     try:
-        with open(fd, "w", encoding="utf-8", newline="", closefd=True) as f:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    except OSError as exc:
+        raise _creation_error(exc, folder) from None
+    try:
+        with _open_fd(fd, text) as f:
             if mode is not None:
                 os.fchmod(f.fileno(), mode)
             f.write(text)
@@ -221,6 +224,29 @@ def _write_temp(real: str, text: str) -> str:
     return tmp
 
 
+def _creation_error(exc: OSError, folder: str) -> OSError:
+    """Why no new file can be made in ``folder``: ENOENT in a folder that exists means a
+    kernel file system (/proc, /sys), whose files cannot be replaced."""
+    if exc.errno == errno.ENOENT and os.path.isdir(folder or "."):
+        return OSError(exc.errno, f"folder {folder!r} takes no new files (a kernel file system such as /proc or /sys)")
+    return OSError(exc.errno, exc.strerror or str(exc))
+
+
+def probe_writable(path) -> None:
+    """Raise OSError (naming ``path``, with the reason) if :func:`write_files_atomic` could not
+    write it: its temporary file cannot be made beside it. Checked before computing."""
+    real, atomic = _target(path)
+    if not atomic:
+        return  # standard output or a special file: written directly
+    folder = os.path.dirname(real)
+    tmp = os.path.join(folder, f".{os.path.basename(real)}.{os.getpid()}.{threading.get_ident()}.probe.tmp")
+    try:
+        os.close(os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+    except OSError as exc:
+        raise _named(_creation_error(exc, folder), os.fspath(path)) from None
+    _remove(tmp)
+
+
 def _remove(tmp):
     try:
         os.remove(tmp)
@@ -228,17 +254,32 @@ def _remove(tmp):
         pass
 
 
-def _write_direct(real: str, text: str):
+def _open_fd(fd_or_path, text: str | bytes):
+    """A file object for ``text``: binary for bytes, UTF-8 text (no newline translation) for str."""
+    if isinstance(text, (bytes, bytearray, memoryview)):
+        return open(fd_or_path, "wb")
+    return open(fd_or_path, "w", encoding="utf-8", newline="")
+
+
+def _write_direct(real: str, text: str | bytes):
     if real == "-":
-        sys.stdout.write(text)
-        sys.stdout.flush()
+        if isinstance(text, (bytes, bytearray, memoryview)):
+            sys.stdout.flush()
+            sys.stdout.buffer.write(text)
+            sys.stdout.buffer.flush()
+        else:
+            sys.stdout.write(text)
+            sys.stdout.flush()
         return
-    with open(real, "w", encoding="utf-8", newline="") as f:
+    with _open_fd(real, text) as f:
         f.write(text)
 
 
 def write_files_atomic(outputs):
     """Write every (path, text): regular files all-or-nothing, special files directly.
+
+    The one safe-write path of rvmodel: every file it writes (CSV, JSON, Parquet, TOML,
+    HTML, PNG) goes through it. ``text`` is a str (written as UTF-8) or bytes (as is).
 
     Regular files (and new ones) are written to a temporary file beside the target (a
     symlink is followed to its target), keeping the target's mode, and moved into place

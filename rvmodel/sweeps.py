@@ -34,8 +34,10 @@ recorded with status ``cancelled``; a task already running finishes its batch.
 
 from __future__ import annotations
 
+import errno
 import itertools
 import math
+import re
 import multiprocessing
 import os
 import threading
@@ -63,19 +65,32 @@ __all__ = [
 
 STATUS_OK, STATUS_ERROR, STATUS_CANCELLED = "ok", "error", "cancelled"
 
+#: Most points of one sweep unless the caller says otherwise (``max_points``; the CLI's
+#: ``--max-points``): 10^5 points take about 1.5 h on 4 cores and a table of ~50 MB.
+MAX_POINTS = 100_000
+
 #: Summary entries that are not one number per point (left out of the table).
 _NOT_SCALAR = ("knock_angles_deg",)
 
 
 # --- the points ---------------------------------------------------------------------------
-def grid_points(grid: Mapping[str, Iterable] | Iterable[Mapping] | pd.DataFrame) -> tuple[list[str], list[dict]]:
+class GridError(ValueError):
+    """A grid refused before any point runs: too many points, or a value no point could take."""
+
+
+def grid_points(
+    grid: Mapping[str, Iterable] | Iterable[Mapping] | pd.DataFrame, max_points: int | None = None
+) -> tuple[list[str], list[dict]]:
     """The points of a grid: (names of the varying fields, list of {field: value}).
 
     ``grid`` is a mapping {field: values} (the full factorial, the last field varying
     fastest), a list of {field: value} dicts, or a DataFrame with one point per row.
-    Raises ValueError for an unknown field name or an empty axis.
+    Raises ValueError for an unknown field name or an empty axis, and GridError (a
+    ValueError) for more than ``max_points`` points (None: no cap), counted before the
+    points are made.
     """
     if isinstance(grid, pd.DataFrame):
+        check_size(len(grid), max_points)
         names = list(grid.columns)
         points = [{k: _plain(v) for k, v in row.items()} for row in grid.to_dict(orient="records")]
     elif isinstance(grid, Mapping):
@@ -87,13 +102,42 @@ def grid_points(grid: Mapping[str, Iterable] | Iterable[Mapping] | pd.DataFrame)
             if not values:
                 raise ValueError(f"{name}: no values to sweep")
             axes.append([_plain(v) for v in values])
+        check_size(math.prod(len(a) for a in axes), max_points)  # before the points are made
         points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
     else:
-        points = [{k: _plain(v) for k, v in dict(p).items()} for p in grid]
+        some = grid if max_points is None else itertools.islice(grid, max_points + 1)  # a generator too
+        points = [{k: _plain(v) for k, v in dict(p).items()} for p in some]
         names = list(dict.fromkeys(k for p in points for k in p))
     for name in names:
         Parameters.field_type(name)  # ValueError: unknown parameter
+    if max_points is not None:
+        check_size(len(points), max_points)
     return names, points
+
+
+def check_size(n: int, max_points: int | None = MAX_POINTS) -> None:
+    """Refuse a grid of ``n`` points over ``max_points`` (GridError, one line)."""
+    if max_points is not None and n > max_points:
+        raise GridError(f"the grid has {n} points, more than the {max_points} allowed "
+                        "(fewer points, or raise the cap: --max-points N)")  # fmt: skip
+
+
+def check_values(names: list[str], points: list[dict]) -> None:
+    """Refuse a value that no point could take: NaN, infinite, out of its field's range, not
+    one of a choice's words, a wrong type (GridError naming the field and value). Checks
+    across fields (e.g. a rotor larger than the cylinder) stay per point: that point fails.
+    """
+    seen: set = set()
+    for point in points:
+        for name, value in point.items():
+            key = (name, type(value), value if value == value else "nan")
+            if key in seen:
+                continue
+            seen.add(key)
+            try:
+                Parameters.check_value(name, value)
+            except ValueError as exc:
+                raise GridError(" ".join(str(exc).split())) from None
 
 
 def read_points(path: str | os.PathLike) -> pd.DataFrame:
@@ -103,6 +147,18 @@ def read_points(path: str | os.PathLike) -> pd.DataFrame:
     (``variant`` ``I``/``II``). Raises ValueError naming the file for an unknown column,
     an empty file or a value of the wrong kind.
     """
+    import stat
+
+    try:
+        st = os.stat(path)
+    except OSError as exc:
+        raise ValueError(f"{os.fspath(path)}: cannot read: {exc.strerror or exc}") from None
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a FIFO, device or socket)"
+        raise ValueError(f"{os.fspath(path)}: cannot read: {kind}")
+    if st.st_size > MAX_POINTS_BYTES:
+        raise ValueError(f"{os.fspath(path)}: {st.st_size / 2**20:.1f} MB, larger than the "
+                         f"{MAX_POINTS_BYTES // 2**20} MB allowed for a points file")  # fmt: skip
     try:
         df = pd.read_csv(path, comment="#", skipinitialspace=True, dtype=str, keep_default_na=False)
     except (pd.errors.EmptyDataError, pd.errors.ParserError, UnicodeDecodeError) as exc:
@@ -120,6 +176,14 @@ def read_points(path: str | os.PathLike) -> pd.DataFrame:
     return pd.DataFrame(out)
 
 
+#: Largest points file (bytes): 10^5 points of a few fields are a few MB.
+MAX_POINTS_BYTES = 32 << 20
+
+#: A number as a points file may write it: ASCII digits, no underscores (``1_0``) or other
+#: scripts' digits, which float() would take.
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)", re.A | re.I)
+
+
 def _parse(ftype, name, text, path, line):
     where = f"{os.fspath(path)}:{line}: {name}"
     if ftype is bool:
@@ -127,10 +191,9 @@ def _parse(ftype, name, text, path, line):
             raise ValueError(f"{where}: {text!r} must be true or false")
         return text.lower() == "true"
     if ftype in (int, float):
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(f"{where}: {text!r} is not a number") from None
+        if _NUMBER.fullmatch(text) is None:
+            raise ValueError(f"{where}: {text[:40]!r} is not a number")
+        value = float(text)
         return int(value) if ftype is int and value.is_integer() else value
     return text
 
@@ -303,6 +366,81 @@ def _run_dask(client, base, batches, per_angle, cancel):
             f.release()  # the results are here: let the cluster forget them
 
 
+#: How long a scheduler address may take to answer like a Dask scheduler (s).
+PROBE_TIMEOUT_S = 10.0
+#: The longest first message a Dask scheduler sends on a new connection (its handshake:
+#: a few hundred bytes); a peer announcing more is not one.
+_MAX_HANDSHAKE_BYTES = 1 << 16
+
+
+def probe_scheduler(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
+    """Check that ``address`` answers like a Dask scheduler within ``timeout_s``.
+
+    A Dask server sends its handshake (a short msgpack message) as soon as a connection is
+    made; a silent port, an HTTP server (the dashboard's own port) or any other peer does
+    not. Raises TimeoutError or ConnectionError with a one-line message otherwise, instead
+    of the Client's hang or its traceback (it would allocate what the peer's first 8
+    bytes announce). Addresses other than ``tcp://`` (or a bare ``HOST:PORT``) are left to
+    the Client.
+    """
+    import socket
+    import struct
+    import time
+
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return
+    host, colon, port_text = rest.rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    if not colon or not host or not port_text.isascii() or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ValueError(f"not an address tcp://HOST:PORT ({address[:80]!r})")
+    deadline = time.monotonic() + timeout_s
+
+    def left() -> float:
+        remaining = deadline - time.monotonic()
+        if remaining <= 0:
+            raise TimeoutError(f"no answer like a Dask scheduler's within {timeout_s:g} s")
+        return remaining
+
+    try:
+        sock = socket.create_connection((host, int(port_text)), timeout=left())
+    except TimeoutError:
+        raise TimeoutError(f"cannot reach the scheduler within {timeout_s:g} s") from None
+    except OSError as exc:
+        raise ConnectionError(f"cannot reach the scheduler ({exc.strerror or exc})") from None
+    try:
+        def read(n: int) -> bytes:
+            data = b""
+            while len(data) < n:
+                sock.settimeout(left())
+                try:
+                    chunk = sock.recv(n - len(data))
+                except TimeoutError:
+                    raise TimeoutError(f"no answer like a Dask scheduler's within {timeout_s:g} s") from None
+                if not chunk:
+                    raise ConnectionError("the peer closed the connection: not a Dask scheduler")
+                data += chunk
+            return data
+
+        (size,) = struct.unpack("<Q", read(8))
+        if not 16 <= size <= _MAX_HANDSHAKE_BYTES:
+            raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
+        body = read(size)
+        try:
+            from distributed.protocol import loads as dask_loads
+            from distributed.protocol.utils import unpack_frames
+
+            msg = dask_loads(unpack_frames(body), deserialize=False)
+        except Exception:  # noqa: BLE001 - any garbage: not a scheduler
+            msg = None
+        if not isinstance(msg, dict) or "python" not in msg:
+            raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
+    finally:
+        sock.close()
+
+
 def _dask_workers(client) -> int:
     try:
         return max(1, sum(client.nthreads().values()))
@@ -323,6 +461,7 @@ def sweep(
     progress: bool = False,
     on_progress: Callable[[SweepProgress], None] | None = None,
     cancel: threading.Event | None = None,
+    max_points: int | None = MAX_POINTS,
 ) -> pd.DataFrame:
     """Simulate every point of ``grid`` over ``base``; one row per point (module docstring).
 
@@ -344,6 +483,7 @@ def sweep(
     progress : show a tqdm progress bar (points done, failures, rate) on stderr
     on_progress : called with a :class:`SweepProgress` after every finished batch
     cancel : threading.Event; set it to stop the sweep (points not run: status ``cancelled``)
+    max_points : most points (default :data:`MAX_POINTS`; None: no cap)
 
     Returns
     -------
@@ -352,19 +492,24 @@ def sweep(
 
     Raises
     ------
-    ValueError for an unknown field name or an invalid ``base`` (before anything runs).
+    ValueError for an unknown field name or an invalid ``base``; GridError (a ValueError)
+    for more than ``max_points`` points or a value no point could take (NaN, infinite, out
+    of range, not an allowed word), all before anything runs.
     """
     base = base if base is not None else Parameters()
     if not isinstance(base, Parameters):
         raise TypeError("sweep(base=...) takes an rvmodel.Parameters")
-    names, points = grid_points(grid)
+    names, points = grid_points(grid, max_points)
     if not points:
         raise ValueError("the grid has no points")
+    check_values(names, points)
     base_dict = base.to_dict()
     cancel = cancel if cancel is not None else threading.Event()
     folder = None
     if per_angle is not None:
         folder = Path(per_angle)
+        if folder.exists() and not folder.is_dir():
+            raise NotADirectoryError(errno.ENOTDIR, "not a folder (a file of that name exists)", os.fspath(folder))
         folder.mkdir(parents=True, exist_ok=True)
     keep_text = folder is not None
 
@@ -372,7 +517,8 @@ def sweep(
     if isinstance(client, str):
         from distributed import Client
 
-        client = own_client = Client(client)
+        probe_scheduler(client)
+        client = own_client = Client(client, timeout=f"{PROBE_TIMEOUT_S}s")
     try:
         if client is not None:
             size = batch_size or _auto_batch_size(len(points), _dask_workers(client))
@@ -387,11 +533,15 @@ def sweep(
             n = workers or os.cpu_count() or 1
             size = batch_size or _auto_batch_size(len(points), n)
             runs = _collect_pool(n, base_dict, _batches(points, size), keep_text, cancel)
-        rows, written = _gather(runs, len(points), folder, progress, on_progress, cancel)
+        write_errors: list[str] = []
+        rows, written = _gather(runs, len(points), folder, progress, on_progress, cancel, write_errors)
     finally:
         if own_client is not None:
             own_client.close()
-    return _table(names, points, rows, written, folder, base_dict, cancel.is_set())
+    table = _table(names, points, rows, written, folder, base_dict, cancel.is_set())
+    if write_errors:
+        table.attrs["per_angle_error"] = write_errors[0]
+    return table
 
 
 def _collect_pool(n, base, batches, per_angle, cancel):
@@ -402,20 +552,25 @@ def _collect_pool(n, base, batches, per_angle, cancel):
         pool.shutdown(wait=True, cancel_futures=True)
 
 
-def _gather(runs, total, folder, progress, on_progress, cancel):
+def _gather(runs, total, folder, progress, on_progress, cancel, write_errors: list | None = None):
     rows: dict[int, dict] = {}
     written: set[int] = set()
     state = SweepProgress(total=total)
     bar = _Bar(total, progress)
+    write_errors = [] if write_errors is None else write_errors
     try:
         for results in runs:
             failed = 0
             for index, row, text in results:
                 rows[index] = row
                 failed += row["status"] != STATUS_OK
-                if text is not None and folder is not None:
-                    _write_text(folder / _per_angle_name(index), text)
-                    written.add(index)
+                if text is not None and folder is not None and not write_errors:
+                    try:
+                        _write_text(folder / _per_angle_name(index), text)
+                    except OSError as exc:  # e.g. a full disk: no more per-angle files, the table still comes
+                        write_errors.append(f"cannot write {exc.filename}: {exc.strerror or exc}")
+                    else:
+                        written.add(index)
                 state.rows.append((index, row))
             state.done += len(results)
             state.failed += failed
@@ -484,19 +639,18 @@ def to_csv_text(table: pd.DataFrame) -> str:
 def write_table(table: pd.DataFrame, path: str | os.PathLike) -> None:
     """Write a sweep table: Parquet if ``path`` ends in ``.parquet`` (needs pyarrow), else CSV.
 
-    Written to a temporary name and moved into place (never half-written).
+    Written through :func:`rvmodel.result.write_files_atomic` (never half-written; a
+    symlink, FIFO or device stays what it is and an existing file keeps its mode).
     """
+    from .result import write_atomic
+
     path = os.fspath(path)
     if path.endswith(".parquet"):
-        tmp = f"{path}.tmp{os.getpid()}"
-        try:
-            table.to_parquet(tmp, index=False)  # pandas keeps ``attrs`` (base parameters) in the metadata
-            os.replace(tmp, path)
-        finally:
-            if os.path.exists(tmp):
-                os.remove(tmp)
+        # made in memory, then the one safe-write path (a symlink followed, a FIFO or device
+        # written, never replaced, the mode kept); pandas keeps ``attrs`` in the metadata
+        write_atomic(path, table.to_parquet(None, index=False))
     else:
-        _write_text(Path(path), to_csv_text(table))
+        write_atomic(path, to_csv_text(table))
 
 
 def parquet_available() -> bool:

@@ -210,7 +210,7 @@ def test_convergence_error_exit_2_keeps_existing_file(tmp_path, capsys):
     ids=["not-implemented", "convergence-multiline", "physics"],
 )
 def test_model_errors_exit_2_one_line(exc, tmp_path, capsys, monkeypatch):
-    def fail(params):
+    def fail(params, **kwargs):  # the CLI passes its default --timeout
         raise exc
 
     monkeypatch.setattr(solver, "simulate", fail)
@@ -225,8 +225,8 @@ def test_model_errors_exit_2_one_line(exc, tmp_path, capsys, monkeypatch):
 def test_nan_in_summary_is_not_written(tmp_path, capsys, monkeypatch):
     real = solver.simulate
 
-    def nan_summary(params):
-        res = real(params)
+    def nan_summary(params, **kwargs):
+        res = real(params, **kwargs)
         return dataclasses.replace(res, summary={**res.summary, "shaft_power_W": float("nan")})
 
     monkeypatch.setattr(solver, "simulate", nan_summary)
