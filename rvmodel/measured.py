@@ -20,6 +20,7 @@ import io
 import math
 import os
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -133,9 +134,13 @@ def _read_text(source: str | bytes | os.PathLike) -> str:
     elif isinstance(source, (str, os.PathLike)):
         path = Path(source)
         try:
-            size = path.stat().st_size
+            st = path.stat()
         except OSError as exc:
             raise MeasuredDataError(f"cannot read {str(path)!r}: {exc.strerror or exc}") from exc
+        if not stat.S_ISREG(st.st_mode):  # a FIFO with no writer would block the read for ever
+            kind = "a folder" if stat.S_ISDIR(st.st_mode) else "not a regular file (a FIFO, device or socket)"
+            raise MeasuredDataError(f"cannot read {str(path)!r}: {kind}")
+        size = st.st_size
         if size > MAX_TRACE_BYTES:
             raise MeasuredDataError(f"file is {size / 2**20:.1f} MB, larger than the 5 MB limit")
         data = path.read_bytes()
@@ -251,10 +256,14 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
             )
         row = []
         for name, i in cols.items():
+            text = fields[i]
             try:
-                value = float(fields[i])
+                # ASCII and no "_": float() alone would take 1_0 and other scripts' digits (٣)
+                if not text.isascii() or "_" in text:
+                    raise ValueError
+                value = float(text)
             except ValueError:
-                shown = fields[i][:40] + ("…" if len(fields[i]) > 40 else "")
+                shown = text[:40] + ("…" if len(text) > 40 else "")
                 raise MeasuredDataError(f"line {lineno}: {name} {shown!r} is not a number") from None
             if not math.isfinite(value):
                 raise MeasuredDataError(f"line {lineno}: {name} {fields[i]!r} is not finite")

@@ -37,7 +37,6 @@ from __future__ import annotations
 import errno
 import itertools
 import math
-import re
 import multiprocessing
 import os
 import threading
@@ -179,11 +178,6 @@ def read_points(path: str | os.PathLike) -> pd.DataFrame:
 #: Largest points file (bytes): 10^5 points of a few fields are a few MB.
 MAX_POINTS_BYTES = 32 << 20
 
-#: A number as a points file may write it: ASCII digits, no underscores (``1_0``) or other
-#: scripts' digits, which float() would take.
-_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?|[+-]?(?:inf|infinity|nan)", re.A | re.I)
-
-
 def _parse(ftype, name, text, path, line):
     where = f"{os.fspath(path)}:{line}: {name}"
     if ftype is bool:
@@ -191,9 +185,13 @@ def _parse(ftype, name, text, path, line):
             raise ValueError(f"{where}: {text!r} must be true or false")
         return text.lower() == "true"
     if ftype in (int, float):
-        if _NUMBER.fullmatch(text) is None:
-            raise ValueError(f"{where}: {text[:40]!r} is not a number")
-        value = float(text)
+        try:
+            # ASCII and no "_": float() alone would take 1_0 and other scripts' digits (٣)
+            if not text.isascii() or "_" in text:
+                raise ValueError
+            value = float(text)
+        except ValueError:
+            raise ValueError(f"{where}: {text[:40]!r} is not a number") from None
         return int(value) if ftype is int and value.is_integer() else value
     return text
 
