@@ -13,9 +13,11 @@ find_python() {
     fi
     echo "error: Python >= 3.12 not found (panel 1.10 needs it)" >&2; return 1
 }
+# pip itself pinned like every dependency (constraints.txt): a newer pip, resolver or wheel
+# cache layout is a change to the set-up that has not been tested
+PIP_VERSION=26.3.1
 if [ ! -x .venv/bin/python ]; then
-    PY="$(find_python)"
-    "$PY" -m venv .venv
-    .venv/bin/python -m pip install -q --upgrade pip
+    PY="$(find_python)" && "$PY" -m venv .venv &&
+        .venv/bin/python -m pip install -q "pip==$PIP_VERSION"
 fi
 . .venv/bin/activate
