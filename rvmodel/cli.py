@@ -565,6 +565,8 @@ def _cmd_sweep(args) -> int:
 
     from . import sweeps as sw
 
+    if args.max_points is not None and args.max_points < 1:
+        raise CliError("--max-points must be at least 1")
     if bool(args.axes) == bool(args.points):
         raise CliError("give the grid as FIELD=SPEC arguments or as --points FILE.csv (one of the two)")
     grid: dict | object
@@ -590,8 +592,6 @@ def _cmd_sweep(args) -> int:
         raise CliError("--workers must be at least 1")
     if args.batch_size is not None and args.batch_size < 1:
         raise CliError("--batch-size must be at least 1")
-    if args.max_points is not None and args.max_points < 1:
-        raise CliError("--max-points must be at least 1")
     max_points = args.max_points or sw.MAX_POINTS
     try:
         names, points = sw.grid_points(grid, max_points)  # the size before any point is made
