@@ -18,7 +18,7 @@ from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
-from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
+from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, parse_params, run_label
 from .studies import StudiesView
 from .views import (
     ComponentsPlot,
@@ -125,7 +125,9 @@ class Controls(pn.viewable.Viewer):
             accept=".toml,text/plain", multiple=False, sizing_mode="stretch_width", label="Load parameter file",
             description="A parameter set from `rvmodel calibrate --out FIT.toml` (name = value lines).",
         )  # fmt: skip
-        self.params_upload.param.watch(self._on_params_upload, "value")
+        # onlychanged=False: the same file chosen again is read again (and its message shown again)
+        self.params_upload.param.watch(self._on_params_upload, "value", onlychanged=False)
+        self._params_seq = 0
         # plain text (never markup): the message quotes the file's name and content
         self.params_text = pn.pane.Str("", name="params_message", styles={"font-size": "85%"}, margin=(0, 10))
         state.param.watch(self._show_params, ["params_message", "params_ok"])
@@ -295,10 +297,47 @@ class Controls(pn.viewable.Viewer):
             self.state.load_trace(data, name)
 
     def _on_params_upload(self, event) -> None:
-        if event.new is not None:
-            self.state.load_params(event.new, self.params_upload.filename or "parameters.toml")
-            for name, w in self.advanced_widgets.items():
-                w.value = getattr(self.state, name)
+        """Parse the file off the event loop (a worker thread), apply it on the loop; the
+        newest upload wins and its message replaces the previous one."""
+        data = event.new
+        if data is None:
+            return
+        name = self.params_upload.filename or "parameters.toml"
+        if isinstance(name, list):
+            name = name[0] if name else "parameters.toml"
+        self.params_upload.clear()  # so that the same file can be chosen again
+        runner = self.state.runner
+        if not isinstance(runner, SessionRunner):  # no served session (tests, notebooks): here
+            self._apply_params(parse_params(data, name), name)
+            return
+        self._params_seq += 1
+        seq = self._params_seq
+        self.state.param.update(params_ok=True, params_message=f"reading {name}…")
+        future = runner.executor.submit(parse_params, data, name)
+        doc = runner.doc
+
+        def done(f):
+            if runner.closed:
+                return
+            try:
+                doc.add_next_tick_callback(partial(self._params_parsed, doc, seq, f, name))
+            except Exception:  # noqa: BLE001 - the session has gone
+                pass
+
+        future.add_done_callback(done)
+
+    def _params_parsed(self, doc, seq, future, name) -> None:
+        from panel.io.state import set_curdoc
+
+        if seq != self._params_seq:
+            return  # a newer upload supersedes this one
+        with set_curdoc(doc):
+            self._apply_params(future.result(), name)  # parse_params never raises
+
+    def _apply_params(self, parsed, name) -> None:
+        if self.state.apply_params(parsed, name):
+            for field_name, w in self.advanced_widgets.items():
+                w.value = getattr(self.state, field_name)
 
     def _show_params(self, *events) -> None:
         self.params_text.object = self.state.params_message

@@ -123,6 +123,21 @@ def knocking_note(res) -> str:
     return text
 
 
+def parse_params(data: bytes | str, filename: str) -> rvmodel.Parameters | str:
+    """A parameter file's set over the page's defaults, or the one-line message why it is not
+    loaded. Thread-safe and bounded (rvmodel.paramfile): the dashboard runs it off the event
+    loop. Never raises: any failure is a message, so it always replaces the previous one."""
+    from rvmodel import paramfile
+
+    try:
+        return paramfile.loads(data, DEFAULTS, filename)
+    except paramfile.ParameterFileError as exc:
+        return f"Not loaded: {exc}"
+    except Exception as exc:  # noqa: BLE001 - a bug, not the file: still one line in the page
+        log.exception("parameter file %r", filename[:200])
+        return f"Not loaded: {filename[:200]}: {type(exc).__name__}"
+
+
 def run_label(p: rvmodel.Parameters) -> str:
     """Short human description of an operating point, for legends and file headers."""
     text = f"Type-{p.variant}, {p.speed_rpm:g} rpm, {p.inlet_pressure_bar_g:g} bar(g)"
@@ -298,13 +313,15 @@ class DashboardState(param.Parameterized):
         control for; one model run follows. A bad file changes nothing and sets
         :attr:`params_message` to rvmodel's one-line message (file, line, field).
         """
-        from rvmodel import paramfile
+        return self.apply_params(parse_params(data, filename), filename)
 
-        try:
-            p = paramfile.loads(data, DEFAULTS, filename)
-        except paramfile.ParameterFileError as exc:
-            self.param.update(params_ok=False, params_message=f"Not loaded: {exc}")
+    def apply_params(self, parsed: rvmodel.Parameters | str, filename: str) -> bool:
+        """Apply what :func:`parse_params` gave: a parameter set, or the message that replaces
+        the previous one (the file is then not loaded)."""
+        if isinstance(parsed, str):
+            self.param.update(params_ok=False, params_message=parsed)
             return False
+        p = parsed
         changed = [n for n in p.to_dict() if getattr(p, n) != getattr(DEFAULTS, n)]
         self.base = p
         controls = {n: getattr(p, n) for n in MODEL_FIELDS if getattr(p, n) != getattr(self, n)}
