@@ -25,6 +25,7 @@ References
 
 from __future__ import annotations
 
+import errno
 import html
 import os
 import tempfile
@@ -383,7 +384,6 @@ def write_paper(out: str | os.PathLike, base: Parameters | None = None, client=N
     Everything is computed first and then written (each file to a temporary name, moved into
     place), so a failure leaves no half-written file.
     """
-    from .result import write_files_atomic
     from .validation import validate
 
     t0 = time.perf_counter()
@@ -409,8 +409,21 @@ def write_paper(out: str | os.PathLike, base: Parameters | None = None, client=N
     note = f"Parameters changed from the defaults: {changed}." if changed else "Default parameters."
     outputs.append(("README.md", _readme(panels, table3 is not None, base)))
     outputs.append(("index.html", _page(panels, frames, table3, table3_error, note)))
+    return write_folder(out, outputs), time.perf_counter() - t0
+
+
+def write_folder(out: str | os.PathLike, outputs: list[tuple[str, str | bytes]]) -> list[Path]:
+    """Write every (file name, text or bytes) into the folder ``out`` (made if missing) through
+    the one safe-write path, all or nothing (:func:`rvmodel.result.write_files_atomic`)."""
+    from .result import write_files_atomic
+
     folder = Path(out)
+    for name, _ in outputs:
+        if not name or Path(name).name != name or name in (".", ".."):
+            raise ValueError(f"{name!r}: not a plain file name")
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "not a folder", os.fspath(folder))
     folder.mkdir(parents=True, exist_ok=True)
     paths = [folder / name for name, _ in outputs]
     write_files_atomic([(path, text) for path, (_, text) in zip(paths, outputs, strict=True)])
-    return paths, time.perf_counter() - t0
+    return paths

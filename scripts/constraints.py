@@ -72,5 +72,7 @@ if __name__ == "__main__":
         old = OUT.read_text() if OUT.exists() else ""
         strip = lambda t: [line for line in t.splitlines() if not line.startswith("#")]  # noqa: E731
         sys.exit(0 if strip(old) == strip(new) else 1)
-    OUT.write_text(new)
+    from rvmodel.result import write_atomic  # the project's one safe-write path
+
+    write_atomic(OUT, new)
     print(f"wrote {OUT} ({new.count('==')} packages)")

@@ -16,6 +16,7 @@ import pytest
 from rvmodel import paper
 from rvmodel.cli import main
 from rvmodel.measured import load_table3
+from rvmodel.result import write_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOT = ROOT / "docs" / "paper.png"
@@ -120,6 +121,6 @@ def test_index_html_opens_without_errors_and_screenshot(served, new_page):
     page.wait_for_timeout(1000)
     assert page.locator("canvas").count() >= len(names)
     SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    write_atomic(SCREENSHOT, page.screenshot(full_page=True))  # PNG bytes through the one safe-write path
     assert errors == [], errors
     assert errors.blocked == []  # standalone: nothing fetched from outside
