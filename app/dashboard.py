@@ -14,12 +14,14 @@ from functools import partial
 import panel as pn
 from bokeh.models import CustomJS, Range1d
 
+from rvmodel import paramfile
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
 from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, parse_params, run_label
 from .studies import StudiesView
+from .upload_guard import UploadGuard
 from .views import (
     ComponentsPlot,
     PressurePlot,
@@ -156,6 +158,8 @@ class Controls(pn.viewable.Viewer):
         )
         # onlychanged=False: the same file uploaded again is read again
         self.upload.param.watch(self._on_upload, "value", onlychanged=False)
+        # a file over its limit is refused in the page, before it is read (app.upload_guard)
+        self.upload_guard = UploadGuard(self._on_refused_upload)
         self.upload_alert = pn.pane.Alert(
             "",
             alert_type="success",
@@ -296,6 +300,14 @@ class Controls(pn.viewable.Viewer):
         else:
             self.state.load_trace(data, name)
 
+    def _on_refused_upload(self, accept: str, name: str, size: int) -> None:
+        if accept == ".csv":
+            self.state.upload_failed(name, f"file is {size / 2**20:.1f} MB, larger than the 5 MB limit")
+        else:
+            self._params_seq += 1  # supersedes a file still being read
+            self.state.apply_params(f"Not loaded: {name}: larger than {paramfile.MAX_BYTES} bytes; "
+                                    "not a parameter file", name)  # fmt: skip
+
     def _on_params_upload(self, event) -> None:
         """Parse the file off the event loop (a worker thread), apply it on the loop; the
         newest upload wins and its message replaces the previous one."""
@@ -421,6 +433,7 @@ class Controls(pn.viewable.Viewer):
             ),
             self.upload,
             self.upload_alert,
+            self.upload_guard.field,
             self.clear_trace,
             pn.pane.Markdown("**Export**", margin=(8, 10, 0, 10)),
             self.run_download,
@@ -491,6 +504,7 @@ class Dashboard(pn.viewable.Viewer):
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
             doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
+            self.controls.upload_guard.install(doc)
             self.state.runner = runner = SessionRunner(doc)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)

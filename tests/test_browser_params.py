@@ -3,8 +3,10 @@ one-line message replaces the previous one and the session lives (Playwright, ch
 
 from __future__ import annotations
 
+import json
+
 import pytest
-from test_browser import open_dashboard
+from test_browser import data, open_dashboard
 
 pytestmark = pytest.mark.browser
 
@@ -35,4 +37,30 @@ def test_bad_parameter_files_replace_the_message_and_the_session_lives(app_serve
     # the same file again: read again (its message shown again after another one)
     upload.set_input_files(str(good))
     page.get_by_text("good.toml: loaded").wait_for(state="attached", timeout=60_000)
+    assert [e for e in errors if "websocket" in e.lower()] == [], errors
+
+
+@pytest.mark.parametrize("kind", ["trace", "params"])
+def test_a_100_mb_upload_gets_a_message_and_the_session_lives(app_server, new_page, tmp_path, kind):
+    # on the old main a 100 MB upload closed the websocket without a word (over the
+    # 64 MiB message limit): the page checks the size before the file is read
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    big = tmp_path / ("big.csv" if kind == "trace" else "big.toml")
+    with open(big, "wb") as f:
+        f.truncate(100 * 2**20)  # sparse: 100 MB without writing them
+    accept = ".csv" if kind == "trace" else ".toml"
+    page.locator(f"input[type=file][accept*='{accept}']").set_input_files(str(big))
+    expected = "larger than the 5 MB limit" if kind == "trace" else "Not loaded: big.toml: larger than 65536 bytes"
+    page.get_by_text(expected).wait_for(state="attached", timeout=60_000)
+    # still alive: a slider still updates the plot
+    before = data(page, "torque")["output_torque_Nm"]
+    handle = page.locator(".noUi-handle").nth(0)
+    handle.focus()
+    page.keyboard.press("ArrowLeft")
+    page.wait_for_function(
+        "b => JSON.stringify(Bokeh.documents[0].get_model_by_name('torque').data.output_torque_Nm) !== b",
+        arg=json.dumps(before),
+        timeout=30_000,
+    )
     assert [e for e in errors if "websocket" in e.lower()] == [], errors
