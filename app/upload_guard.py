@@ -65,7 +65,7 @@ class UploadGuard:
 
     def __init__(self, on_refused):
         self.on_refused = on_refused
-        self.field = pn.widgets.TextInput(value="", visible=False, tags=[TAG], max_length=1000, name="")
+        self.field = pn.widgets.TextInput(value="", visible=False, tags=[TAG], max_length=1000)
         self.field.param.watch(self._on_note, "value")
 
     def install(self, doc) -> None:
