@@ -7,15 +7,20 @@
     rvmodel validate [--json FILE]     # the paper's Table 3: measured, paper, this model, errors
     rvmodel params [--json FILE]       # every parameter: name, default, unit, provenance, range
     rvmodel sweep FIELD=START:STOP:N FIELD=V1,V2 ... [--points FILE.csv] [--set F=V ...]
-                  [--params FILE] [--dask tcp://HOST:PORT] [--per-angle DIR] --out TABLE.csv
+                  [--params FILE] [--dask tcp://HOST:PORT [--dask-timeout S]] [--per-angle DIR]
+                  [--max-points N] --out TABLE.csv
     rvmodel paper --out DIR            # data + index.html behind Table 3 and Figs. 6-8, 10-12
 
 Units are those of the :class:`~rvmodel.Parameters` field names (bar gauge, rev/min, kg m^2,
 mm). ``--set`` takes any field by its Python name; the value is parsed by the field's type
 (numbers, ``true``/``false`` for switches, the listed words for choices).
 
-Bad arguments, invalid parameters, a run that does not converge and unwritable output files
-end with one line ``rvmodel: error: ...`` on stderr and exit status 2. Everything is
+Bad arguments, invalid parameters, a run that does not converge or takes longer than its
+``--timeout`` (default :data:`DEFAULT_TIMEOUT_S`), a sweep grid over ``--max-points`` (default
+100 000) or with a value no point could take (NaN, inf, out of range, an unknown word), a
+``--dask`` address that does not answer like a Dask scheduler, and unwritable output files
+end with one line ``rvmodel: error: ...`` on stderr and exit status 2, before anything runs
+where that can be known. Everything is
 computed before any file is written, and files are written to a temporary name and moved
 into place, so no output file is ever half-written or clobbered by a failed run.
 """
