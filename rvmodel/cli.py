@@ -30,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 
 from .cancel import RunTimeout
@@ -70,20 +71,20 @@ class _Parser(argparse.ArgumentParser):
 def parse_set(item: str) -> tuple[str, object]:
     """Parse one ``--set FIELD=VALUE`` by the field's type; raise CliError if malformed."""
     if "=" not in item:
-        raise CliError(f"--set {item!r}: expected FIELD=VALUE, e.g. --set inlet_area_mm2=20")
+        raise CliError(f"--set {_shown(item)!r}: expected FIELD=VALUE, e.g. --set inlet_area_mm2=20")
     name, _, text = item.partition("=")
     name, text = name.strip(), text.strip()
     if not name:
-        raise CliError(f"--set {item!r}: expected FIELD=VALUE with a field name before '='")
+        raise CliError(f"--set {_shown(item)!r}: expected FIELD=VALUE with a field name before '='")
     try:
         Parameters.field_type(name)
     except ValueError as exc:
-        raise CliError(f"--set {item!r}: {exc}") from None
+        raise CliError(f"--set {_shown(item)!r}: {exc}") from None
     try:
         return name, Parameters.parse_value(name, text)
     except ValueError as exc:
         what = "has no value after '='" if str(exc) == "no value" else str(exc)
-        raise CliError(f"--set {item!r}: {name} {what}") from None
+        raise CliError(f"--set {_shown(item)!r}: {name} {what}") from None
 
 
 def _seconds(text: str) -> float:
@@ -695,8 +696,15 @@ def main(argv: list[str] | None = None) -> int:
         msg = f"{type(exc).__name__}: {_one_line(exc)}"
     except OSError as exc:
         msg = f"{exc.filename or ''}: {exc.strerror or exc}".lstrip(": ")
-    print(f"rvmodel: error: {msg}", file=sys.stderr)
+    print(f"rvmodel: error: {_short_message(msg)}", file=sys.stderr)
     return EXIT_USAGE
+
+
+def _short_message(msg: str) -> str:
+    """The message with quoted input of over 200 characters cut to 60 (what is wrong stays;
+    file names, rarely that long, are kept whole)."""
+    msg = re.sub(r"'([^'\n]{59})[^'\n]{142,}'", lambda m: f"'{m.group(1)}…'", msg)
+    return _shown(msg, 1000)
 
 
 if __name__ == "__main__":

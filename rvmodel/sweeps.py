@@ -170,7 +170,7 @@ def read_points(path: str | os.PathLike) -> pd.DataFrame:
         try:
             ftype = Parameters.field_type(name)
         except ValueError as exc:
-            raise ValueError(f"{os.fspath(path)}: column {name!r}: {exc}") from None
+            raise ValueError(f"{os.fspath(path)}: column {name[:60]!r}: {' '.join(str(exc)[:200].split())}") from None
         out[name] = [_parse(ftype, name, text.strip(), path, i + 2) for i, text in enumerate(df[col])]
     return pd.DataFrame(out)
 

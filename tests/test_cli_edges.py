@@ -370,3 +370,32 @@ def test_commands_have_a_default_time_limit(monkeypatch, capsys):
     _run(["simulate"], capsys)
     assert seen.get("timeout_s") == cli.DEFAULT_TIMEOUT_S > 0
     assert cli.build_parser().parse_args(["validate"]).timeout == cli.DEFAULT_TIMEOUT_S
+
+
+# --- N7, N10 through the command line -----------------------------------------------------------
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("x = " + "[" * 1000 + "]" * 1000 + "\n", ":1: arrays or inline tables nested more than 8"),
+        ("speed_rpm = " + "9" * 400 + "\n", ":1: a number of 400 digits"),
+        ("k" * 4000 + " = 1\n", ":1: unknown parameter"),
+    ],
+)
+def test_hostile_parameter_files_are_one_line_in_the_cli(text, message, tmp_path, capsys):
+    """Seen failing on the old code: a 23-line RecursionError/OverflowError traceback (exit 1)
+    and a message repeating a 4 kB key."""
+    path = tmp_path / "p.toml"
+    path.write_text(text)
+    code, _, err = _run(["simulate", "--params", str(path)], capsys)
+    assert code == 2 and len(err) < 400
+    _one_line(err, str(path), message)
+
+
+def test_long_values_are_not_repeated_in_full(tmp_path, capsys):
+    code, _, err = _run(["simulate", "--set", "variant=" + "x" * 100_000], capsys)
+    assert code == 2 and len(err) < 400
+    pts = tmp_path / "p.csv"
+    pts.write_text("k" * 100_000 + "\n1\n")
+    code, _, err = _run(["sweep", "--points", str(pts), "--out", str(tmp_path / "o.csv")], capsys)
+    assert code == 2 and len(err) < 400
+    _one_line(err, "unknown parameter")
