@@ -226,8 +226,8 @@ def test_dask_address_nobody_listens_on(capsys, tmp_path):
     srv.bind(("127.0.0.1", 0))
     port = srv.getsockname()[1]
     srv.close()
-    code, _, err = _run(["sweep", "speed_rpm=240", "--dask", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "t.csv")],
-                        capsys)  # fmt: skip
+    argv = ["sweep", "speed_rpm=240", "--dask", f"tcp://127.0.0.1:{port}", "--out", str(tmp_path / "t.csv")]
+    code, _, err = _run(argv, capsys)
     assert code == 2
     _one_line(err, "cannot reach the scheduler")
 

@@ -17,7 +17,7 @@ from rvmodel import Parameters, paramfile
 from rvmodel.paramfile import ParameterFileError
 
 
-def _refused(text, match, tmp_path, monkeypatch=None):
+def _refused(text, match, tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text(text, encoding="utf-8")
     with pytest.raises(ParameterFileError) as exc:
