@@ -152,10 +152,15 @@ def trace_data(path, inlet_bar_g: float, speed_rpm: float) -> Data:
 
 
 # --- the problem -----------------------------------------------------------------------------
+#: Time limit of one model run of a calibration (s): a run stuck for longer counts as one that
+#: did not converge, and the fit goes on.
+RUN_TIMEOUT_S = 600.0
+
+
 def _evaluate(p: Parameters, data: Data, i: int, start):
     """One model run for case i: ((values, mean output torque) or (None, None), the Result or None)."""
     try:
-        res = simulate(p, start=start)
+        res = simulate(p, start=start, timeout_s=RUN_TIMEOUT_S)  # RunTimeout is a RuntimeError
     except (ConvergenceError, RuntimeError, ValueError):
         return (None, None), None
     mean = res.summary["mean_output_torque_Nm"]

@@ -399,3 +399,19 @@ def test_long_values_are_not_repeated_in_full(tmp_path, capsys):
     code, _, err = _run(["sweep", "--points", str(pts), "--out", str(tmp_path / "o.csv")], capsys)
     assert code == 2 and len(err) < 400
     _one_line(err, "unknown parameter")
+
+
+def test_calibration_runs_have_a_time_limit(monkeypatch):
+    from rvmodel import Parameters, calibrate
+    from rvmodel.cancel import RunTimeout
+
+    seen = {}
+
+    def stuck(params, **kwargs):
+        seen.update(kwargs)
+        raise RunTimeout("no result within the time limit", kwargs.get("timeout_s", float("nan")))
+
+    monkeypatch.setattr(calibrate, "simulate", stuck)
+    data = calibrate.table3_data()
+    assert calibrate._evaluate(Parameters(), data, 0, None) == ((None, None), None)  # a failed case, not a hang
+    assert seen["timeout_s"] == calibrate.RUN_TIMEOUT_S > 0
