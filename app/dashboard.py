@@ -12,16 +12,30 @@ import io
 from functools import partial
 
 import panel as pn
-from bokeh.models import CustomJS, Range1d
+from bokeh.models import CustomJS, PrintfTickFormatter, Range1d
 
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
+from .lessons import BY_TITLE, LESSONS
 from .safe import plain, plain_html
-from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
+from .state import (
+    ADVANCED_GROUPS,
+    ADVANCED_NAMES,
+    CONTROLS,
+    CUSTOM,
+    DEFAULTS,
+    MAIN_FIELDS,
+    PRESETS,
+    DashboardState,
+    describe,
+    run_label,
+)
 from .studies import StudiesView
 from .views import (
+    HELP_STYLE,
     ComponentsPlot,
+    ContactPlot,
     PressurePlot,
     PVPlot,
     SectionView,
@@ -29,9 +43,31 @@ from .views import (
     SummaryView,
     TorquePlot,
     file_tag,
+    plain_csv,
 )
 
-PRESET_PROMPT = "Choose a preset…"
+LESSON_PROMPT = "Choose a lesson…"
+#: Advanced values are shown to four significant digits (the state keeps the exact value).
+ADVANCED_FORMAT = "%.4g"
+#: Below this page width (px) the sidebar starts collapsed and, when opened, sits above the plots.
+NARROW_PX = 900
+#: The page's own CSS: on a narrow screen the sidebar and the plots stack, and the page scrolls
+#: as a whole.
+PAGE_CSS = """
+@media screen and (max-width: NARROWpx) {
+  #content { display: block; height: auto; }
+  #sidebar { width: auto !important; max-width: none; height: auto; border-right: 0; }
+  #sidebar.hidden { display: none; }
+  #main { height: auto; overflow: visible; padding: 0 6px; }
+}
+""".replace("NARROW", str(NARROW_PX))
+#: Run in the page once it is ready: a narrow window starts with the sidebar collapsed.
+COLLAPSE_WHEN_NARROW_JS = (
+    f'if (window.innerWidth <= {NARROW_PX} && typeof closeNav === "function") closeNav()'
+)
+#: The look of plots that show an older run than the controls ask for.
+STALE_STYLES = {"opacity": "0.35", "filter": "grayscale(60%)"}
+FRESH_STYLES = {"opacity": "1"}
 #: The busy indicator shows for a run still going after this (s); quicker runs just update the plots.
 BUSY_DELAY_S = 0.25
 #: The words on the Type-I/II switch (the one main control that is a choice).
@@ -109,11 +145,26 @@ class Controls(pn.viewable.Viewer):
         self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
         self.preset = pn.widgets.Select(
             label="Preset (paper's cases)",
-            options=[PRESET_PROMPT, *PRESETS],
-            value=PRESET_PROMPT,
+            options=[CUSTOM, *PRESETS],
+            value=state.active_preset(),
             sizing_mode="stretch_width",
+            description="The paper's operating point the controls are at; 'custom' once a control moves off it.",
         )
+        self._showing_preset = False
         self.preset.param.watch(self._on_preset, "value")
+        state.param.watch(self._show_preset, [*MAIN_FIELDS, *ADVANCED_NAMES])
+        self.lesson = pn.widgets.Select(
+            label="Lessons (guided)",
+            options=[LESSON_PROMPT, *BY_TITLE],
+            value=LESSON_PROMPT,
+            sizing_mode="stretch_width",
+            description="Short lessons from the paper: each sets the controls and explains what the plots show.",
+        )
+        self.reset_button = pn.widgets.Button(
+            label="Reset", color="light", width=80, align="end", description="Everything back to the defaults"
+        )
+        self.reset_button.on_click(lambda e: self.reset())
+        state.param.watch(self._show_lesson, "lesson")
 
         self.advanced_widgets: dict[str, pn.widgets.Widget] = {}
         groups: dict[str, list] = {}
@@ -167,6 +218,15 @@ class Controls(pn.viewable.Viewer):
         )
         self.clear_trace.on_click(lambda e: state.clear_trace())
 
+        self.params_download = pn.widgets.FileDownload(
+            callback=self._params_file,
+            filename="parameters.toml",
+            label="Parameter file: this run (all parameters)",
+            embed=False,
+            color="light",
+            sizing_mode="stretch_width",
+            description="The full parameter set of the shown run; Advanced → Load parameter file reads it back.",
+        )
         self.run_download = pn.widgets.FileDownload(
             callback=self._run_csv,
             filename="run.csv",
@@ -175,6 +235,8 @@ class Controls(pn.viewable.Viewer):
             color="primary",
             sizing_mode="stretch_width",
         )
+        #: called with True/False when the busy indicator shows/hides (the page's stale marking)
+        self.busy_hooks: list = []
         self.spinner = pn.indicators.LoadingSpinner(
             value=False,
             size=18,
@@ -264,6 +326,7 @@ class Controls(pn.viewable.Viewer):
                 description=desc,
                 sizing_mode="stretch_width",
                 placeholder=f"{lo:g} … {hi:g}" if lo is not None else "",
+                format=PrintfTickFormatter(format=ADVANCED_FORMAT),
             )
         self._link(w, name, throttled=False)
         # _link registered it among the main widgets; keep the two sets apart
@@ -272,9 +335,32 @@ class Controls(pn.viewable.Viewer):
 
     # --- callbacks ---------------------------------------------------------------------
     def _on_preset(self, event) -> None:
-        if event.new in PRESETS:
+        if event.new in PRESETS and not self._showing_preset:
             self.state.apply_preset(event.new)
-            self.preset.value = PRESET_PROMPT
+
+    def _show_preset(self, *events) -> None:
+        """The preset box names the preset the controls are at, or "custom"."""
+        self._showing_preset = True
+        try:
+            self.preset.value = self.state.active_preset()
+        finally:
+            self._showing_preset = False
+
+    def _show_lesson(self, *events) -> None:
+        want = self.state.lesson or LESSON_PROMPT
+        if self.lesson.value != want:
+            self.lesson.value = want
+
+    def reset(self) -> None:
+        """Defaults everywhere: the controls, the advanced fields, no pin, no lesson."""
+        self.state.reset()
+        self.reset_advanced()
+
+    def reset_advanced(self) -> None:
+        """The advanced fields' widgets show the state's values (after a reset or a lesson)."""
+        for name, w in self.advanced_widgets.items():
+            if w.value != getattr(self.state, name):
+                w.value = getattr(self.state, name)
 
     def _on_upload(self, event) -> None:
         data = event.new
@@ -307,7 +393,11 @@ class Controls(pn.viewable.Viewer):
     def _run_csv(self):
         res = self.state.result
         self.run_download.filename = f"run_{file_tag(self.state)}.csv"
-        return io.StringIO(res.to_csv() if res is not None else "")
+        return io.StringIO(plain_csv(res.frame) if res is not None else "")
+
+    def _params_file(self):
+        self.params_download.filename = f"parameters_{file_tag(self.state)}.toml"
+        return io.StringIO(self.state.parameter_file())
 
     def _show_computing(self, *events) -> None:
         """The busy indicator; in a served page only for a run still going after BUSY_DELAY_S.
@@ -331,6 +421,8 @@ class Controls(pn.viewable.Viewer):
         if self.spinner.visible != busy:
             self.spinner.param.update(value=busy, visible=busy)
             self.status.object = "computing…" if busy else ""
+            for hook in self.busy_hooks:
+                hook(busy)
 
     def _show_error(self, *events) -> None:
         self.error_alert.object = plain(self.state.error)
@@ -361,7 +453,8 @@ class Controls(pn.viewable.Viewer):
         return pn.Column(
             pn.Row(self.spinner, self.status, height=30),
             self.error_alert,
-            self.preset,
+            self.lesson,
+            pn.Row(self.preset, self.reset_button, sizing_mode="stretch_width"),
             w["inlet_pressure_bar_g"],
             w["speed_rpm"],
             w["flywheel_inertia_kgm2"],
@@ -385,6 +478,7 @@ class Controls(pn.viewable.Viewer):
             self.clear_trace,
             pn.pane.Markdown("**Export**", margin=(8, 10, 0, 10)),
             self.run_download,
+            self.params_download,
             sizing_mode="stretch_width",
         )
 
@@ -403,6 +497,7 @@ class Dashboard(pn.viewable.Viewer):
         self.components = ComponentsPlot(s, self.x_range)
         self.speeds = SpeedPlot(s, self.x_range)
         self.pressures = PressurePlot(s, self.x_range)
+        self.contact = ContactPlot(s, self.x_range)
         self.pv = PVPlot(s)
         self.section = SectionView(s)
         self.summary = SummaryView(s)
@@ -422,6 +517,26 @@ class Dashboard(pn.viewable.Viewer):
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
         s.param.watch(self._notify, "error_count")
+        # the lesson shown beside the plots, and the stale marking of the plots during a run
+        self.lesson_title = pn.pane.Markdown("", name="lesson_title", margin=(0, 10))
+        self.lesson_text = pn.pane.Markdown("", name="lesson_text", margin=(0, 10), styles={"font-size": "105%"})
+        self.close_lesson = pn.widgets.Button(label="Close lesson", color="light", width=120)
+        self.close_lesson.on_click(lambda e: self.open_lesson(None))
+        self.lesson_card = pn.Column(
+            self.lesson_title,
+            self.lesson_text,
+            self.close_lesson,
+            visible=False,
+            min_width=300,
+            sizing_mode="stretch_width",
+            styles={"flex": "1 1 320px", "border-left": "4px solid #1f77b4", "padding-left": "6px"},
+            name="lesson_card",
+        )
+        self.controls.lesson.param.watch(self._on_lesson_select, "value")
+        self.stale = pn.pane.Markdown("", name="stale_banner", visible=False, margin=(0, 10),
+                                      styles={"font-weight": "600", "color": "#b35900"})  # fmt: skip
+        self._stale_shown = False
+        self.controls.busy_hooks.append(self._set_stale)  # shown and hidden with the busy indicator
         self.studies = StudiesView(s, on_open=self.open_point)
         self.tabs = pn.Tabs(
             ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
@@ -443,15 +558,87 @@ class Dashboard(pn.viewable.Viewer):
             "components": self.components,
             "speed": self.speeds,
             "pressure": self.pressures,
+            "contact": self.contact,
             "pv": self.pv,
             "section_chambers": self.section,
         }
+
+    # --- lessons --------------------------------------------------------------------------
+    def _on_lesson_select(self, event) -> None:
+        if event.new in BY_TITLE and event.new != self.state.lesson:
+            self.open_lesson(event.new)
+
+    def open_lesson(self, title: str | None) -> None:
+        """Open a lesson: its settings (the rest at the defaults), its comparison pinned, its text.
+
+        ``None`` closes the lesson (the controls stay where they are). The comparison is run
+        like any other run: on a worker thread in a served page, then pinned.
+        """
+        s = self.state
+        if title is None:
+            s.lesson = ""
+            self.lesson_card.visible = False
+            self.player.direction = 0
+            return
+        lesson = BY_TITLE[title]
+        s.base = DEFAULTS
+        s.param.update(lesson=title, pinned=None)
+        self.lesson_title.object = f"**Lesson {plain(lesson.title)}**"
+        self.lesson_text.object = lesson.text
+        self.lesson_card.visible = True
+        s.param.update(**s.lesson_values(lesson.settings))
+        self.controls.reset_advanced()
+        self.player.direction = 1 if lesson.play else 0
+        if lesson.pin is not None:
+            self._pin_run(title, DEFAULTS.replace(**s.lesson_values(lesson.pin)))
+
+    def _pin_run(self, title: str, p) -> None:
+        """Run ``p`` and pin it, if the lesson ``title`` is still open when it is done."""
+        s = self.state
+
+        def show(res) -> None:
+            if s.lesson == title:
+                s.pinned = res
+
+        runner = s.runner
+        if not isinstance(runner, SessionRunner):
+            show(s.run(p)[0])
+            return
+        doc = runner.doc
+        future = runner.executor.submit(s.run, p)
+
+        def done(fut) -> None:
+            if fut.exception() is None and not runner.closed:
+                doc.add_next_tick_callback(partial(self._in_doc, doc, show, fut.result()[0]))
+
+        future.add_done_callback(done)
+
+    @staticmethod
+    def _in_doc(doc, fn, *args) -> None:
+        from panel.io.state import set_curdoc
+
+        with set_curdoc(doc):
+            fn(*args)
+
+    # --- stale marking --------------------------------------------------------------------
+    def _set_stale(self, stale: bool) -> None:
+        """Dim the plots and name the run being computed (while the busy indicator shows)."""
+        if stale:
+            self.stale.object = plain(
+                f"Out of date: computing {self.state.pending_label()}. "
+                "The plots still show the previous run and are dimmed until the new one arrives."
+            )
+        if stale != self._stale_shown:
+            self._stale_shown = stale
+            self.stale.visible = stale
+            self.plot_area.styles = STALE_STYLES if stale else FRESH_STYLES
 
     def serve(self) -> Dashboard:
         """Set up for a served session: run the model off the event loop from now on."""
         doc = pn.state.curdoc
         if doc is not None and doc.session_context is not None:
             doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
+            doc.js_on_event("document_ready", CustomJS(code=COLLAPSE_WHEN_NARROW_JS))
             self.state.runner = runner = SessionRunner(doc)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)
@@ -465,22 +652,24 @@ class Dashboard(pn.viewable.Viewer):
             notes.error(plain_html(self.state.error) + " — the plots show the last good run.", duration=8000)
 
     def main_area(self):
+        """The lesson, the stale marking and the plots, which wrap onto new lines as the page narrows.
+
+        Each plot is at least 480 px wide where the page has room (300 px on a phone), so on a
+        narrow page they stack in one column; the cross-section and the summary keep their size.
+        """
         section = pn.Column(
             pn.pane.Bokeh(self.section.figure),
             self.player,
+            self.section.help_pane(),
             self.section.download,
-            width=440,
+            width=340,
             sizing_mode="fixed",
         )
-        return [
-            pn.Row(
-                section,
-                pn.Column(self.summary, self.torque, sizing_mode="stretch_width"),
-                sizing_mode="stretch_width",
-            ),
-            pn.Row(self.components, self.speeds, sizing_mode="stretch_width"),
-            pn.Row(self.pressures, self.pv, sizing_mode="stretch_width"),
-        ]
+        side = pn.Column(section, self.summary, width=340, sizing_mode="fixed", name="section_and_summary")
+        plots = [self.torque, side, self.lesson_card, self.components, self.speeds, self.pressures,
+                 self.contact, self.pv]  # fmt: skip
+        self.plot_area = pn.FlexBox(*plots, gap="8px", sizing_mode="stretch_width", name="plot_area")
+        return [self.stale, self.plot_area]
 
     def template(self):
         return pn.template.FastListTemplate(
@@ -495,6 +684,7 @@ class Dashboard(pn.viewable.Viewer):
             # and its animation costs the browser ~70 ms of CPU per slider step (measured);
             # the controls' own indicator shows for a run that takes longer than BUSY_DELAY_S
             busy_indicator=None,
+            raw_css=[PAGE_CSS],
         )
 
     def __panel__(self):

@@ -41,12 +41,38 @@ def describe(name: str) -> dict:
     return _DESCRIBE[name]
 
 
+#: Unit spellings of rvmodel's declarations as a page shows them.
+_UNIT_TEXT = {"mm^2": "mm²", "kg m^2": "kg m²", "m^2": "m²"}
+#: Name suffixes that only repeat the unit (``radial_gap_um`` is "Radial gap, µm").
+_UNIT_SUFFIXES = ("_mm2", "_kgm2", "_Nms", "_mm", "_um", "_deg", "_bar", "_K", "_W", "_Nm")
+#: Symbols the declarations' docs use for a field (``friction_xi`` is "Friction ξ").
+_SYMBOLS = {"xi": "ξ", "zeta": "ζ"}
+
+
+def unit_text(name: str) -> str:
+    """The unit of a field as the page shows it ("" for a dimensionless one)."""
+    unit = describe(name)["unit"]
+    return "" if unit in ("-", "") else _UNIT_TEXT.get(unit, unit)
+
+
 def label(name: str) -> str:
-    """The control's label: the declared one (main controls), else "name (unit)"."""
-    c, unit = CONTROLS[name], describe(name)["unit"]
+    """The control's label: the declared one (main controls), else words from the name, unit.
+
+    ``inlet_area_mm2`` reads "Inlet area, mm²", ``friction_zeta_Nms`` "Friction ζ, N m s/rad":
+    the field's name without the unit suffix, in words, then the declared unit.
+    """
+    c, unit = CONTROLS[name], unit_text(name)
     if c.label:
         return c.label
-    return name if unit in ("-", "") else f"{name} ({unit})"
+    stem = name
+    for suffix in _UNIT_SUFFIXES:
+        if stem.endswith(suffix):
+            stem = stem[: -len(suffix)]
+            break
+    words = [_SYMBOLS.get(w, w) for w in stem.split("_")]
+    text = " ".join(words)
+    text = text[0].upper() + text[1:]
+    return f"{text}, {unit}" if unit else text
 
 
 def _param(name: str) -> param.Parameter:
@@ -101,6 +127,64 @@ PRESETS = {
     name: {"variant": "I", "flywheel_inertia_kgm2": 0.0, "slot_clearance_mm": 0.0, **values}
     for name, values in {**TABLE3_PRESETS, **DESIGN_PRESETS}.items()
 }
+
+#: What the preset box shows when the controls match no preset.
+CUSTOM = "custom"
+
+
+def preset_of(values: dict, base=DEFAULTS) -> str:
+    """The name of the preset the model fields ``values`` are at, else :data:`CUSTOM`.
+
+    A preset names five main settings; the other fields must be at the package defaults
+    (a loaded parameter file or a moved advanced field makes the point "custom").
+    """
+    if base != DEFAULTS:
+        return CUSTOM
+    for name, preset in PRESETS.items():
+        want = {n: getattr(DEFAULTS, n) for n in MODEL_FIELDS} | preset
+        if all(values.get(n) == v for n, v in want.items()):
+            return name
+    return CUSTOM
+
+
+#: Where the prototype's torque was measured (paper §3, Table 3): speed, pressure as tested.
+#: Table 3 holds one figure per point, the peak output torque; the project has no measured curves.
+TABLE3_NOTE = (
+    "Measured data: Table 3 of the paper gives one number per operating point, the peak output torque "
+    "of the Type-I prototype at 120, 236/240 and 360 rpm with 2 and 3 bar(g) (§3–4). Only the peaks are "
+    "drawn as measured, and only at those six points; an uploaded trace is drawn as points."
+)
+
+
+def measured_case(p: rvmodel.Parameters) -> dict | None:
+    """The Table-3 row measured at ``p``'s operating point, or None (no measurement there).
+
+    The prototype was a Type-I expander without a flywheel, run at the six speed/pressure
+    pairs of Table 3; any other point, variant or flywheel has no measurement.
+    """
+    if p.variant != "I" or p.flywheel_inertia_kgm2 != 0:
+        return None
+    case = measured.nearest_table3_case(p.speed_rpm, p.inlet_pressure_bar_g)
+    if abs(case["speed_rpm"] - p.speed_rpm) < 1e-9 and abs(case["inlet_bar_g"] - p.inlet_pressure_bar_g) < 1e-9:
+        return case
+    return None
+
+
+def measurement_note(p: rvmodel.Parameters) -> str:
+    """One line on the measurement at ``p``: the Table-3 peak drawn, or that none exists and the nearest."""
+    case = measured.nearest_table3_case(p.speed_rpm, p.inlet_pressure_bar_g)
+    where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
+    if measured_case(p) is not None:
+        return (
+            f"Measured here: the prototype's peak output torque, {case['measured_peak_Nm']:.3f} N·m "
+            f"(Table 3, {where}); the paper calculated {case['paper_peak_Nm']:.3f} N·m."
+        )
+    why = "" if p.variant == "I" and p.flywheel_inertia_kgm2 == 0 else " (the prototype was Type-I, no flywheel)"
+    return (
+        f"No measurement exists at this point{why}. The nearest measured point is Table 3, {where}: "
+        f"peak {case['measured_peak_Nm']:.3f} N·m. It is not drawn."
+    )
+
 
 #: A model run faster than this (s) lets the plots follow a slider while it is dragged.
 FAST_RUN_S = 0.15
@@ -162,6 +246,7 @@ class DashboardState(param.Parameterized):
     error_count = param.Integer(0, doc="Number of failed runs so far (a change means: notify).")
     note = param.String("", doc="Remark on the shown run (e.g. rigid model used for a clearance).")
     computing = param.Boolean(False)
+    lesson = param.String("", doc="Title of the lesson the page shows; empty when none is open.")
     model_runtime_s = param.Number(None, allow_None=True, doc="rvmodel's runtime of the shown result.")
 
     def __init__(self, simulate: Callable | None = None, **params):
@@ -250,10 +335,43 @@ class DashboardState(param.Parameterized):
     def _on_model_change(self, *events) -> None:
         self.request_update()
 
-    # --- presets, pin, upload ---------------------------------------------------------
+    # --- presets, reset, lessons, pin, upload -------------------------------------------
     def apply_preset(self, name: str) -> None:
         """Set the controls to one of :data:`PRESETS` (one model run)."""
         self.param.update(**PRESETS[name])
+
+    def active_preset(self) -> str:
+        """The preset the controls are at, or :data:`CUSTOM`."""
+        return preset_of(self.model_values(), self.base)
+
+    def reset(self) -> None:
+        """Back to the start: package defaults for every field, nothing pinned, no lesson (one run)."""
+        self.base = DEFAULTS
+        self.param.update(pinned=None, lesson="", params_message="", params_ok=True)
+        changed = {n: getattr(DEFAULTS, n) for n in MODEL_FIELDS if getattr(self, n) != getattr(DEFAULTS, n)}
+        if changed:
+            self.param.update(**changed)
+        else:
+            self.request_update()
+
+    def pending_label(self) -> str:
+        """The operating point the controls now ask for (what a running run will show)."""
+        try:
+            return run_label(self.parameters())
+        except ValueError:
+            return "settings the model refuses"
+
+    def lesson_values(self, settings: dict) -> dict:
+        """All model fields for a lesson's ``settings``: the defaults, then the settings."""
+        return {n: getattr(DEFAULTS, n) for n in MODEL_FIELDS} | settings
+
+    def parameter_file(self) -> str:
+        """The shown run's full parameter set in rvmodel's parameter-file format (TOML)."""
+        from rvmodel import paramfile
+
+        if self.result is None:
+            return ""
+        return paramfile.dumps(self.result.params, header=[f"rvmodel dashboard: {run_label(self.result.params)}"])
 
     def pin(self) -> None:
         """Pin the shown run so that the next runs are drawn over it."""
@@ -326,3 +444,7 @@ class DashboardState(param.Parameterized):
             return None
         p = self.result.params
         return measured.nearest_table3_case(p.speed_rpm, p.inlet_pressure_bar_g)
+
+    def measured_case(self) -> dict | None:
+        """The Table-3 row measured at the shown run's point, or None (see :func:`measured_case`)."""
+        return None if self.result is None else measured_case(self.result.params)

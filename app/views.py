@@ -32,11 +32,13 @@ from bokeh.plotting import figure
 from rvmodel.parameters import P_ATM_BAR
 from rvmodel.section import section_of
 
-from .safe import header_line, plain_html
-from .state import DashboardState, run_label
+from .safe import plain, plain_html
+from .state import TABLE3_NOTE, DashboardState, measurement_note, run_label
 
 C = Category10_10
 PLOT_HEIGHT = 290
+#: The cross-section's drawing area, px (square, to scale); it fits a 390 px wide phone.
+SECTION_FRAME_PX = 270
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 
@@ -63,6 +65,26 @@ def _legend_item(fig, renderer):
     raise LookupError("renderer has no legend entry")
 
 
+def legend_outside(fig, ncols: int = 3) -> None:
+    """Move the figure's legend under the plot area (it never covers a curve); a click hides a line."""
+    leg = fig.legend[0]
+    if leg in fig.center:
+        fig.center = [r for r in fig.center if r is not leg]
+        fig.add_layout(leg, "below")
+    leg.update(
+        click_policy="hide",
+        orientation="horizontal",
+        ncols=ncols,
+        label_text_font_size="9pt",
+        background_fill_alpha=0.0,
+        border_line_alpha=0.0,
+        spacing=2,
+        padding=2,
+        margin=4,
+        location="center",
+    )
+
+
 def _show_if_data(item, source) -> None:
     """Hide an overlay and its legend entry while its source is empty (no pinned run, no trace).
 
@@ -73,20 +95,6 @@ def _show_if_data(item, source) -> None:
     item.visible = shown
     for r in item.renderers:
         r.visible = shown
-
-
-def header_lines(state: DashboardState, title: str, extra: dict | None = None) -> str:
-    """'# name = value' lines: what the file is, the run's parameters, then plot extras."""
-    lines = [f"# rvmodel dashboard: {title}"]
-    res = state.result
-    if res is not None:
-        lines.append(header_line("run", run_label(res.params)))
-        if state.note:
-            lines.append(header_line("note", state.note))
-        lines += [header_line(k, v) for k, v in res.params.to_dict().items()]
-    for k, v in (extra or {}).items():  # user text among them (the trace's file name)
-        lines.append(header_line(k, v))
-    return "\n".join(lines) + "\n"
 
 
 def sources_frame(parts) -> pd.DataFrame:
@@ -128,10 +136,37 @@ class TraceColumns:
 
 
 def file_tag(state: DashboardState) -> str:
+    """The shown run's five main settings for a file name: ``240rpm_3barg_typeI_fly0kgm2_clr0mm``."""
     if state.result is None:
         return "no-run"
     p = state.result.params
-    return f"{p.speed_rpm:g}rpm_{p.inlet_pressure_bar_g:g}barg_type{p.variant}"
+    return (
+        f"{p.speed_rpm:g}rpm_{p.inlet_pressure_bar_g:g}barg_type{p.variant}"
+        f"_fly{p.flywheel_inertia_kgm2:g}kgm2_clr{p.slot_clearance_mm:g}mm"
+    )
+
+
+def plain_csv(frame: pd.DataFrame) -> str:
+    """A CSV any reader takes without options: one header row, then the rows.
+
+    No comment lines (what the run was is in the file name and in the parameter-file
+    download); a text cell a spreadsheet would run as a formula gets a leading apostrophe.
+    """
+    out = frame.copy()
+    for col in out.columns:
+        if out[col].dtype == object:
+            out[col] = [_cell(v) for v in out[col]]
+    return out.to_csv(index=False, lineterminator="\n")
+
+
+def _cell(v):
+    from .safe import FORMULA_START
+
+    return "'" + v if isinstance(v, str) and v.lstrip(" ").startswith(FORMULA_START) else v
+
+
+#: The "what this shows" line under a plot.
+HELP_STYLE = {"font-size": "85%", "opacity": "0.8"}
 
 
 class PlotView(pn.viewable.Viewer):
@@ -139,6 +174,8 @@ class PlotView(pn.viewable.Viewer):
 
     title = "plot"
     slug = "plot"
+    #: "What this shows": one or two sentences under the plot.
+    HELP = ""
 
     def __init__(self, state: DashboardState, **params):
         super().__init__(**params)
@@ -156,25 +193,30 @@ class PlotView(pn.viewable.Viewer):
     def csv_parts(self):
         raise NotImplementedError
 
-    def csv_extra(self) -> dict:
-        return {}
-
     def frame(self) -> pd.DataFrame:
         return sources_frame(self.csv_parts())
 
     def csv(self) -> str:
-        """The plotted data as CSV text: '# ' header lines, then the sources' columns."""
-        return header_lines(self.state, self.title, self.csv_extra()) + self.frame().to_csv(index=False)
+        """The plotted data as a plain CSV (one header row: the sources' columns)."""
+        return plain_csv(self.frame())
 
     def _csv_file(self):
         self.download.filename = f"{self.slug}_{file_tag(self.state)}.csv"
         return io.StringIO(self.csv())
 
+    def help_pane(self):
+        return pn.pane.Markdown(
+            f"*What this shows:* {self.HELP}", styles=HELP_STYLE, margin=(0, 10), name=f"help_{self.slug}"
+        )
+
     def __panel__(self):
         return pn.Column(
             pn.pane.Bokeh(self.figure, sizing_mode="stretch_width"),
+            self.help_pane(),
             self.download,
             sizing_mode="stretch_width",
+            min_width=300,
+            styles={"flex": "1 1 480px"},
         )
 
 
@@ -294,15 +336,6 @@ class Overlays:
             parts.append(("trace_", TraceColumns(self.state, self.trace_source)))
         return parts
 
-    def csv_extra(self) -> dict:
-        extra = {}
-        if self.pinned_source is not None and self.state.pinned is not None:
-            extra["pinned_run"] = run_label(self.state.pinned.params)
-        if self.trace_source is not None and self.state.trace is not None:
-            extra["trace_file"] = self.state.trace_name
-        return extra
-
-
 def _idle(label: str) -> str:
     """The legend label of a pinned line while nothing is pinned (its entry is hidden then)."""
     return "pinned run" if "{run}" in label else label
@@ -396,12 +429,11 @@ class CrankPlot(PlotView):
     def _move_cursor(self, event):
         self.cursor.location = event.new
 
+    #: Columns of the legend under the plot.
+    LEGEND_COLUMNS = 3
+
     def _finish_legend(self):
-        self.figure.legend.click_policy = "hide"
-        self.figure.legend.label_text_font_size = "8pt"
-        self.figure.legend.background_fill_alpha = 0.7
-        self.figure.legend.spacing = 0
-        self.figure.legend.padding = 4
+        legend_outside(self.figure, self.LEGEND_COLUMNS)
 
     def add_extras(self) -> None:
         """Draw what is not a series (reference lines); called once, after the overlays."""
@@ -419,15 +451,17 @@ class CrankPlot(PlotView):
     def csv_parts(self):
         return [("", self.source), *self.overlays.csv_parts()]
 
-    def csv_extra(self) -> dict:
-        return {}
-
-
 class TorquePlot(CrankPlot):
     """Output torque, the nearest Table-3 measured and paper peaks, a pinned run and a trace."""
 
     title = "Output torque"
     slug = "output_torque"
+    HELP = (
+        "the torque the expander gives its output shaft over one revolution of the rotor (the crank angle θ), "
+        "as the brake's torque transducer sees it; its mean times the speed is the shaft power. "
+        "A pinned run is drawn dashed grey. Click a legend entry to hide its line."
+    )
+    LEGEND_COLUMNS = 2
     height = 360
     SOURCE = "torque"
     FIGURE_NAME = "torque_figure"
@@ -443,6 +477,7 @@ class TorquePlot(CrankPlot):
     )
 
     def add_extras(self):
+        self.measurement = pn.pane.Markdown("", margin=(0, 10), name="measurement_note", styles={"font-size": "90%"})
         f = self.figure
         cols = ("crank_angle_deg", *(r[0] for r in self.REFERENCES))
         self.ref_source = ColumnDataSource(_empty(cols), name="torque_table3")
@@ -460,33 +495,43 @@ class TorquePlot(CrankPlot):
             self._ref_items.append(_legend_item(f, r))
 
     def update_extras(self, res):
-        case = self.state.table3_case()
-        set_columns(
-            self.ref_source,
-            dict(
-                crank_angle_deg=np.array([0.0, 360.0]),
-                measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
-                paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
-            ),
-        )
+        """The Table-3 peaks only where they were measured; elsewhere a line of text says so."""
+        case = self.state.measured_case()
+        if case is None:
+            set_columns(self.ref_source, _empty(self.ref_source.data))
+        else:
+            set_columns(
+                self.ref_source,
+                dict(
+                    crank_angle_deg=np.array([0.0, 360.0]),
+                    measured_peak_Nm=np.full(2, case["measured_peak_Nm"]),
+                    paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
+                ),
+            )
+            where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
+            for item, text in zip(
+                self._ref_items,
+                (f"measured peak, Table 3 ({where})", f"paper's calculated peak ({where})"),
+                strict=True,
+            ):
+                if item.label != value(text):
+                    item.label = value(text)
+        for item in self._ref_items:
+            _show_if_data(item, self.ref_source)
         self.figure.title.text = f"{self.title}: {run_label(res.params)}"
-        where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
-        measured_item, paper_item = self._ref_items
-        for item, text in (
-            (measured_item, f"measured peak, Table 3 ({where})"),
-            (paper_item, f"paper's calculated peak ({where})"),
-        ):
-            if item.label != value(text):
-                item.label = value(text)
+        self.measurement.object = plain(measurement_note(res.params))
 
-    def csv_extra(self):
-        extra = {}
-        case = self.state.table3_case()
-        if case is not None:
-            extra["table3_case"] = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
-            extra["table3_measured_peak_Nm"] = case["measured_peak_Nm"]
-            extra["table3_paper_peak_Nm"] = case["paper_peak_Nm"]
-        return {**extra, **self.overlays.csv_extra()}
+    def __panel__(self):
+        return pn.Column(
+            pn.pane.Bokeh(self.figure, sizing_mode="stretch_width"),
+            self.measurement,
+            pn.pane.Markdown(plain(TABLE3_NOTE), styles=HELP_STYLE, margin=(0, 10), name="table3_note"),
+            self.help_pane(),
+            self.download,
+            sizing_mode="stretch_width",
+            min_width=300,
+            styles={"flex": "2 1 520px"},
+        )
 
 
 _NM = "{0.000} N·m"
@@ -497,6 +542,11 @@ class ComponentsPlot(CrankPlot):
 
     title = "Torque components"
     slug = "torque_components"
+    HELP = (
+        "the parts the output torque is made of (paper §4.3, Fig. 7): output = gas − friction − rotor inertia − "
+        "cylinder inertia. The gas torque comes from the chamber pressures on the vane; an inertia torque is "
+        "what it takes to speed a part up (negative while it slows down and gives its energy back)."
+    )
     SOURCE = "components"
     Y_LABEL = "torque, N·m"
     ZERO_LINE = True
@@ -515,6 +565,10 @@ class SpeedPlot(CrankPlot):
 
     title = "Rotor and cylinder speed"
     slug = "speeds"
+    HELP = (
+        "how fast rotor and cylinder turn at each angle (paper §4.4, Fig. 8). The vane couples them through "
+        "the offset centres, so the cylinder runs faster and slower than the rotor once a revolution."
+    )
     SOURCE = "speed"
     Y_LABEL = "speed, rev/min"
     SERIES = (
@@ -527,11 +581,60 @@ class SpeedPlot(CrankPlot):
     TRACE = TraceSeries("speed_rpm")
 
 
+class ContactPlot(CrankPlot):
+    """The vane's contact force on the slot wall, a marker at each knock (paper §4.4)."""
+
+    title = "Vane contact force and knocks"
+    slug = "contact_force"
+    SOURCE = "contact"
+    FIGURE_NAME = "contact_figure"
+    Y_LABEL = "contact force, N"
+    ZERO_LINE = True
+    SERIES = (
+        Series("contact_force_N", "contact force", C[4], 2.0, hover=("force", "{0.0} N"), pinned="pinned run"),
+    )
+    PINNED = dict(color="#888", line_width=1.5, line_dash="dashed")
+    HELP = (
+        "with a slot clearance the vane can leave one slot wall and hit the other: the force between vane "
+        "and slot, and a red marker at each knock (re-contact). The paper saw this ringing in its "
+        "measurements and could not model it (§4.4, Fig. 9). With no clearance (a rigid vane) the model "
+        "has no contact to resolve and the force is drawn as zero."
+    )
+
+    def add_extras(self):
+        self.knock_source = ColumnDataSource(_empty(("crank_angle_deg", "contact_force_N")), name="contact_knocks")
+        r = self.figure.scatter(
+            "crank_angle_deg",
+            "contact_force_N",
+            source=self.knock_source,
+            size=9,
+            marker="inverted_triangle",
+            color=C[3],
+            legend_label="knock",
+        )
+        self._knock_item = _legend_item(self.figure, r)
+
+    def update_extras(self, res):
+        angles = np.asarray(res.summary.get("knock_angles_deg", []), dtype=float) % 360.0
+        fr = res.frame
+        force = np.interp(angles, fr["crank_angle_deg"], fr["contact_force_N"]) if len(angles) else angles
+        set_columns(self.knock_source, dict(crank_angle_deg=angles, contact_force_N=force))
+        _show_if_data(self._knock_item, self.knock_source)
+
+    def csv_parts(self):
+        return [("", self.source), ("knock_", self.knock_source), *self.overlays.csv_parts()]
+
+
 class PressurePlot(CrankPlot):
     """Suction and discharge chamber pressures against crank angle; dotted: inlet and outlet."""
 
     title = "Chamber pressures"
     slug = "pressures"
+    HELP = (
+        "the pressure in the two chambers (absolute). The suction chamber fills from the inlet until the "
+        "cut-off (vertical dashed line), then the trapped air expands; the discharge chamber empties to the "
+        "outlet. Dotted lines: inlet and outlet pressure."
+    )
     SOURCE = "pressure"
     Y_LABEL = "pressure, bar (absolute)"
     SERIES = (
@@ -540,6 +643,8 @@ class PressurePlot(CrankPlot):
     )
 
     def add_extras(self):
+        self.cutoff_span = Span(location=0, dimension="height", line_color=C[3], line_dash="dashed", line_width=1)
+        self.figure.add_layout(self.cutoff_span)
         self.inlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[3], line_dash="dotted")
         self.outlet_span = Span(location=P_ATM_BAR, dimension="width", line_color=C[9], line_dash="dotted")
         self.figure.add_layout(self.inlet_span)
@@ -547,20 +652,18 @@ class PressurePlot(CrankPlot):
 
     def update_extras(self, res):
         self.inlet_span.location = res.params.inlet_pressure_bar_abs
+        self.cutoff_span.location = res.params.inlet_cutoff_deg
         self.outlet_span.location = res.params.outlet_pressure_bar
-
-    def csv_extra(self):
-        res = self.state.result
-        if res is None:
-            return {}
-        return {"inlet_pressure_bar_abs": res.params.inlet_pressure_bar_abs}
-
 
 class PVPlot(PlotView):
     """p-V indicator diagram of one gas pocket over its two revolutions."""
 
     title = "p–V indicator diagram"
     slug = "pv_diagram"
+    HELP = (
+        "one pocket of air followed through filling, expansion and discharge (two revolutions): the area "
+        "inside the loop is the work the air does on the vane per cycle."
+    )
     COLS = ("pocket_angle_deg", "chamber", "volume_cm3", "pressure_bar")
 
     def __init__(self, state, **params):
@@ -603,8 +706,7 @@ class PVPlot(PlotView):
                 ],
             )
         )
-        self.figure.legend.label_text_font_size = "8pt"
-        self.figure.legend.background_fill_alpha = 0.7
+        legend_outside(self.figure, 2)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_cursor, ["crank_angle_deg"])
         self._update()
@@ -649,14 +751,19 @@ class SectionView(PlotView):
 
     title = "Cross-section at the cursor angle"
     slug = "cross_section"
+    HELP = (
+        "the machine to scale at the cursor angle (paper §2, Fig. 1): the rotor (light grey) turns about O_r, "
+        "the cylinder about O_c; the vane, fixed to the rotor, slides in the cylinder's slot and splits the "
+        "crescent into the suction and the discharge chamber, coloured by pressure. Press play to turn it."
+    )
 
     def __init__(self, state, **params):
         super().__init__(state, **params)
         # Equal frame width and height with equal ranges: drawn to scale.
         self.figure = figure(
             title=self.title,
-            frame_width=300,
-            frame_height=300,
+            frame_width=SECTION_FRAME_PX,
+            frame_height=SECTION_FRAME_PX,
             x_range=Range1d(-50, 50),
             y_range=Range1d(-50, 50),
             tools="pan,wheel_zoom,reset,save",
@@ -721,13 +828,15 @@ class SectionView(PlotView):
         f.add_layout(
             ColorBar(
                 color_mapper=self.mapper,
-                title="bar (abs)",
-                width=8,
+                title="chamber pressure, bar (abs)",
                 label_standoff=4,
                 title_text_font_size="8pt",
                 major_label_text_font_size="8pt",
+                orientation="horizontal",
+                height=8,
+                width=SECTION_FRAME_PX - 60,
             ),
-            "right",
+            "below",
         )
         self.angle_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="9pt")
         f.add_layout(self.angle_label)
@@ -804,15 +913,6 @@ class SectionView(PlotView):
     def csv_parts(self):
         return []
 
-    def csv_extra(self):
-        d = self.chamber_source.data
-        return {
-            "crank_angle_deg": self.state.crank_angle_deg,
-            "suction_pressure_bar": d["pressure_bar"][0],
-            "discharge_pressure_bar": d["pressure_bar"][1],
-        }
-
-
 SUMMARY_ROWS = (
     ("peak_output_torque_Nm", "Peak output torque", "N·m", "{:.3f}"),
     ("min_output_torque_Nm", "Minimum output torque", "N·m", "{:.3f}"),
@@ -825,12 +925,15 @@ SUMMARY_ROWS = (
 )
 
 
+#: Colours from the page's theme (the Fast design tokens), so the table reads in the dark theme too.
 SUMMARY_CSS = (
-    ".rv-sum{border-collapse:collapse;font-size:88%;width:100%}"
-    ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;border-bottom:1px solid #ddd}"
-    ".rv-sum th{font-weight:600;color:#444;vertical-align:bottom}"
-    ".rv-sum td:first-child{text-align:left;max-width:16em}"
-    ".rv-note{color:#a15c00;font-size:88%;margin:2px 0}"
+    ".rv-sum{border-collapse:collapse;font-size:90%;width:100%;color:var(--neutral-foreground-rest,inherit)}"
+    ".rv-sum td,.rv-sum th{padding:2px 6px;text-align:right;"
+    "border-bottom:1px solid var(--neutral-stroke-rest,rgba(128,128,128,.4))}"
+    ".rv-sum th{font-weight:600;vertical-align:bottom}"
+    ".rv-sum td:first-child,.rv-sum th:first-child{text-align:left}"
+    ".rv-note{color:var(--accent-foreground-rest,#a15c00);font-size:88%;margin:2px 0}"
+    ".rv-who{font-size:88%;margin:1px 0}"
 )
 
 
@@ -876,28 +979,29 @@ class SummaryView(pn.viewable.Viewer):
             rows.append(row)
         return pd.DataFrame(rows)
 
+    def csv(self) -> str:
+        return plain_csv(self.frame())
+
     def _csv_file(self):
         self.download.filename = f"summary_{file_tag(self.state)}.csv"
-        return io.StringIO(header_lines(self.state, "summary") + self.frame().to_csv(index=False))
+        return io.StringIO(self.csv())
 
     def _update(self, *events):
+        """One row per quantity, a column for this run and one for the pinned run (narrow enough for a phone)."""
         res, pin = self.state.result, self.state.pinned
         if res is None:
             return
-        head = "<th></th>" + "".join(
-            f"<th>{label}{', ' + unit if unit else ''}</th>" for _, label, unit, _ in SUMMARY_ROWS
-        )
-        rows = [("this run: " + plain_html(run_label(res.params)), res)]
-        if pin is not None:
-            rows.append(("pinned: " + plain_html(run_label(pin.params)), pin))
+        runs = [("this run", res)] + ([("pinned", pin)] if pin is not None else [])
+        head = "<th></th>" + "".join(f"<th>{name}</th>" for name, _ in runs)
         body = "".join(
-            f"<tr><td>{name}</td>"
-            + "".join(f"<td>{_fmt(fmt, r.summary.get(key))}</td>" for key, _, _, fmt in SUMMARY_ROWS)
+            f"<tr><td>{label}{', ' + unit if unit else ''}</td>"
+            + "".join(f"<td>{_fmt(fmt, r.summary.get(key))}</td>" for _, r in runs)
             + "</tr>"
-            for name, r in rows
+            for key, label, unit, fmt in SUMMARY_ROWS
         )
+        who = "".join(f"<p class='rv-who'><b>{name}:</b> {plain_html(run_label(r.params))}</p>" for name, r in runs)
         note = f"<p class='rv-note'>{plain_html(self.state.note)}</p>" if self.state.note else ""
-        self.pane.object = f"<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{body}</table>{note}"
+        self.pane.object = f"{who}<table class='rv-sum' id='rv-summary'><tr>{head}</tr>{body}</table>{note}"
 
     def __panel__(self):
         return pn.Column(self.pane, pn.Row(self.download, width=200), sizing_mode="stretch_width")

@@ -115,8 +115,8 @@ def test_csv_downloads_hold_exactly_the_plotted_data(dash):
     dash.controls.widgets["flywheel_inertia_kgm2"].value = 2e-3
     for view in [dash.torque, dash.components, dash.speeds, dash.pressures, dash.pv]:
         text = view.download.callback().getvalue()
-        assert "# inlet_pressure_bar_g = 3.0" in text and "# flywheel_inertia_kgm2 = 0.002" in text
-        df = read_csv(text)
+        assert not text.startswith("#")  # a plain CSV: the settings are in the file name
+        df = pd.read_csv(io.StringIO(text))
         expected = view.frame()
         assert list(df.columns) == list(expected.columns)
         for col in df.columns:
@@ -128,18 +128,17 @@ def test_csv_downloads_hold_exactly_the_plotted_data(dash):
         main = view.source.data
         for col in main:
             assert np.array_equal(np.asarray(expected[col][: len(main[col])]), np.asarray(main[col]))
-        assert view.download.filename.endswith("240rpm_3barg_typeI.csv")
+        assert view.download.filename.endswith("240rpm_3barg_typeI_fly0.002kgm2_clr0mm.csv")
     torque = read_csv(dash.torque.download.callback().getvalue())
     assert {"pinned_output_torque_Nm", "trace_torque_Nm"} <= set(torque.columns)
     assert torque["trace_torque_Nm"].notna().sum() == len(dash.state.trace)
-    text = dash.torque.csv()
-    assert "# table3_measured_peak_Nm = 0.718" in text
     # the cross-section CSV holds the outlines drawn
     sec = read_csv(dash.section.download.callback().getvalue())
     assert set(sec["part"]) == {"suction", "discharge", "slot", "rotor", "vane"}
     assert len(sec[sec.part == "suction"]) == len(dash.section.chamber_source.data["xs"][0])
-    # the whole-run CSV is rvmodel's own
-    assert dash.controls.run_download.callback().getvalue() == dash.state.result.to_csv()
+    # the whole-run CSV is rvmodel's frame, as a plain CSV
+    run = pd.read_csv(dash.controls.run_download.callback())
+    assert list(run.columns) == list(dash.state.result.frame.columns) and len(run) == 361
 
 
 def test_bad_upload_shows_message_and_changes_nothing(dash):
@@ -205,7 +204,7 @@ def test_presets_set_controls_in_one_run():
         for k, v in values.items():
             assert getattr(dash.state.result.params, k) == v
             assert dash.controls.widgets[k].value == v
-        assert dash.controls.preset.value.startswith("Choose")
+        assert dash.controls.preset.value == name  # the box shows the active preset
 
 
 def test_pin_overlays_previous_run(dash):

@@ -48,8 +48,8 @@ def test_every_declared_control_has_its_widget(dash):
                 assert sorted(w.options.values()) == sorted(d["choices"]), name
             continue
         w = dash.controls.advanced_widgets[name]
-        unit = d["unit"]
-        assert w.label == (name if unit in ("-", "") else f"{name} ({unit})"), name
+        unit, shown = d["unit"], app_state.unit_text(name)  # the label: words from the name, then the unit
+        assert w.label == app_state.label(name) and (not shown or w.label.endswith(f", {shown}")), name
         if isinstance(default, bool):
             assert type(w).__name__ == "Checkbox", name
         elif isinstance(default, str):
@@ -100,7 +100,7 @@ def _crank_plots(dash):
     from app.views import CrankPlot
 
     plots = [v for v in dash.plots.values() if isinstance(v, CrankPlot)]
-    assert len(plots) == 4
+    assert len(plots) == 5  # torque, components, speed, pressure, contact force
     return plots
 
 
@@ -160,7 +160,8 @@ def test_only_changed_columns_are_sent(dash):
     assert sent["torque"] == {"output_torque_Nm"}
     assert "crank_angle_deg" not in sent["speed"] and "pocket_angle_deg" not in sent["pv"]
     assert "chamber" not in sent["pv"]
-    assert "torque_table3" not in sent  # the same Table-3 case
+    # 3.1 bar(g) was not measured: the Table-3 lines are taken away (issue 17, honest data)
+    assert not any(len(v) for v in dash.torque.ref_source.data.values())
     assert "section_parts" not in sent and "section_points" not in sent  # same angle, same geometry
     assert "pressure_bar" in sent["section_chambers"] and sent["section_chambers"] <= {"pressure_bar", "volume_cm3"}
     for name in ("torque_pinned", "torque_trace", "speed_trace"):

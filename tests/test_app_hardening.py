@@ -72,18 +72,12 @@ def test_model_error_text_is_escaped_in_the_alert(dash):
     assert "&lt;iframe" in dash.controls.error_alert.object
 
 
-def test_csv_header_neutralises_the_file_name(dash):
-    # on the old main: `# trace_file = rig,=HYPERLINK(...)`, a cell a spreadsheet executes
+def test_csv_has_no_header_lines_for_user_text(dash):
+    # the CSVs are plain now (one header row): the trace's file name goes into no file
     name = 'rig,=HYPERLINK("http://evil.example","x")\n=1+1,+2,-3,@SUM(A1)\u2028x.csv'
     upload(dash, GOOD_TRACE, name)
     text = dash.torque.csv()
-    header = [line for line in text.splitlines() if line.startswith("#")]
-    body_start = text.index("crank_angle_deg")
-    assert all(line.startswith("# ") for line in text[:body_start].splitlines())  # no broken header line
-    for row in csv.reader(io.StringIO(text[:body_start])):
-        for cell in row:
-            assert not cell.lstrip(" ").startswith(("=", "+", "-", "@")), (cell, header)
-    assert any("trace_file" in line for line in header)
+    assert text.startswith("crank_angle_deg,") and "HYPERLINK" not in text
 
 
 # --- 2. uploads are bounded, off the event loop, drawn thinned --------------------------------
