@@ -47,6 +47,8 @@ from .views import (
 )
 
 LESSON_PROMPT = "Choose a lesson…"
+#: Width of the cross-section and summary column, px (fits a 390 px phone with the page's margins).
+SIDE_PX = 300
 #: Advanced values are shown to four significant digits (the state keeps the exact value).
 ADVANCED_FORMAT = "%.4g"
 #: Below this page width (px) the sidebar starts collapsed and, when opened, sits above the plots.
@@ -59,6 +61,8 @@ PAGE_CSS = """
   #sidebar { width: auto !important; max-width: none; height: auto; border-right: 0; }
   #sidebar.hidden { display: none; }
   #main { height: auto; overflow: visible; padding: 0 6px; }
+  #header .app-header { min-width: 0; overflow: hidden; }
+  #header .title { font-size: 1.05em; white-space: nowrap; overflow: hidden; text-overflow: ellipsis; }
 }
 """.replace("NARROW", str(NARROW_PX))
 #: Run in the page once it is ready: a narrow window starts with the sidebar collapsed.
@@ -92,6 +96,21 @@ try {
   console.warn("rvmodel: stylesheet guard not installed", err)
 }
 """
+
+
+class OfflineFast(pn.theme.Fast):
+    """Panel's Fast design without its Google-Fonts stylesheet.
+
+    The template's ``font_url=""`` drops the template's own font link, but Panel adds the
+    design's "font" resource to every page all the same; a classroom may be offline, so this
+    design has none (the text falls back to the browser's sans-serif). Panel finds a design's
+    files under its class name in lower case, hence the name "Fast" below.
+    """
+
+    _resources = {**pn.theme.Fast._resources, "font": {}}
+
+
+OfflineFast.__name__ = OfflineFast.__qualname__ = "Fast"
 
 
 class Slider(pn.widgets.FloatSlider):
@@ -161,7 +180,7 @@ class Controls(pn.viewable.Viewer):
             description="Short lessons from the paper: each sets the controls and explains what the plots show.",
         )
         self.reset_button = pn.widgets.Button(
-            label="Reset", color="light", width=80, align="end", description="Everything back to the defaults"
+            label="Reset", color="light", width=80, description="Everything back to the defaults"
         )
         self.reset_button.on_click(lambda e: self.reset())
         state.param.watch(self._show_lesson, "lesson")
@@ -451,10 +470,10 @@ class Controls(pn.viewable.Viewer):
     def __panel__(self):
         w = self.widgets
         return pn.Column(
-            pn.Row(self.spinner, self.status, height=30),
+            pn.Row(self.spinner, self.status, pn.HSpacer(), self.reset_button, height=36, sizing_mode="stretch_width"),
             self.error_alert,
             self.lesson,
-            pn.Row(self.preset, self.reset_button, sizing_mode="stretch_width"),
+            self.preset,
             w["inlet_pressure_bar_g"],
             w["speed_rpm"],
             w["flywheel_inertia_kgm2"],
@@ -512,7 +531,7 @@ class Dashboard(pn.viewable.Viewer):
             loop_policy="loop",
             show_loop_controls=False,
             show_value=True,
-            width=330,
+            width=290,
             value_align="start",
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
@@ -541,7 +560,9 @@ class Dashboard(pn.viewable.Viewer):
         self.tabs = pn.Tabs(
             ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
             ("Studies", self.studies.panel()),
-            dynamic=False,
+            # only the open tab is in the page: the Studies controls (380 px) would otherwise set
+            # the least width of the single-run tab too and make a phone scroll sideways
+            dynamic=True,
             sizing_mode="stretch_width",
         )
 
@@ -662,17 +683,22 @@ class Dashboard(pn.viewable.Viewer):
             self.player,
             self.section.help_pane(),
             self.section.download,
-            width=340,
+            width=SIDE_PX,
             sizing_mode="fixed",
         )
-        side = pn.Column(section, self.summary, width=340, sizing_mode="fixed", name="section_and_summary")
-        plots = [self.torque, side, self.lesson_card, self.components, self.speeds, self.pressures,
-                 self.contact, self.pv]  # fmt: skip
-        self.plot_area = pn.FlexBox(*plots, gap="8px", sizing_mode="stretch_width", name="plot_area")
+        side = pn.Column(section, self.summary, width=SIDE_PX, sizing_mode="fixed", name="section_and_summary")
+        self.plot_area = pn.Column(
+            pn.FlexBox(self.torque, side, self.lesson_card, gap="8px", sizing_mode="stretch_width"),
+            pn.FlexBox(self.components, self.speeds, self.pressures, self.contact, self.pv, gap="8px",
+                       sizing_mode="stretch_width"),  # fmt: skip
+            sizing_mode="stretch_width",
+            name="plot_area",
+        )
         return [self.stale, self.plot_area]
 
     def template(self):
         return pn.template.FastListTemplate(
+            design=OfflineFast,
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
             main=[self.tabs],

@@ -19,6 +19,7 @@ from bokeh.core.property.vectorization import value
 from bokeh.models import (
     ColorBar,
     ColumnDataSource,
+    CustomJS,
     DataRange1d,
     HoverTool,
     Label,
@@ -38,7 +39,7 @@ from .state import TABLE3_NOTE, DashboardState, measurement_note, run_label
 C = Category10_10
 PLOT_HEIGHT = 290
 #: The cross-section's drawing area, px (square, to scale); it fits a 390 px wide phone.
-SECTION_FRAME_PX = 270
+SECTION_FRAME_PX = 240
 TOOLS = "pan,wheel_zoom,box_zoom,reset,save"
 
 
@@ -65,6 +66,10 @@ def _legend_item(fig, renderer):
     raise LookupError("renderer has no legend entry")
 
 
+#: Below this drawing width (px) a plot's legend is one column.
+LEGEND_ONE_COLUMN_PX = 420
+
+
 def legend_outside(fig, ncols: int = 3) -> None:
     """Move the figure's legend under the plot area (it never covers a curve); a click hides a line."""
     leg = fig.legend[0]
@@ -82,6 +87,15 @@ def legend_outside(fig, ncols: int = 3) -> None:
         padding=2,
         margin=4,
         location="center",
+    )
+    # a narrow plot (a phone) gets one column, so that the legend never runs past the plot
+    fig.js_on_change(
+        "inner_width",
+        CustomJS(
+            args=dict(legend=leg, wide=ncols),
+            code=f"const n = cb_obj.inner_width < {LEGEND_ONE_COLUMN_PX} ? 1 : wide;"
+            " if (legend.ncols !== n) legend.ncols = n",
+        ),
     )
 
 
@@ -215,7 +229,7 @@ class PlotView(pn.viewable.Viewer):
             self.help_pane(),
             self.download,
             sizing_mode="stretch_width",
-            min_width=300,
+            min_width=280,
             styles={"flex": "1 1 480px"},
         )
 
@@ -472,7 +486,7 @@ class TorquePlot(CrankPlot):
     TRACE = TraceSeries("torque_Nm")
     #: The Table-3 peaks as horizontal lines: (column, legend label, colour, dash).
     REFERENCES = (
-        ("measured_peak_Nm", "measured peak (Table 3)", C[2], "dashed"),
+        ("measured_peak_Nm", "measured peak (Table 3)", C[2], "dashed"),  # the point: in the note below
         ("paper_peak_Nm", "paper's calculated peak", C[1], "dotdash"),
     )
 
@@ -508,14 +522,6 @@ class TorquePlot(CrankPlot):
                     paper_peak_Nm=np.full(2, case["paper_peak_Nm"]),
                 ),
             )
-            where = f"{case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)"
-            for item, text in zip(
-                self._ref_items,
-                (f"measured peak, Table 3 ({where})", f"paper's calculated peak ({where})"),
-                strict=True,
-            ):
-                if item.label != value(text):
-                    item.label = value(text)
         for item in self._ref_items:
             _show_if_data(item, self.ref_source)
         self.figure.title.text = f"{self.title}: {run_label(res.params)}"
@@ -529,7 +535,7 @@ class TorquePlot(CrankPlot):
             self.help_pane(),
             self.download,
             sizing_mode="stretch_width",
-            min_width=300,
+            min_width=280,
             styles={"flex": "2 1 520px"},
         )
 
