@@ -548,10 +548,11 @@ class Dashboard(pn.viewable.Viewer):
             visible=False,
             min_width=300,
             sizing_mode="stretch_width",
-            styles={"flex": "1 1 320px", "border-left": "4px solid #1f77b4", "padding-left": "6px"},
+            styles={"border-left": "4px solid #1f77b4", "padding-left": "6px", "max-width": "75em"},
             name="lesson_card",
         )
         self.controls.lesson.param.watch(self._on_lesson_select, "value")
+        s.param.watch(self._on_lesson_closed, "lesson")
         self.stale = pn.pane.Markdown("", name="stale_banner", visible=False, margin=(0, 10),
                                       styles={"font-weight": "600", "color": "#b35900"})  # fmt: skip
         self._stale_shown = False
@@ -589,6 +590,11 @@ class Dashboard(pn.viewable.Viewer):
         if event.new in BY_TITLE and event.new != self.state.lesson:
             self.open_lesson(event.new)
 
+    def _on_lesson_closed(self, event) -> None:
+        if not event.new:  # closed, or a reset
+            self.lesson_card.visible = False
+            self.player.direction = 0
+
     def open_lesson(self, title: str | None) -> None:
         """Open a lesson: its settings (the rest at the defaults), its comparison pinned, its text.
 
@@ -598,8 +604,6 @@ class Dashboard(pn.viewable.Viewer):
         s = self.state
         if title is None:
             s.lesson = ""
-            self.lesson_card.visible = False
-            self.player.direction = 0
             return
         lesson = BY_TITLE[title]
         s.base = DEFAULTS
@@ -673,7 +677,7 @@ class Dashboard(pn.viewable.Viewer):
             notes.error(plain_html(self.state.error) + " — the plots show the last good run.", duration=8000)
 
     def main_area(self):
-        """The lesson, the stale marking and the plots, which wrap onto new lines as the page narrows.
+        """The open lesson on top, the stale marking, the plots, which wrap onto new lines as the page narrows.
 
         Each plot is at least 480 px wide where the page has room (300 px on a phone), so on a
         narrow page they stack in one column; the cross-section and the summary keep their size.
@@ -688,13 +692,13 @@ class Dashboard(pn.viewable.Viewer):
         )
         side = pn.Column(section, self.summary, width=SIDE_PX, sizing_mode="fixed", name="section_and_summary")
         self.plot_area = pn.Column(
-            pn.FlexBox(self.torque, side, self.lesson_card, gap="8px", sizing_mode="stretch_width"),
+            pn.FlexBox(self.torque, side, gap="8px", sizing_mode="stretch_width"),
             pn.FlexBox(self.components, self.speeds, self.pressures, self.contact, self.pv, gap="8px",
                        sizing_mode="stretch_width"),  # fmt: skip
             sizing_mode="stretch_width",
             name="plot_area",
         )
-        return [self.stale, self.plot_area]
+        return [self.lesson_card, self.stale, self.plot_area]
 
     def template(self):
         return pn.template.FastListTemplate(

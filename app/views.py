@@ -844,8 +844,12 @@ class SectionView(PlotView):
             ),
             "below",
         )
-        self.angle_label = Label(x=5, y=5, x_units="screen", y_units="screen", text="", text_font_size="9pt")
+        # dark text on a light box: readable in the light and the dark theme
+        box = dict(text_font_size="8pt", text_color="#222", background_fill_color="white", background_fill_alpha=0.75)
+        self.angle_label = Label(x=4, y=4, x_units="screen", y_units="screen", text="", **box)
+        self.pressure_label = Label(x=4, y=SECTION_FRAME_PX - 16, x_units="screen", y_units="screen", text="", **box)
         f.add_layout(self.angle_label)
+        f.add_layout(self.pressure_label)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_angle, ["crank_angle_deg"])
         self._update()
@@ -903,8 +907,8 @@ class SectionView(PlotView):
                 label=["T", "O_r", "O_c"],
             ),
         )
-        self.angle_label.text = (
-            f"θ = {self.state.crank_angle_deg}°, θ_c = {math.degrees(s.theta_c):.1f}°   "
+        self.angle_label.text = f"θ = {self.state.crank_angle_deg}°, θ_c = {math.degrees(s.theta_c):.1f}°"
+        self.pressure_label.text = (
             f"p_s = {row['suction_pressure_bar']:.2f}, p_d = {row['discharge_pressure_bar']:.2f} bar"
         )
 
