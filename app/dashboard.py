@@ -17,7 +17,7 @@ from bokeh.models import CustomJS, PrintfTickFormatter, Range1d
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
-from .lessons import BY_TITLE, LESSONS
+from .lessons import BY_TITLE
 from .safe import plain, plain_html
 from .state import (
     ADVANCED_GROUPS,
@@ -33,7 +33,6 @@ from .state import (
 )
 from .studies import StudiesView
 from .views import (
-    HELP_STYLE,
     ComponentsPlot,
     ContactPlot,
     PressurePlot,

@@ -194,9 +194,9 @@ def test_download_gives_plotted_csv(app_server, new_page, tmp_path):
         page.get_by_role("button", name="CSV: Torque components").click()
     path = tmp_path / "components.csv"
     dl.value.save_as(path)
-    assert dl.value.suggested_filename == "torque_components_240rpm_3barg_typeI.csv"
+    assert dl.value.suggested_filename == "torque_components_240rpm_3barg_typeI_fly0kgm2_clr0mm.csv"
     text = path.read_text()
-    assert "# inlet_pressure_bar_g = 3.0" in text
+    assert not text.startswith("#")  # a plain CSV (issue 17): the settings are in the file name
     df = pd.read_csv(io.StringIO(text), comment="#")
     assert list(df.columns) == list(plotted.keys())
     for col, values in plotted.items():
@@ -274,7 +274,7 @@ def test_refused_parameters_notify_and_keep_plots(app_server, new_page):
     open_dashboard(page, app_server.url)
     before = data(page, "torque")
     page.get_by_text("Advanced: parameters the paper does not give").click()
-    field = page.get_by_label("rotor_radius_mm (mm)")
+    field = page.get_by_label("Rotor radius, mm")
     field.fill("36")
     field.press("Enter")
     note = page.locator(".notyf__message")

@@ -65,6 +65,7 @@ JS_SET = """([type, title, value]) => {
   return false;
 }"""
 JS_MODEL = "([name, attr]) => { const m = Bokeh.documents[0].get_model_by_name(name); return m ? m[attr] : null }"
+JS_PLAYER = "() => { for (const m of Bokeh.documents[0].all_models) if (m.type.endsWith('Player')) return m.value }"
 JS_VARIANT = """() => { for (const m of Bokeh.documents[0].all_models)
   if (m.type.endsWith('RadioButtonGroup') && m.labels[0].startsWith('Type-I')) return m.active; return null }"""
 
@@ -172,10 +173,12 @@ def test_lesson_sets_controls_and_shows_text(app_server, new_page, shots, lesson
             "() => Bokeh.documents[0].get_model_by_name('torque_pinned').data.output_torque_Nm.length === 361",
             timeout=60_000,
         )
-    if lesson.play:  # the cross-section turns
-        a0 = page.evaluate("() => Bokeh.documents[0].get_model_by_name('section_chambers').data.xs[0].length")
-        page.wait_for_timeout(800)
-        assert page.evaluate(JS_MODEL, ["section_chambers", "data"]) is not None and a0 > 0
+    if lesson.play:  # the cross-section turns: the crank-angle player plays, the drawing follows
+        first = page.evaluate(JS_PLAYER)
+        page.wait_for_function(f"() => ({JS_PLAYER})() !== {first}", timeout=10_000)
+        xs = "() => JSON.stringify(Bokeh.documents[0].get_model_by_name('section_chambers').data.xs[0])"
+        before = page.evaluate(xs)
+        page.wait_for_function(f"() => ({xs})() !== {before!r}", timeout=10_000)
     if lesson.title.startswith("6."):
         # the contact-force plot with a marker at each knock (0.05 mm clearance)
         page.wait_for_function(
@@ -194,7 +197,7 @@ def test_lesson_sets_controls_and_shows_text(app_server, new_page, shots, lesson
 # --- 5. readable state --------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def slow_server(tmp_path_factory):
-    """The dashboard with every model run slowed by 2 s (a test app around app.dashboard)."""
+    """The dashboard with every model run slowed by 3 s (a test app around app.dashboard)."""
     folder = tmp_path_factory.mktemp("slowapp") / "slowapp"
     folder.mkdir()
     (folder / "main.py").write_text(
@@ -206,7 +209,7 @@ def slow_server(tmp_path_factory):
         from app.dashboard import Dashboard
 
         def slow(p, **kwargs):
-            time.sleep(2.0)
+            time.sleep(3.0)
             return cached_simulate(p, **kwargs)
 
         pn.extension(notifications=True, sizing_mode="stretch_width")
@@ -261,7 +264,10 @@ def test_plots_are_marked_stale_during_a_slow_run(slow_server, new_page, shots):
 def test_preset_box_shows_active_preset_and_reset(app_server, new_page):
     page, errors = new_page()
     open_dashboard(page, app_server.url)
-    preset = "([t]) => { for (const m of Bokeh.documents[0].all_models) if (m.type.endsWith('Select') && m.title === t) return m.value }"
+    preset = (
+        "([t]) => { for (const m of Bokeh.documents[0].all_models)"
+        " if (m.type.endsWith('Select') && m.title === t) return m.value }"
+    )
     assert page.evaluate(preset, ["Preset (paper's cases)"]) == "Table 3 / Fig. 6d: 240 rpm, 3 bar(g)"
     handle = page.locator(".noUi-handle").nth(1)
     handle.focus()
@@ -281,7 +287,8 @@ def test_no_request_leaves_the_server(app_server, new_page):
     page.on("request", lambda r: requests.append(r.url))
     open_dashboard(page, app_server.url)
     page.wait_for_timeout(1000)
-    outside = [u for u in requests if not re.match(r"^(https?|wss?)://127\.0\.0\.1[:/]|^(blob:http://127\.0\.0\.1|data:)", u)]
+    local = re.compile(r"^(https?|wss?)://127\.0\.0\.1[:/]|^blob:http://127\.0\.0\.1[:/]|^data:")
+    outside = [u for u in requests if not local.match(u)]
     assert requests and outside == [], outside
     assert errors.blocked == [], errors.blocked
     assert errors == [], errors
