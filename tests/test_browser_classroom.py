@@ -197,7 +197,7 @@ def test_lesson_sets_controls_and_shows_text(app_server, new_page, shots, lesson
 # --- 5. readable state --------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def slow_server(tmp_path_factory):
-    """The dashboard with every model run slowed by 3 s (a test app around app.dashboard)."""
+    """The dashboard with every model run slowed by 5 s (a test app around app.dashboard)."""
     folder = tmp_path_factory.mktemp("slowapp") / "slowapp"
     folder.mkdir()
     (folder / "main.py").write_text(
@@ -209,7 +209,7 @@ def slow_server(tmp_path_factory):
         from app.dashboard import Dashboard
 
         def slow(p, **kwargs):
-            time.sleep(3.0)
+            time.sleep(5.0)
             return cached_simulate(p, **kwargs)
 
         pn.extension(notifications=True, sizing_mode="stretch_width")
@@ -250,11 +250,11 @@ def test_plots_are_marked_stale_during_a_slow_run(slow_server, new_page, shots):
     handle.focus()
     page.keyboard.press("ArrowRight")
     banner.wait_for(state="visible", timeout=5_000)
+    page.screenshot(path=str(shots / "stale_1366x768.png"))  # first: the run lasts only a few seconds
     styles = page.evaluate(JS_MODEL, ["plot_area", "styles"])
     assert float(styles["opacity"]) < 0.5, styles
     assert "241 rpm" in banner.inner_text()  # the pending settings are named
     assert "241 rpm" not in page.evaluate(JS_MODEL, ["torque_figure", "title"]).get("text", "")
-    page.screenshot(path=str(shots / "stale_1366x768.png"))
     wait_title(page, "241 rpm")
     banner.wait_for(state="hidden", timeout=10_000)
     assert float(page.evaluate(JS_MODEL, ["plot_area", "styles"])["opacity"]) == 1
