@@ -559,10 +559,11 @@ class Dashboard(pn.viewable.Viewer):
         self.studies = StudiesView(s, on_open=self.open_point)
         self.tabs = pn.Tabs(
             ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
-            ("Studies", self.studies.panel()),
-            # only the open tab is in the page: the Studies controls (380 px) would otherwise set
-            # the least width of the single-run tab too and make a phone scroll sideways
-            dynamic=True,
+            # an explicit least width: the Studies controls (380 px) would otherwise set the least
+            # width of the whole tab set and make a phone scroll sideways on the single-run tab too
+            ("Studies", pn.Column(self.studies.panel(), sizing_mode="stretch_width", min_width=280,
+                                  styles={"overflow-x": "auto"})),  # fmt: skip
+            dynamic=False,
             sizing_mode="stretch_width",
         )
 
