@@ -1,4 +1,20 @@
-"""Fixtures for the server and real-browser tests of the dashboard (``app/``).
+"""Shared fixtures and helpers of the test suite.
+
+Model runs (shared by every module of a session, so that a case is simulated once):
+
+- ``simulated``: ``simulated(**changes)`` is ``rvmodel.simulate(Parameters(**changes))``,
+  cached for the session by its keyword arguments (``method=`` is passed on to simulate).
+- ``prototype``: the default prototype's result (real gas, heat transfer, Fanno leakage,
+  motor load, Type-I, 3 bar(g), 240 rpm).
+
+Cost without a clock (``cpu_seconds``, ``assert_linear``): a test guarding against a
+complexity blow-up compares this process's CPU time for inputs of size n and 4n; other
+processes on the machine do not count in it, and the ratio does not depend on the
+machine's speed.
+
+The dashboard without a server: ``FakeDoc`` and the ``dash`` fixture.
+
+For the server and real-browser tests of the dashboard (``app/``):
 
 - ``app_server``: ``panel serve app`` from the repository root on a free loopback port, in
   its own process group (``--num-procs`` workers or a stuck handler die with it).
@@ -17,6 +33,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -35,6 +52,92 @@ CHROMIUM_ARGS = [
     "--disable-quic",
 ]
 LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws://localhost")
+
+
+# --- model runs shared by the session ------------------------------------------------------------
+@pytest.fixture(scope="session")
+def simulated():
+    """simulated(**changes) -> the Result of rvmodel.simulate(Parameters(**changes)), once a session.
+
+    ``method`` (a keyword of simulate, not a field) is passed on to simulate. Tests read the
+    results and must not change them.
+    """
+    import rvmodel
+
+    cache = {}
+
+    def get(**kw):
+        key = tuple(sorted(kw.items()))
+        if key not in cache:
+            method = kw.pop("method", None)
+            cache[key] = rvmodel.simulate(rvmodel.Parameters(**kw), **({"method": method} if method else {}))
+        return cache[key]
+
+    return get
+
+
+@pytest.fixture(scope="session")
+def prototype(simulated):
+    """The default prototype: real gas, heat transfer, Fanno leakage, motor load, Type-I, 3 bar(g), 240 rpm."""
+    return simulated()
+
+
+# --- cost without a clock -------------------------------------------------------------------------
+def cpu_seconds(fn, repeat: int = 3) -> float:
+    """Least CPU time (s) of this process over ``repeat`` calls of ``fn()``.
+
+    ``time.process_time`` counts only this process's CPU, so a busy machine (other processes
+    on the same cores) changes it little, unlike a wall clock.
+    """
+    best = float("inf")
+    for _ in range(repeat):
+        t0 = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t0)
+    return best
+
+
+def assert_linear(run, make, n: int, repeat: int = 3) -> float:
+    """Assert that ``run(make(m))`` costs at most linearly more for m = 4n than for m = n.
+
+    A linear cost gives a CPU-time ratio of about 4 (less where a fixed cost counts), a
+    quadratic one 16: the bound 8 lies a factor of two from each. Returns the ratio.
+    """
+    small, large = make(n), make(4 * n)
+    t_small = cpu_seconds(lambda: run(small), repeat)
+    t_large = cpu_seconds(lambda: run(large), repeat)
+    ratio = t_large / max(t_small, 1e-6)
+    assert ratio < 8.0, f"4x the input cost {ratio:.1f}x the CPU time ({t_small:.4f} s -> {t_large:.4f} s): not linear"
+    return ratio
+
+
+# --- the dashboard without a server ---------------------------------------------------------------
+class FakeDoc:
+    """Stands in for a session's document: runs next-tick callbacks when asked."""
+
+    def __init__(self):
+        self.callbacks, self.lock = [], threading.Lock()
+        self.session_context = None
+
+    def add_next_tick_callback(self, cb):
+        with self.lock:
+            self.callbacks.append(cb)
+
+    def run(self):
+        with self.lock:
+            cbs, self.callbacks = self.callbacks, []
+        for cb in cbs:
+            cb()
+
+
+@pytest.fixture
+def dash():
+    """A fresh Dashboard (app/dashboard.py) of its own, without a server."""
+    if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an installed package
+        sys.path.insert(0, str(ROOT))
+    from app.dashboard import Dashboard
+
+    return Dashboard()
 
 
 #: The README's and the Dockerfile's server options (the websocket limit above the upload limit).
