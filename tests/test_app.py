@@ -16,9 +16,11 @@ if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an 
     sys.path.insert(0, str(ROOT))
 
 import rvmodel  # noqa: E402
+from conftest import FakeDoc  # noqa: E402
+
 from app.compute import SessionRunner, cached_simulate  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
-from app.state import PRESETS, DashboardState  # noqa: E402
+from app.state import FAST_RUN_S, PRESETS, DashboardState  # noqa: E402
 
 GOOD_TRACE = (ROOT / "measured" / "example_trace.csv").read_bytes()
 BAD_TRACE = b"crank_angle_deg,torque_Nm\n0,0.1\n5,abc\n10,0.3\n"
@@ -54,11 +56,6 @@ def same(a: dict, b: dict) -> bool:
 
 def read_csv(text: str) -> pd.DataFrame:
     return pd.read_csv(io.StringIO(text), comment="#")
-
-
-@pytest.fixture
-def dash():
-    return Dashboard()
 
 
 def test_builds_with_named_sources_and_data(dash):
@@ -275,8 +272,6 @@ def _drag(widget, value):
 
 
 def test_slow_model_updates_on_release_only():
-    import time
-
     def slow(p):
         res = cached_simulate(p)
         summary = dict(res.summary, runtime_s=1.0)
@@ -286,36 +281,45 @@ def test_slow_model_updates_on_release_only():
     w = dash.controls.widgets["inlet_pressure_bar_g"]
     _drag(w, 3.5)
     assert w.value == 3.5 and dash.state.inlet_pressure_bar_g == 3.0
-    t0 = time.perf_counter()
     w._process_events({"value_throttled": 3.5})
     assert dash.state.result.params.inlet_pressure_bar_g == 3.5
-    assert time.perf_counter() - t0 < 5
 
 
-def test_fast_model_follows_the_drag(dash):
+def _timed_as(runtime_s):
+    """A model that returns rvmodel's result with its runtime_s set (s): no clock decides the test."""
+
+    def model(p):
+        res = cached_simulate(p)
+        summary = dict(res.summary, runtime_s=runtime_s)
+        return type("R", (), dict(frame=res.frame, summary=summary, params=res.params, to_csv=res.to_csv))()
+
+    return model
+
+
+def test_fast_model_follows_the_drag():
+    dash = Dashboard(simulate=_timed_as(0.5 * FAST_RUN_S))
     w = dash.controls.widgets["speed_rpm"]
-    w.value = 250.0  # one run after the first (compiling) one
-    assert dash.state.fast, "rvmodel runs in under 0.15 s once compiled"
+    w.value = 250.0
+    assert dash.state.fast
     _drag(w, 300.0)
     assert dash.state.result.params.speed_rpm == 300.0
 
 
-class FakeDoc:
-    """Stands in for a session's document: runs next-tick callbacks when asked."""
+def test_the_first_slow_run_does_not_decide_fast():
+    """The quickest of the last three runs decides: one compiling run does not stop the drag for long."""
+    runtimes = iter([30.0, 0.05, 0.05, 0.05, 0.2, 0.2, 0.2])
 
-    def __init__(self):
-        self.callbacks, self.lock = [], threading.Lock()
-        self.session_context = None
+    def model(p):
+        return _timed_as(next(runtimes))(p)
 
-    def add_next_tick_callback(self, cb):
-        with self.lock:
-            self.callbacks.append(cb)
-
-    def run(self):
-        with self.lock:
-            cbs, self.callbacks = self.callbacks, []
-        for cb in cbs:
-            cb()
+    dash = Dashboard(simulate=model)  # the compiling run
+    assert not dash.state.fast
+    for speed in (241.0, 242.0, 243.0):
+        dash.state.speed_rpm = speed
+        assert dash.state.fast
+    for speed in (244.0, 245.0, 246.0):  # three slow runs in a row: no longer fast
+        dash.state.speed_rpm = speed
+    assert not dash.state.fast
 
 
 def test_runner_collapses_requests_made_while_running(dash):

@@ -1,4 +1,10 @@
-"""The dashboard under hostile input, slow runs and quick key presses (no server, no browser)."""
+"""The dashboard under hostile input, slow runs and quick key presses (no server, no browser).
+
+No clock decides a test here: a worker's parse is held on an event while the test looks at
+the loop, and each slow run's outcome (cancelled, timed out, still running) is recorded and
+asserted. The waits' deadlines (``HANG_S``) only turn a hang into a failure; the SLOW case
+would run for minutes if nothing stopped it.
+"""
 
 from __future__ import annotations
 
@@ -15,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from test_app import FakeDoc  # noqa: E402
+from conftest import FakeDoc  # noqa: E402
 from test_cancel import SLOW  # noqa: E402
 
 import rvmodel  # noqa: E402
@@ -28,7 +34,11 @@ IFRAME = '<iframe srcdoc="<script>parent.alert(document.domain)</script>"></ifra
 EVIL_NAME = "<details open ontoggle=alert(7)>x.csv"
 
 
-def wait(doc, cond, timeout=30.0):
+#: Deadline (s) of a wait: a hang guard, not a measure of speed.
+HANG_S = 120.0
+
+
+def wait(doc, cond, timeout=HANG_S):
     deadline = time.time() + timeout
     while time.time() < deadline:
         doc.run()
@@ -36,11 +46,6 @@ def wait(doc, cond, timeout=30.0):
             return True
         time.sleep(0.01)
     return False
-
-
-@pytest.fixture
-def dash():
-    return Dashboard()
 
 
 def upload(dash, data: bytes, name: str):
@@ -110,18 +115,23 @@ def test_served_upload_is_parsed_on_a_worker_thread(dash, monkeypatch):
 
     threads = []
     real = measured.load_trace
+    release = threading.Event()
+    main = threading.current_thread()
 
     def spy(data):
         threads.append(threading.current_thread().name)
-        time.sleep(0.3)
+        if threading.current_thread() is not main:
+            release.wait(HANG_S)  # the parse is held until the test has looked at the loop
         return real(data)
 
     monkeypatch.setattr(measured, "load_trace", spy)
     doc = FakeDoc()
     dash.state.runner = SessionRunner(doc)
-    t0 = time.perf_counter()
     upload(dash, GOOD_TRACE, "example_trace.csv")
-    assert time.perf_counter() - t0 < 0.2  # the loop is not blocked
+    doc.run()
+    # the upload handler returned while the parse was still held: the loop is not blocked
+    assert dash.state.trace is None
+    release.set()
     assert wait(doc, lambda: dash.state.trace is not None)
     assert threads and threads[0] != threading.current_thread().name
     assert dash.controls.upload_alert.alert_type == "success"
@@ -145,59 +155,82 @@ def _slow_state(dash, budget_s):
     return doc, runner
 
 
+def _recorded(dash):
+    """Record each run's outcome in a list: (inlet bar(g), 'ok' or the exception's class name)."""
+    outcomes = []
+    real = dash.state.run
+
+    def run(p, **kw):
+        try:
+            res = real(p, **kw)
+        except Exception as exc:
+            outcomes.append((p.inlet_pressure_bar_g, type(exc).__name__))
+            raise
+        outcomes.append((p.inlet_pressure_bar_g, "ok"))
+        return res
+
+    dash.state.run = run
+    return outcomes
+
+
 def test_over_budget_run_stops_with_a_clear_message(dash):
     doc, runner = _slow_state(dash, 1.0)
-    t0 = time.perf_counter()
+    outcomes = _recorded(dash)
     dash.state.param.update(**SLOW)
-    assert wait(doc, lambda: not dash.state.computing, 10)
-    assert time.perf_counter() - t0 < 4
+    assert wait(doc, lambda: not dash.state.computing)
+    assert outcomes == [(SLOW["inlet_pressure_bar_g"], "RunTimeout")]  # stopped by its budget
     assert "needs more than 1 s" in dash.state.error
     assert dash.state.result.params.slot_clearance_mm == 0.0  # the last good run stays
 
 
 def test_closing_the_session_cancels_its_run(dash):
     doc, runner = _slow_state(dash, 60.0)
+    outcomes = _recorded(dash)
     dash.state.param.update(**SLOW)
     time.sleep(0.5)
     token = runner.token
-    t0 = time.perf_counter()
     runner.close()
-    assert token.cancelled
-    # the worker is free again within a step: a fresh run on the same pool is quick
+    assert token.cancelled and token.reason == "session closed"
+    # the worker is free again: the slow run (minutes if not stopped) ended cancelled, and a
+    # fresh run on the same pool completes
+    assert wait(doc, lambda: outcomes)
+    assert outcomes == [(SLOW["inlet_pressure_bar_g"], "RunCancelled")]
     p = rvmodel.Parameters(inlet_pressure_bar_g=2.9)
     f = runner.executor.submit(cached_simulate, p)
-    f.result(timeout=10)
-    assert time.perf_counter() - t0 < 3
+    assert f.result(timeout=HANG_S).params == p
 
 
 def test_a_newer_request_supersedes_a_slow_run(dash):
     doc, runner = _slow_state(dash, 60.0)
+    outcomes = _recorded(dash)
     dash.state.param.update(**SLOW)
-    time.sleep(0.6)
-    t0 = time.perf_counter()
+    time.sleep(0.6)  # longer than SUPERSEDE_AFTER_S (0.3 s): the slow run may be cancelled
     dash.state.param.update(slot_clearance_mm=0.0, rotor_inertia_kgm2=2.6e-4, cylinder_inertia_kgm2=3e-3,
                             speed_rpm=240.0, inlet_pressure_bar_g=2.95)  # fmt: skip
-    assert wait(doc, lambda: not dash.state.computing, 10)
-    assert time.perf_counter() - t0 < 3
+    assert wait(doc, lambda: not dash.state.computing)
+    # the slow run was cancelled for the newer request (not run to its 60 s budget)
+    assert outcomes == [(SLOW["inlet_pressure_bar_g"], "RunCancelled"), (2.95, "ok")]
     assert dash.state.error == ""
     assert dash.state.result.params.inlet_pressure_bar_g == 2.95
 
 
 def test_two_slow_sessions_do_not_starve_a_third():
     # on the old main: two such sessions filled both workers; a third waited for minutes
-    sessions = []
+    sessions, slow_outcomes = [], []
     for _ in range(2):
         d = Dashboard()
         doc, runner = _slow_state(d, 30.0)
+        slow_outcomes.append(_recorded(d))
         d.state.param.update(**SLOW)
         sessions.append((d, doc, runner))
     time.sleep(0.5)
     third = Dashboard()
     doc3, _ = _slow_state(third, 30.0)
-    t0 = time.perf_counter()
     third.state.inlet_pressure_bar_g = 2.85
-    assert wait(doc3, lambda: not third.state.computing, 10)
-    assert time.perf_counter() - t0 < 2.0
+    assert wait(doc3, lambda: not third.state.computing)
+    # the third session's run ended while both slow runs were still going (30 s budget each):
+    # it did not wait for a worker they held
+    assert slow_outcomes == [[], []]
     assert third.state.result.params.inlet_pressure_bar_g == 2.85
     for _, _, runner in sessions:
         runner.close()
