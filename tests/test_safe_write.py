@@ -7,11 +7,11 @@ symlink), never the machine's own /dev/null or /dev/full.
 from __future__ import annotations
 
 import os
+import signal
 import stat
 import subprocess
 import sys
 import threading
-import time
 from pathlib import Path
 
 import pytest
@@ -156,20 +156,34 @@ def test_a_failed_write_leaves_every_file_untouched(tmp_path):
 
 
 def test_ctrl_c_exits_130_with_one_line():
-    # on the old main: a 21-line traceback
+    # on the old main: a 21-line traceback. The child says on stdout when the command has
+    # begun its (minutes long) run; only then is Ctrl-C sent, so that a slow start (a busy
+    # machine, the first import) does not decide the test.
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     code = (
-        "import signal, threading, os, sys\n"
+        "import signal, sys\n"
+        "import rvmodel.solver\n"
         "from rvmodel.cli import main\n"
         # a shell without job control starts background jobs with SIGINT ignored, and Python
         # keeps it so: restore the default handler, or the test depends on how it was started
         "signal.signal(signal.SIGINT, signal.default_int_handler)\n"
-        "threading.Timer(1.5, lambda: os.kill(os.getpid(), signal.SIGINT)).start()\n"
+        "real = rvmodel.solver.simulate\n"
+        "def announced(*args, **kwargs):\n"
+        "    print('ready', flush=True)\n"
+        "    return real(*args, **kwargs)\n"
+        "rvmodel.solver.simulate = announced\n"
         "sys.exit(main(['simulate', '--set=slot_clearance_mm=0.2', '--set=rotor_inertia_kgm2=1e-9',"
         " '--set=cylinder_inertia_kgm2=1e-9', '--speed-rpm=60', '--inlet-bar-g=8']))\n"
     )
-    t0 = time.time()
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
-    assert time.time() - t0 < 60
-    assert proc.returncode == 130, proc.stderr
-    assert proc.stderr.strip().count("\n") == 0 and "interrupted" in proc.stderr, proc.stderr
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            env=env)  # fmt: skip
+    try:
+        assert proc.stdout.readline() == "ready\n", proc.stderr.read() if proc.poll() is not None else ""
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=600)  # a hang guard: stopped, the run ends within a step
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, err
+    assert err.strip().count("\n") == 0 and "interrupted" in err, err
