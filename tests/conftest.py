@@ -111,6 +111,21 @@ def assert_linear(run, make, n: int, repeat: int = 3) -> float:
     return ratio
 
 
+def queued_tasks(executor) -> int:
+    """Tasks a concurrent.futures executor holds that have neither started nor finished.
+
+    What a cancelled sweep must leave behind: nothing, so that the next one starts at once
+    (at most the points already running finish first). A count, where a clock would depend
+    on the machine's load.
+    """
+    items = getattr(executor, "_pending_work_items", None)  # ProcessPoolExecutor
+    if items is not None:
+        futures = [w.future for w in list(items.values())]
+    else:  # ThreadPoolExecutor
+        futures = [w.future for w in list(executor._work_queue.queue) if w is not None]
+    return sum(not (f.done() or f.running()) for f in futures)
+
+
 # --- the dashboard without a server ---------------------------------------------------------------
 class FakeDoc:
     """Stands in for a session's document: runs next-tick callbacks when asked."""
@@ -138,6 +153,21 @@ def dash():
     from app.dashboard import Dashboard
 
     return Dashboard()
+
+
+# --- screenshots: into the test's own folder, or docs/ when asked for -----------------------------
+#: Folder the browser tests save their screenshots and timings in when set (scripts/screenshots.py
+#: sets it to docs/); unset, they go to the test's temporary folder and no tracked file changes.
+SCREENSHOTS_ENV = "RVMODEL_SCREENSHOTS"
+
+
+@pytest.fixture(scope="session")
+def screenshot_dir(tmp_path_factory) -> Path:
+    """Where the browser tests save screenshots and timings (see SCREENSHOTS_ENV)."""
+    chosen = os.environ.get(SCREENSHOTS_ENV)
+    path = Path(chosen) if chosen else tmp_path_factory.mktemp("screenshots")
+    path.mkdir(parents=True, exist_ok=True)
+    return path
 
 
 #: The README's and the Dockerfile's server options (the websocket limit above the upload limit).

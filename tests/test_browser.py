@@ -2,8 +2,9 @@
 
 Run in CI (never skipped there, see conftest.py). The plots' data are read in the page from
 the named Bokeh data sources, ``Bokeh.documents[0].get_model_by_name(name).data``.
-The timings printed here (and written to the test log) are the figures quoted in
-the README ("Response times").
+The timings printed here (and written with the screenshot, conftest.screenshot_dir) are
+the figures quoted in the README ("Response times"); ``python scripts/screenshots.py``
+writes them and the screenshot to docs/. A plain test run changes no tracked file.
 """
 
 from __future__ import annotations
@@ -20,8 +21,8 @@ import pytest
 pytestmark = pytest.mark.browser
 
 ROOT = Path(__file__).resolve().parents[1]
-SCREENSHOT = ROOT / "docs" / "dashboard.png"
-TIMINGS = ROOT / "docs" / "dashboard_timings.json"
+SCREENSHOT = "dashboard.png"  # in conftest.screenshot_dir
+TIMINGS = "dashboard_timings.json"
 FIRST_LOAD_TIMEOUT_MS = 120_000  # the first page of a fresh server waits for numba to compile the model
 STEPS = 7  # slider steps timed (the median is the figure quoted)
 
@@ -99,14 +100,14 @@ def release_to_plot_ms(page, index, key="ArrowRight", frames=None):
 
 
 @pytest.fixture(scope="module")
-def timings():
+def timings(screenshot_dir):
     out = {}
     yield out
     if out:
-        TIMINGS.write_text(json.dumps(out, indent=2) + "\n")
+        (screenshot_dir / TIMINGS).write_text(json.dumps(out, indent=2) + "\n")
 
 
-def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings):
+def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings, screenshot_dir):
     page, errors = new_page(viewport={"width": 1600, "height": 1400})
     open_dashboard(page, app_server.url)  # the first visit of a fresh server compiles the model
     loads = []
@@ -122,8 +123,8 @@ def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings)
     assert len(data(page, "section_chambers")["xs"]) == 2
     assert page.locator("text=Pin this run").count() == 1
     page.wait_for_timeout(500)
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    page.screenshot(path=str(screenshot_dir / SCREENSHOT), full_page=True)
+    assert (screenshot_dir / SCREENSHOT).read_bytes().startswith(b"\x89PNG")
     assert errors == [], errors
 
 

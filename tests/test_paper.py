@@ -1,5 +1,6 @@
 """``rvmodel paper``: every listed file, the dashboard's columns, the headers, and the standalone
-page in headless chromium (no console errors, no network; screenshot in docs/paper.png)."""
+page in headless chromium (no console errors, no network; the screenshot goes to
+conftest.screenshot_dir: docs/paper.png by ``python scripts/screenshots.py``)."""
 
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from rvmodel.cli import main
 from rvmodel.measured import load_table3
 
 ROOT = Path(__file__).resolve().parents[1]
-SCREENSHOT = ROOT / "docs" / "paper.png"
+SCREENSHOT = "paper.png"  # in conftest.screenshot_dir
 EXPECTED = (
     ["table3.csv", "README.md", "index.html"]
     + [f"fig{n:02d}{x}.csv" for n in (6, 7, 8) for x in "abcdef"]
@@ -103,7 +104,7 @@ def served(out):
 
 
 @pytest.mark.browser
-def test_index_html_opens_without_errors_and_screenshot(served, new_page):
+def test_index_html_opens_without_errors_and_screenshot(served, new_page, screenshot_dir):
     page, errors = new_page(viewport={"width": 1400, "height": 1000})
     page.goto(served)
     page.wait_for_function("() => window.Bokeh && Bokeh.documents.length === 1", timeout=30_000)
@@ -119,7 +120,6 @@ def test_index_html_opens_without_errors_and_screenshot(served, new_page):
     # every figure painted: one canvas per plot
     page.wait_for_timeout(1000)
     assert page.locator("canvas").count() >= len(names)
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT), full_page=True)
+    page.screenshot(path=str(screenshot_dir / SCREENSHOT), full_page=True)
     assert errors == [], errors
     assert errors.blocked == []  # standalone: nothing fetched from outside

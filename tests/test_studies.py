@@ -13,12 +13,14 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import queued_tasks
+
 from app import studies
 from app.dashboard import Dashboard
 from app.state import DashboardState
 
 ROOT = Path(__file__).resolve().parents[1]
-SCREENSHOT = ROOT / "docs" / "studies.png"
+SCREENSHOT = "studies.png"  # in conftest.screenshot_dir (docs/ by scripts/screenshots.py)
 
 
 def _local():
@@ -87,11 +89,11 @@ def test_cancelled_study_on_the_process_pool_stops_its_tasks():
     assert 2 <= done < 40
     assert (s.table["status"] == "cancelled").sum() == 200 - done
     # the shared pool's queue holds nothing of it: the next study starts at once
-    t0 = time.perf_counter()
+    assert queued_tasks(studies.engine()["executor"]) == 0
     s.param.update(n1=2)
     assert s.start(DashboardState().parameters())
     _wait(s)
-    assert s.done == 2 and time.perf_counter() - t0 < 10
+    assert s.done == 2
 
 
 def test_cancelled_study_on_dask_stops_its_tasks(monkeypatch):
@@ -179,7 +181,7 @@ JS_STUDY = "() => { const s = Bokeh.documents[0].get_model_by_name('study'); ret
 
 
 @pytest.mark.browser
-def test_browser_study_heat_map_and_click(app_server, new_page):
+def test_browser_study_heat_map_and_click(app_server, new_page, screenshot_dir):
     from test_browser import open_dashboard
 
     page, errors = new_page(viewport={"width": 1600, "height": 1100})
@@ -211,8 +213,7 @@ def test_browser_study_heat_map_and_click(app_server, new_page):
     page.locator(".bk-tab.bk-active", has_text="Studies").wait_for(timeout=1_000)
     assert data["x"] == [2, 2, 2, 3, 3, 3] and data["y"] == [120, 240, 360] * 2
     page.wait_for_timeout(500)
-    SCREENSHOT.parent.mkdir(exist_ok=True)
-    page.screenshot(path=str(SCREENSHOT))
+    page.screenshot(path=str(screenshot_dir / SCREENSHOT))
     # click the heat-map cell (2 bar(g), 360 rpm) where the browser draws it
     xy = page.evaluate("""() => {
       const fig = Bokeh.documents[0].get_model_by_name('study_peak_output_torque_Nm');

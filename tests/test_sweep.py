@@ -18,6 +18,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from conftest import queued_tasks
+
 import rvmodel
 from rvmodel import sweeps
 from rvmodel.cli import main
@@ -72,16 +74,30 @@ def test_local_table_layout(local_table):
     assert df.attrs["varying"] == ["inlet_pressure_bar_g", "speed_rpm"]
 
 
+def _compile_counts_of_a_point(point: dict) -> tuple[int, int]:
+    """In a pool worker: run one point; (cache hits, cache misses) of rvmodel's compiled functions."""
+    from numba.core.registry import CPUDispatcher
+
+    rvmodel.simulate(rvmodel.Parameters(**point))
+    seen = {}
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("rvmodel"):
+            for fn in vars(mod).values():
+                if isinstance(fn, CPUDispatcher):
+                    seen[id(fn)] = fn.stats
+    return sum(sum(s.cache_hits.values()) for s in seen.values()), sum(
+        sum(s.cache_misses.values()) for s in seen.values()
+    )
+
+
 def test_process_pool_gives_the_same_table_without_recompiling(local_table):
-    t0 = time.perf_counter()
     pooled = rvmodel.sweep(GRID, workers=2, batch_size=1)
-    wall = time.perf_counter() - t0
     pd.testing.assert_frame_equal(_comparable(pooled), _comparable(local_table))
-    # every point's own run time: a worker's first point loads the compiled model from the
-    # disk cache (about 0.4 s); compiling it would take 10-40 s
-    first = pooled["runtime_s"].max()
-    print(f"process pool: wall {wall:.2f} s for 4 points, slowest point (a worker's first) {first:.2f} s")
-    assert first < 6.0
+    # a spawned worker loads the compiled model from the disk cache (about 0.4 s) and compiles
+    # nothing (10-40 s): numba's own counts, not a clock
+    with sweeps.process_pool(1) as executor:
+        hits, misses = executor.submit(_compile_counts_of_a_point, {"speed_rpm": 120.0}).result()
+    assert hits > 0 and misses == 0
 
 
 def test_local_cluster_gives_the_same_table(local_table):
@@ -229,18 +245,15 @@ def test_cancel_stops_the_remaining_points(pool):
             cancel.set()
 
     grid = {"speed_rpm": np.linspace(120, 360, 40)}
-    t0 = time.perf_counter()
     df = rvmodel.sweep(grid, executor=pool, batch_size=1, on_progress=on_progress, cancel=cancel)
-    assert time.perf_counter() - t0 < 20
     assert df.attrs["cancelled"]
     n_ok = int((df["status"] == "ok").sum())
     assert 2 <= n_ok < 10
     assert (df["status"] == "cancelled").sum() == 40 - n_ok
     assert len(df) == 40
     # the pool's queue was emptied: a new sweep on it starts at once
-    t1 = time.perf_counter()
+    assert queued_tasks(pool) == 0
     assert rvmodel.sweep({"speed_rpm": [200.0]}, executor=pool)["status"].tolist() == ["ok"]
-    assert time.perf_counter() - t1 < 5
 
 
 def test_per_angle_frames_and_progress_bar(tmp_path, capsys):
