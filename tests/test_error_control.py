@@ -1,0 +1,58 @@
+"""The integrators' error control (rvmodel.bdf, rvmodel.integrator) on a problem with a known solution.
+
+The ideal gas in the closed pocket (inlet shut at 163°, adiabatic, leak-free, constant speed)
+expands isentropically until the discharge opens: T V^(κ−1) and p V^κ stay at their value
+at the cut-off, exactly. Their drift over 164°-355° of one revolution is the global error of
+the integration there, and it follows the tolerance the step control works to.
+
+The accuracy test: the drift divided by rtol, averaged over four tolerances (2.5e-6 … 2e-5;
+one tolerance alone can land on a lucky or an unlucky step sequence). An error estimate that
+is too small by a factor of two lets the steps grow as if rtol were twice as large, and
+roughly doubles that figure; each bound lies near the geometric mean of the measured figure
+and the one with rtol doubled (measured: BDF 4.0 and 7.6, Rodas4 1.7e-4 and 5.3e-4), a
+factor of 1.4-1.8 from each.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import rvmodel
+from rvmodel import fluid
+from rvmodel import layout as L
+from rvmodel.solver import run_revolution
+
+CLOSED = dict(gas="ideal", heat_transfer=False, leakage_model="none", load="constant_speed", inlet_cutoff_deg=163.0)
+RTOLS = (2.5e-6, 5e-6, 1e-5, 2e-5)
+#: method: (bound on the mean drift / rtol, measured figure)
+BOUNDS = {"bdf": (5.5, 4.0), "rodas4": (3.0e-4, 1.7e-4)}
+
+
+@pytest.fixture(scope="module")
+def periodic():
+    """The periodic start of the closed-pocket case (an accurate Rodas4 run)."""
+    return rvmodel.simulate(rvmodel.Parameters(**CLOSED, rtol=1e-8), method="rodas4").run
+
+
+def _drift(run, method, rtol):
+    """Largest relative change of T V^(κ−1) and of p V^κ of the suction pocket over 164-355°."""
+    r = run_revolution(run.setup, run.y0, run.P[L.PARAM.W0], method=method, rtol=rtol)
+    deg = np.linspace(0.0, 360.0, r.y.shape[0])
+    closed = (deg >= 164.0) & (deg <= 355.0)
+    v = r.aux[closed, L.AUX.VS]
+    tv = r.y[closed, L.STATE.TS] * v ** (fluid.KAPPA_AIR - 1.0)
+    pv = r.aux[closed, L.AUX.PS] * v**fluid.KAPPA_AIR
+    assert np.ptp(r.y[closed, L.STATE.MS]) < 1e-6 * r.y[closed, L.STATE.MS].max()  # really closed
+    assert v[-1] / v[0] > 2.4  # and really expanding
+    return max(tv.max() / tv.min() - 1.0, pv.max() / pv.min() - 1.0)
+
+
+@pytest.mark.parametrize("method", list(BOUNDS))
+def test_closed_pocket_stays_isentropic_to_the_tolerance(periodic, method):
+    figure = np.mean([_drift(periodic, method, rtol) / rtol for rtol in RTOLS])
+    bound, measured = BOUNDS[method]
+    print(f"{method}: mean drift / rtol = {figure:.3g} (measured {measured:g}, bound {bound:g})")
+    assert figure < bound
+    # the drift is the integration's, not a floor of the problem: a tighter tolerance shrinks it
+    assert _drift(periodic, method, 1e-8) < 0.1 * _drift(periodic, method, 1e-5)
