@@ -4,12 +4,10 @@ from __future__ import annotations
 
 import io
 import sys
-import threading
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
-import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an installed package

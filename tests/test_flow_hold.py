@@ -8,16 +8,16 @@ integrator holds each direction over a step so that its stages see one smooth fu
 import numpy as np
 import pytest
 
-import rvmodel
 from rvmodel import fluid
 from rvmodel import layout as L
 from rvmodel.kernel import FREE, rhs
 from rvmodel.solver import run_revolution
 
 
-@pytest.fixture(scope="module")
-def prototype():
-    return rvmodel.simulate(rvmodel.Parameters(), method="rodas4").run  # the start the bounds were measured from
+@pytest.fixture
+def prototype(simulated):
+    """The default prototype's run record with Rodas4: the start the bounds were measured from."""
+    return simulated(method="rodas4").run
 
 
 def _eval(run, theta, y, lock):

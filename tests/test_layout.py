@@ -11,12 +11,17 @@ from rvmodel import solver
 from rvmodel.solver import RunStopped, Setup
 
 
-@pytest.mark.parametrize("table,ns", [(L.STATE_TABLE, L.STATE), (L.PARAM_TABLE, L.PARAM), (L.AUX_TABLE, L.AUX)])
-def test_indices_are_generated_from_the_tables(table, ns):
-    assert ns.N == len(table)
-    for i, (name, unit, meaning) in enumerate(table):
-        assert getattr(ns, name) == i
-        assert unit and meaning  # every slot says what it holds and in which unit
+@pytest.mark.parametrize("table", [L.STATE_TABLE, L.PARAM_TABLE, L.AUX_TABLE], ids=["STATE", "PARAM", "AUX"])
+def test_every_slot_says_what_it_holds_and_in_which_unit(table):
+    for name, unit, meaning in table:
+        assert name.isidentifier() and name.isupper(), name
+        assert unit.strip() and meaning.strip(), name
+
+
+def test_a_repeated_slot_name_is_refused():
+    # (the indices themselves are consecutive by construction of layout.slots)
+    with pytest.raises(ValueError, match="duplicate slot names"):
+        L.slots("X", [("A", "m", "a"), ("B", "m", "b"), ("A", "kg", "again")])
 
 
 def test_pack_needs_every_slot_and_nothing_else():
@@ -42,9 +47,9 @@ def test_setup_packs_the_parameters_by_name():
     )
 
 
-@pytest.fixture(scope="module")
-def base():
-    return rvmodel.simulate(rvmodel.Parameters())
+@pytest.fixture
+def base(prototype):
+    return prototype
 
 
 def test_run_record_is_the_last_revolution(base):

@@ -36,17 +36,10 @@ IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi
 CLOSED_FORM_TOL = 3e-3
 
 
-@pytest.fixture(scope="module")
-def ideal_runs():
-    cache = {}
-
-    def get(**kw):
-        key = tuple(sorted(kw.items()))
-        if key not in cache:
-            cache[key] = rvmodel.simulate(Parameters(**{**IDEAL, **kw}))
-        return cache[key]
-
-    return get
+@pytest.fixture
+def ideal_runs(simulated):
+    """Runs of the ideal cycle with changes, shared by the session (conftest)."""
+    return lambda **kw: simulated(**{**IDEAL, **kw})
 
 
 @pytest.mark.parametrize("p_gauge", [2.0, 3.0])

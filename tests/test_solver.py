@@ -24,24 +24,16 @@ SUMMARY_KEYS = ("peak_output_torque_Nm", "min_output_torque_Nm", "mean_output_to
 CLEAN = dict(heat_transfer=False, leakage_model="none", load="constant_speed")
 
 
-@pytest.fixture(scope="module")
-def base():
-    """The default prototype: real gas, heat transfer, Fanno leakage, motor load, Type-I, 3 bar(g), 240 rpm."""
-    return rvmodel.simulate(Parameters())
+@pytest.fixture
+def base(prototype):
+    """The default prototype (conftest: one run for the session)."""
+    return prototype
 
 
-@pytest.fixture(scope="module")
-def runs():
-    """Cache of simulations shared by the tests of this module, keyed by the parameter changes."""
-    cache = {}
-
-    def get(**kw):
-        key = tuple(sorted(kw.items()))
-        if key not in cache:
-            cache[key] = rvmodel.simulate(Parameters(**kw))
-        return cache[key]
-
-    return get
+@pytest.fixture
+def runs(simulated):
+    """Simulations keyed by the parameter changes, shared by the session (conftest)."""
+    return simulated
 
 
 VARIANTS = [dict(), dict(flywheel_inertia_kgm2=5e-3), dict(variant="II"),
@@ -449,13 +441,27 @@ def test_summary_has_all_keys(base):
         assert k in base.summary, k
 
 
-@pytest.mark.parametrize("kw", VARIANTS, ids=VARIANT_IDS)
-def test_no_nan_anywhere(runs, kw):
-    r = runs(**kw)
-    assert np.isfinite(r.frame.select_dtypes("number").to_numpy()).all()
-    for k, v in r.summary.items():
-        if isinstance(v, (int, float)):
-            assert math.isfinite(v), k
+@pytest.mark.parametrize("where", ["frame", "summary", "mass books", "energy books"])
+def test_result_check_refuses_nan_and_open_books(base, where):
+    """Every result passes Result.check on construction; here the check itself is seen to refuse
+    (a NaN in a column or a summary figure, books open by more than 1 %)."""
+    import copy
+
+    from rvmodel.result import PhysicsError
+
+    bad = copy.copy(base)
+    bad.frame, bad.summary = base.frame.copy(), dict(base.summary)
+    if where == "frame":
+        bad.frame.loc[100, "output_torque_Nm"] = float("nan")
+    elif where == "summary":
+        bad.summary["indicated_work_J"] = float("inf")
+    elif where == "mass books":
+        bad.summary["mass_balance_error"] = 0.011
+    else:
+        bad.summary["energy_balance_error"] = -0.011
+    base.check()  # the real one passes
+    with pytest.raises(PhysicsError, match="non-finite|is inf|books do not close"):
+        bad.check()
 
 
 def test_to_csv_round_trip(base, tmp_path):
