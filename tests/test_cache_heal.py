@@ -75,6 +75,7 @@ def test_unwritable_cache_folder_and_home_fall_back_at_import(tmp_path):
     assert (tmp_path / f"rvmodel-cache-{os.getuid()}").is_dir()
 
 
+@pytest.mark.slow
 def test_damaged_compiled_code_cache_is_rebuilt_with_a_notice(tmp_path):
     # on the old main: an EOFError / UnpicklingError traceback on this and every later run
     import rvmodel

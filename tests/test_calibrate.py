@@ -40,6 +40,7 @@ def recovery(synthetic):
     return calibrate.calibrate(Parameters(), ("inlet_cutoff_deg", "motor_a1"), synthetic, priors={}, loo=True)
 
 
+@pytest.mark.slow
 def test_recovers_known_parameters_within_reported_sigma(recovery):
     rep = recovery
     for name, true in TRUE.items():
@@ -61,6 +62,7 @@ def test_leave_one_out_on_synthetic_data_predicts_the_left_out_case(recovery):
     assert {"fit_inlet_cutoff_deg", "fit_motor_a1"} <= set(rep.loo.columns)
 
 
+@pytest.mark.slow
 def test_leave_one_out_in_a_process_pool_gives_the_same_table(synthetic):
     """Each left-out fit has a problem of its own (cache, warm starts): in a pool or not, the same table.
 
@@ -77,6 +79,7 @@ def test_leave_one_out_in_a_process_pool_gives_the_same_table(synthetic):
     assert rms_pooled == rms_serial and runs > 0 and prob.runs == 2 * runs
 
 
+@pytest.mark.slow
 def test_threads_give_the_same_fit(synthetic):
     """The cases of an evaluation in two threads: the same report as in one (one parameter, four cases)."""
     data = synthetic.subset([0, 1, 2, 3])
@@ -102,6 +105,7 @@ def _trace_file(tmp_path, p: Parameters, step=5):
     return path
 
 
+@pytest.mark.slow
 def test_trace_fit_recovers_the_cut_off_and_flags_a_bound(tmp_path):
     p = Parameters(speed_rpm=240.0, inlet_pressure_bar_g=3.0, inlet_cutoff_deg=175.0)
     data = calibrate.trace_data(_trace_file(tmp_path, p), 3.0, 240.0)
@@ -212,6 +216,7 @@ def test_cli_calibrate_bad_arguments(capsys, argv, words):
     assert code == 2 and words in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 def test_near_singular_jacobian_uses_a_profile(tmp_path, monkeypatch):
     """Where the scaled Jacobian's condition number is above PROFILE_CONDITION, σ comes from a
     profile: the discharge area hardly moves a 240 rpm trace, so its profile σ spans the range."""

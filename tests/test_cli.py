@@ -319,6 +319,7 @@ def _console_script():
 
 
 @pytest.mark.skipif(_console_script() is None, reason="console script rvmodel not installed")
+@pytest.mark.slow
 def test_console_script_subprocess(tmp_path):
     exe = _console_script()
     ok = subprocess.run([exe, "params", "--json", str(tmp_path / "p.json")], capture_output=True, text=True)
