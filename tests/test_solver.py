@@ -24,13 +24,13 @@ SUMMARY_KEYS = ("peak_output_torque_Nm", "min_output_torque_Nm", "mean_output_to
 CLEAN = dict(heat_transfer=False, leakage_model="none", load="constant_speed")
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def base(prototype):
     """The default prototype (conftest: one run for the session)."""
     return prototype
 
 
-@pytest.fixture
+@pytest.fixture(scope="module")
 def runs(simulated):
     """Simulations keyed by the parameter changes, shared by the session (conftest)."""
     return simulated
