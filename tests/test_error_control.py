@@ -5,12 +5,17 @@ expands isentropically until the discharge opens: T V^(κ−1) and p V^κ stay a
 at the cut-off, exactly. Their drift over 164°-355° of one revolution is the global error of
 the integration there, and it follows the tolerance the step control works to.
 
-The accuracy test: the drift divided by rtol, averaged over four tolerances (2.5e-6 … 2e-5;
-one tolerance alone can land on a lucky or an unlucky step sequence). An error estimate that
-is too small by a factor of two lets the steps grow as if rtol were twice as large, and
-roughly doubles that figure; each bound lies near the geometric mean of the measured figure
-and the one with rtol doubled (measured: BDF 4.0 and 7.6, Rodas4 1.7e-4 and 5.3e-4), a
-factor of 1.4-1.8 from each.
+The accuracy tests average over four tolerances (2.5e-6 … 2e-5; one tolerance alone can land
+on a lucky or an unlucky step sequence), each figure divided by its rtol:
+
+- the closed pocket's drift. Rodas4: 1.7e-4; with its error estimate halved 5.4e-4 (seen);
+  the bound 3e-4 lies a factor 1.8 from each. BDF: 4.0, bound 5.5; its halved estimate gives
+  only 4.9 (seen): the pocket's smooth expansion takes few steps, and BDF's error there is
+  not set by its error test;
+- for BDF, the suction pressure over the whole revolution against a reference accurate far
+  below the tolerances (Rodas4 at rtol 1e-10, which keeps the pocket isentropic to 1e-9):
+  the largest error over p_max, 2.1-3.0 per rtol (mean 2.4); with the error estimate halved
+  4.5-10.2 (mean 6.6, seen). The bound 4 lies a factor 1.6 from each.
 """
 
 from __future__ import annotations
@@ -48,6 +53,10 @@ def _drift(run, method, rtol):
     return max(tv.max() / tv.min() - 1.0, pv.max() / pv.min() - 1.0)
 
 
+#: bound on BDF's mean largest suction-pressure error (over p_max) per rtol; measured 2.4
+BDF_PRESSURE_BOUND = 4.0
+
+
 @pytest.mark.parametrize("method", list(BOUNDS))
 def test_closed_pocket_stays_isentropic_to_the_tolerance(periodic, method):
     figure = np.mean([_drift(periodic, method, rtol) / rtol for rtol in RTOLS])
@@ -56,3 +65,19 @@ def test_closed_pocket_stays_isentropic_to_the_tolerance(periodic, method):
     assert figure < bound
     # the drift is the integration's, not a floor of the problem: a tighter tolerance shrinks it
     assert _drift(periodic, method, 1e-8) < 0.1 * _drift(periodic, method, 1e-5)
+
+
+def test_bdf_pressure_over_the_revolution_to_the_tolerance(periodic):
+    s, y0, w0 = periodic.setup, periodic.y0, periodic.P[L.PARAM.W0]
+    ref = run_revolution(s, y0, w0, method="rodas4", rtol=1e-10)
+    deg = np.linspace(0.0, 360.0, ref.y.shape[0])
+    closed = (deg >= 164.0) & (deg <= 355.0)
+    tv = ref.y[closed, L.STATE.TS] * ref.aux[closed, L.AUX.VS] ** (fluid.KAPPA_AIR - 1.0)
+    assert tv.max() / tv.min() - 1.0 < 1e-9  # the reference keeps the known solution far below any rtol here
+    p_ref = ref.aux[:, L.AUX.PS]
+    figures = []
+    for rtol in RTOLS:
+        r = run_revolution(s, y0, w0, method="bdf", rtol=rtol)
+        figures.append(np.abs(r.aux[:, L.AUX.PS] - p_ref).max() / p_ref.max() / rtol)
+    print(f"bdf: largest suction-pressure error / rtol = {np.round(figures, 2)}, mean {np.mean(figures):.3g}")
+    assert np.mean(figures) < BDF_PRESSURE_BOUND
