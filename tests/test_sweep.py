@@ -280,6 +280,7 @@ def test_cli_grid_with_ranges_lists_and_set(tmp_path, capsys):
     assert "6 points, 0 failed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_cli_points_file_parquet_and_per_angle(tmp_path):
     pytest.importorskip("pyarrow")
     pts = tmp_path / "points.csv"
@@ -322,6 +323,7 @@ def test_cli_bad_points_file(tmp_path, capsys):
     assert f"{pts}:3: speed_rpm: 'fast' is not a number" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_console_script_sweep_with_progress(tmp_path):
     out = tmp_path / "t.csv"
     script = Path(sys.executable).with_name("rvmodel")

@@ -133,6 +133,7 @@ def test_calibrated_defaults_reach_the_readme_figures():
     assert (df["error_pct"].abs() <= 15.0).all()
 
 
+@pytest.mark.slow
 def test_defaults_are_the_calibration_result():
     """`rvmodel calibrate` (the defaults' fit) from the defaults' fixed fields returns the defaults'
     fitted values (within a tenth of their 1-sigma), none of them on a bound."""
