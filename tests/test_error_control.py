@@ -9,13 +9,14 @@ The accuracy tests average over four tolerances (2.5e-6 … 2e-5; one tolerance 
 on a lucky or an unlucky step sequence), each figure divided by its rtol:
 
 - the closed pocket's drift. Rodas4: 1.7e-4; with its error estimate halved 5.4e-4 (seen);
-  the bound 3e-4 lies a factor 1.8 from each. BDF: 4.0, bound 5.5; its halved estimate gives
-  only 4.9 (seen): the pocket's smooth expansion takes few steps, and BDF's error there is
-  not set by its error test;
+  the bound 3e-4 lies a factor 1.8 from each. BDF: 4.0, bound 5.5; with its error estimate
+  halved 9.3 (seen), but only 4.9 when the periodic start comes from a less accurate Rodas4
+  run, so the figure is not a steady one for BDF;
 - for BDF, the suction pressure over the whole revolution against a reference accurate far
   below the tolerances (Rodas4 at rtol 1e-10, which keeps the pocket isentropic to 1e-9):
   the largest error over p_max, 2.1-3.0 per rtol (mean 2.4); with the error estimate halved
-  4.5-10.2 (mean 6.6, seen). The bound 4 lies a factor 1.6 from each.
+  3.0-8.2 (mean 5.9, seen; 6.6 with a less accurate start). The bound 4 lies a factor
+  1.5-1.7 from each.
 """
 
 from __future__ import annotations
