@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from test_app import FakeDoc  # noqa: E402
+from conftest import FakeDoc  # noqa: E402
 
 import rvmodel  # noqa: E402
 from app import state as app_state  # noqa: E402
