@@ -53,7 +53,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
+from ._jit import inline_jit, jit
 from .integrator import (
     H_MIN,
     N_INSIDE,
@@ -122,7 +122,15 @@ def _coefficients():
 EL = _coefficients()
 
 
-@jit
+@inline_jit
+def _copy_rows(src, dst, rows, n):
+    """dst[:rows, :n] = src[:rows, :n] (a loop: see integrator._workspace)."""
+    for j in range(rows):
+        for i in range(n):
+            dst[j, i] = src[j, i]
+
+
+@inline_jit
 def _norm(v, y, rtol, floor, nd):
     """RMS of v over the dynamic states, each on rtol·(|y| + floor)."""
     acc = 0.0
@@ -132,7 +140,7 @@ def _norm(v, y, rtol, floor, nd):
     return np.sqrt(acc / nd)
 
 
-@jit
+@inline_jit
 def _predict(z, q, n):
     """z ← z·A (Pascal): the Nordsieck array advanced by one step of the polynomial."""
     for k in range(q):
@@ -141,7 +149,7 @@ def _predict(z, q, n):
                 z[j - 1, i] += z[j, i]
 
 
-@jit
+@inline_jit
 def _rescale(z, q, ratio, n):
     """The history for a step ``ratio`` times as long: z_j ← ratio^j z_j."""
     r = 1.0
@@ -151,7 +159,7 @@ def _rescale(z, q, ratio, n):
             z[j, i] *= r
 
 
-@jit
+@inline_jit
 def _nordsieck_state(s, z, q, out):
     """y at the fraction s ∈ [−1, 0] of the step back from its end: Σ_j z_j s^j."""
     n = out.shape[0]
@@ -162,7 +170,7 @@ def _nordsieck_state(s, z, q, out):
         out[i] = acc
 
 
-@jit
+@inline_jit
 def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, floor, counts, work):
     """The Newton iteration of one step; returns (converged, its last update's norm).
 
@@ -171,7 +179,7 @@ def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, flo
     (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as the mass books hold to
     round-off whether or not the iteration has fully converged.
     """
-    ytmp, f1, aux, st_s, st_d = work
+    ytmp, f1, aux, st_s, st_d, _ = work
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -211,7 +219,7 @@ def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, flo
     return False, np.inf
 
 
-@jit
+@inline_jit
 def _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux_end, ynew, P, tab, out_y, out_aux, extremes, counts,
                  ydense, dy, work):  # fmt: skip
     """Output rows in (θ_new − h, θ_new] from the Nordsieck polynomial; returns the next row."""
@@ -226,7 +234,7 @@ def _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux_end, ynew, P, tab,
     return j_out
 
 
-@jit
+@inline_jit
 def _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work):
     """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
     for k in range(1, N_INSIDE + 1):
@@ -235,7 +243,7 @@ def _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work):
         _sample_point(theta_new + s * h, ydense, P, tab, extremes, dy, work)
 
 
-@jit
+@inline_jit
 def _peak_inside(theta_new, h, z, q, P, d_start, ydense):
     """Whether the contact force may peak between a step's ends: the penetration δ (m) at the
     step's middle (from the step's polynomial z, no right-hand side) is off the chord of δ
@@ -248,7 +256,7 @@ def _peak_inside(theta_new, h, z, q, P, d_start, ydense):
     return abs(d_mid - 0.5 * (d_start + d_end)) > PEAK_BULGE * scale
 
 
-@jit
+@inline_jit
 def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise):
     """Step ratios for orders q − 1, q and (if ``may_rise``) q + 1 from this step's error
     (LSODE's estimates); returns (ratio, new order)."""
@@ -276,7 +284,7 @@ def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise):
     return r_down, q - 1
 
 
-@jit
+@inline_jit
 def _trace_row(trace, n_try, theta, h, err):
     """Record an attempted step (error inf: the iteration did not converge; no worst state)."""
     if n_try < trace.shape[0]:
@@ -350,15 +358,13 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
         if h * EL[q, 0] != hl_lu:
             _iteration_matrix(jac, h, EL[q, 0], nd, lu, piv)
             hl_lu = h * EL[q, 0]
-        for j in range(q + 1):
-            z_saved[j, :] = z[j, :]
+        _copy_rows(z, z_saved, q + 1, n)
         _predict(z, q, n)
         theta1 = t_next if hit else theta + h
         ok, _ = _correct(theta1, h, q, z, e, ynew, fit, nd, P, tab, lock, jac, lu, piv, rtol, floor, counts, work)
         n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
         if not ok:
-            for j in range(q + 1):
-                z[j, :] = z_saved[j, :]
+            _copy_rows(z_saved, z, q + 1, n)
             counts[COUNT.REJECTED] += 1
             _trace_row(trace, n_try, theta, h, np.inf)
             if not jac_fresh:
@@ -373,8 +379,7 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
         dsm = _norm(e, ynew, rtol, floor, nd) * EL[q, 0] / (q + 1)
         _trace_row(trace, n_try, theta, h, dsm)
         if dsm > 1.0:  # error test failed: back to z, a shorter step (and maybe a lower order)
-            for j in range(q + 1):
-                z[j, :] = z_saved[j, :]
+            _copy_rows(z_saved, z, q + 1, n)
             counts[COUNT.REJECTED] += 1
             fails += 1
             if fails >= RESTART_AFTER:
@@ -397,7 +402,7 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
             for i in range(n):
                 z[j, i] += lj * e[i]
         theta_new = theta1
-        rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], FREE)
+        rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], work[5])
         counts[COUNT.RHS] += 1
         j_out = _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux, ynew, P, tab, out_y, out_aux, extremes,
                              counts, ydense, dy, work)  # fmt: skip
@@ -428,7 +433,8 @@ def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method,
                 _rescale(z, q, ratio, n)
                 h *= ratio
             steps_at = 0
-        e_prev[:] = e
+        for i in range(n):
+            e_prev[i] = e[i]
         extremes[EXTREME.H_LAST] = h
     while j_out <= n_out:  # round-off at the end: the last row is the end state
         _write_output(j_out, y, aux, out_y, out_aux)

@@ -62,7 +62,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import fluid
-from ._jit import jit
+from ._jit import inline_jit, jit
 from .contact import KNOCK_SPEED_MIN
 from .kernel import FREE, contact_state, rhs
 from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, PARAM, STATUS
@@ -174,7 +174,7 @@ TABLEAUS = {METHOD_ROS2: _ros2(), METHOD_RODAS4: _rodas4(), METHOD_RODAS5P: _rod
 
 
 # --- linear algebra -----------------------------------------------------------------------
-@jit
+@inline_jit
 def _lu_factor(a, piv, n):
     """LU factorisation of a[:n, :n] in place with partial pivoting (row swaps in ``piv``)."""
     for c in range(n):
@@ -199,7 +199,7 @@ def _lu_factor(a, piv, n):
                     a[r, j] -= f * a[c, j]
 
 
-@jit
+@inline_jit
 def _lu_solve(lu, piv, b, n):
     """Solve (LU) x = b in place for the factorisation of :func:`_lu_factor`."""
     for c in range(n):  # the row swaps first (the factors were swapped with their rows)
@@ -219,16 +219,17 @@ def _lu_solve(lu, piv, b, n):
 
 
 # --- pieces of a step ---------------------------------------------------------------------
-@jit
+@inline_jit
 def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work, with_theta=True):
     """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ
     (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton iteration does not).
     Returns the number of right-hand sides it took."""
-    ytmp, f1, aux, st_s, st_d = work
+    ytmp, f1, aux, st_s, st_d, _ = work
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
     for c in range(n_col):
-        ytmp[:] = y
+        for i in range(n):
+            ytmp[i] = y[i]
         if c < nd:
             dlt = JAC_EPS * max(abs(y[c]), floor[c])
             ytmp[c] += dlt
@@ -241,7 +242,7 @@ def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work, with_th
     return n_col
 
 
-@jit
+@inline_jit
 def _iteration_matrix(jac, h, gamma, nd, lu, piv):
     """Factorise I/(hγ) − J over the dynamic block."""
     inv = 1.0 / (h * gamma)
@@ -252,7 +253,7 @@ def _iteration_matrix(jac, h, gamma, nd, lu, piv):
     _lu_factor(lu, piv, nd)
 
 
-@jit
+@inline_jit
 def _physical(y):
     """Masses, temperatures and the speed strictly positive (and not NaN)."""
     for i in range(N_POSITIVE):
@@ -261,13 +262,13 @@ def _physical(y):
     return True
 
 
-@jit
+@inline_jit
 def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew, err_vec, work):
     """One step of the method with coefficients ``m``; U[i] the stage increments.
 
     Returns False if a stage left the physical range (the step is then rejected).
     """
-    ytmp, f1, aux, st_s, st_d = work
+    ytmp, f1, aux, st_s, st_d, _ = work
     a, cm, c, d, b, e, gamma = m
     n = y.shape[0]
     s = c.shape[0]
@@ -309,7 +310,7 @@ def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew
     return _physical(ynew)
 
 
-@jit
+@inline_jit
 def _error_norm(err_vec, y, ynew, rtol, floor, nd):
     """RMS of the error estimate over the dynamic states, each on rtol·(|y| + floor)."""
     acc = 0.0
@@ -320,7 +321,7 @@ def _error_norm(err_vec, y, ynew, rtol, floor, nd):
     return np.sqrt(acc / nd)
 
 
-@jit
+@inline_jit
 def _worst_component(err_vec, y, ynew, rtol, floor, nd):
     """Index of the state with the largest scaled error (for the trace)."""
     worst = 0
@@ -333,7 +334,7 @@ def _worst_component(err_vec, y, ynew, rtol, floor, nd):
     return worst
 
 
-@jit
+@inline_jit
 def _step_factor(err, err_order, rejected):
     """Ratio of the next step to this one: SAFETY·err^(−1/(q+1)), clipped; no growth after a rejection."""
     if not np.isfinite(err):
@@ -343,7 +344,7 @@ def _step_factor(err, err_order, rejected):
     return min(hi, max(MIN_FACTOR, fac))
 
 
-@jit
+@inline_jit
 def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
     """State at the fraction t ∈ [0, 1] of the step: the method's interpolant, or cubic Hermite."""
     n = y0.shape[0]
@@ -363,13 +364,15 @@ def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
             out[k] = t1 * y0[k] + t * (y1[k] + t1 * poly)
 
 
-@jit
+@inline_jit
 def _write_output(j, ystate, aux, out_y, out_aux):
-    out_y[j, :] = ystate
-    out_aux[j, :] = aux
+    for i in range(ystate.shape[0]):  # loops, not slices: see _workspace
+        out_y[j, i] = ystate[i]
+    for i in range(aux.shape[0]):
+        out_aux[j, i] = aux[i]
 
 
-@jit
+@inline_jit
 def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, dense, aux_end, P, tab, out_y,
                   out_aux, extremes, counts, ydense, dy, work):  # fmt: skip
     """Write the output rows j_out, … that fall in the step (θ, θ_new]; returns the next row.
@@ -388,13 +391,14 @@ def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, d
     return j_out
 
 
-@jit
+@inline_jit
 def _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work):
     """Output row j_out at t_out (rad) from an interpolated state: its outputs from one free
     right-hand side there, and the torque extremes."""
-    rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], FREE)
+    rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], work[5])
     counts[COUNT.RHS] += 1
-    out_y[j_out, :] = ydense
+    for i in range(ydense.shape[0]):
+        out_y[j_out, i] = ydense[i]
     extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
     extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
 
@@ -403,7 +407,7 @@ def _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, d
 N_INSIDE = 3
 
 
-@jit
+@inline_jit
 def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense, dy, work):
     """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
     for q in range(1, N_INSIDE + 1):
@@ -412,17 +416,17 @@ def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense,
         _sample_point(theta + t * h, ydense, P, tab, extremes, dy, work)
 
 
-@jit
+@inline_jit
 def _sample_point(theta, ydense, P, tab, extremes, dy, work):
     """Largest |contact force| and the torque extremes at one interpolated state at θ (rad)."""
     aux = work[2]
-    rhs(theta, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], FREE)
+    rhs(theta, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], work[5])
     extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
     extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
     extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
 
 
-@jit
+@inline_jit
 def _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact_prev):
     """Torque extremes and contact force at a step end; a knock where a contact starts fast."""
     extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
@@ -440,7 +444,7 @@ def _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact
         contact_prev[1] = v
 
 
-@jit
+@inline_jit
 def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
     """The step ends at the next corner of the right-hand side, or at the end.
 
@@ -456,21 +460,31 @@ def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
     return h, t_next, hit
 
 
-@jit
+@inline_jit
 def _workspace(n):
-    """A revolution's work arrays: (the right-hand side's, the Jacobian, its LU factors, pivots)."""
-    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ))
+    """A revolution's work arrays: (the right-hand side's, the Jacobian, its LU factors, pivots).
+
+    work[5] is a writable copy of kernel.FREE, passed to rhs wherever it runs free: the
+    global FREE is a read-only array to numba, a type of its own, and rhs would be compiled
+    twice (once for each lock type; ~20 s of a cold start). For the same reason of compile
+    cost these helpers copy arrays with loops rather than slice assignments (whose shape
+    check compiles numba's error-message formatting) and are inlined into ``integrate``
+    (``inline_jit``): each separately compiled helper would link, optimise and emit a copy
+    of rhs again (measured: docs/first-start.md).
+    """
+    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ),
+            np.zeros(LOCK.N, dtype=np.int64))  # fmt: skip
     return work, np.empty((n, N_DYN + 1)), np.empty((N_DYN, N_DYN)), np.empty(N_DYN, dtype=np.int64)
 
 
-@jit
+@inline_jit
 def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work, hold,
            lock):  # fmt: skip
     """The first row at θ = 0: the counts from zero, f₀, the outputs, the extremes, the contact
     state and (if ``hold``) the first step's flow directions; returns the index of the first
     corner after θ = 0."""
     counts[:] = 0
-    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4], FREE)
+    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4], work[5])
     counts[COUNT.RHS] += 1
     if hold:
         _hold_directions(aux, P, lock)
@@ -486,14 +500,14 @@ def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, ex
     return i_break
 
 
-@jit
+@inline_jit
 def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knocks, j_out, n_out, d_out, breaks,
             i_break, out_y, out_aux, extremes, counts, events, contact_prev, ydense, dy, work):  # fmt: skip
     """Take an accepted step (θ, θ_new]: its outputs, knocks and extremes; y and f₀ become the end's.
 
     Returns (θ_new, the next output row, the index of the next corner).
     """
-    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], FREE)
+    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], work[5])
     counts[COUNT.RHS] += 1
     j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
                           out_y, out_aux, extremes, counts, ydense, dy, work)  # fmt: skip
@@ -506,13 +520,14 @@ def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knock
     return theta_new, j_out, i_break
 
 
-@jit
+@inline_jit
 def _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts, events,
                  contact_prev):  # fmt: skip
     """After an accepted step's outputs: y and f₀ become the end's, the corners passed are
     counted off (returns the next one's index), and the step end's extremes and knock."""
-    y[:] = ynew
-    f0[:] = fnew
+    for i in range(y.shape[0]):
+        y[i] = ynew[i]
+        f0[i] = fnew[i]
     while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
         i_break += 1
     counts[COUNT.STEPS] += 1
@@ -520,7 +535,7 @@ def _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, 
     return i_break
 
 
-@jit
+@inline_jit
 def _hold_directions(y_aux, P, lock):
     """Hold each port flow and the leakage in the direction its pressure difference has at the
     step's start (outputs ``y_aux`` there): the stages of the step then see one smooth
