@@ -26,6 +26,8 @@ from functools import partial
 import rvmodel
 from rvmodel import measured
 
+from . import warmup
+
 log = logging.getLogger(__name__)
 
 #: Results kept per process (a result is ~60 kB: 361 rows x 16 columns).
@@ -54,6 +56,9 @@ class ResultCache:
             if p in self._items:
                 self._items.move_to_end(p)
                 return self._items[p]
+        # on a server's first start: wait (on this worker thread) for the compiled model, so
+        # that the run neither compiles in the server's process nor counts the wait in its time
+        warmup.wait_ready(cancel)
         res = rvmodel.simulate(p, timeout_s=timeout_s, cancel=cancel)
         with self._lock:
             self._items[p] = res
@@ -63,6 +68,12 @@ class ResultCache:
 
     def __len__(self):
         return len(self._items)
+
+    def __bool__(self):
+        # an empty cache is still the function to call: without this, ``simulate or
+        # rvmodel.simulate`` (app.state) took the uncached, unguarded path while the cache
+        # was empty, i.e. on a first start, and compiled in the server's process
+        return True
 
     def clear(self):
         with self._lock:

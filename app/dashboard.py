@@ -16,6 +16,7 @@ from bokeh.models import CustomJS, Range1d
 
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
+from . import warmup
 from .compute import SessionRunner, cached_simulate
 from .safe import plain, plain_html
 from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
@@ -395,7 +396,7 @@ class Dashboard(pn.viewable.Viewer):
     def __init__(self, state: DashboardState | None = None, simulate=None, **params):
         super().__init__(**params)
         self.state = state if state is not None else DashboardState(simulate=simulate or cached_simulate)
-        if self.state.result is None:
+        if self.state.result is None and warmup.ready():  # else serve() asks for it off the loop
             self.state.update()
         s = self.state
         self.x_range = Range1d(0, 360, bounds=(0, 360))
@@ -453,6 +454,8 @@ class Dashboard(pn.viewable.Viewer):
         if doc is not None and doc.session_context is not None:
             doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
             self.state.runner = runner = SessionRunner(doc)
+            if self.state.result is None:  # the model is being prepared (app.warmup)
+                runner(self.state)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)
             self.studies.serve(doc)
@@ -486,7 +489,7 @@ class Dashboard(pn.viewable.Viewer):
         return pn.template.FastListTemplate(
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
-            main=[self.tabs],
+            main=[warmup.status_panel(), self.tabs],
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",

@@ -698,15 +698,17 @@ def _volume_dip_cm3(p) -> float:
     Near θ = 0 the vane's protrusion grows like θ² and the swept volume like θ³, so the
     chamber volume V_s = V₀ + S − (t l/2)(R_rc − R_r) dips below V₀ (and V_d near 2π);
     V₀ must be large enough to keep the chamber volume positive. Uses the geometry's pure
-    Python functions (no compilation here).
+    Python functions (no compilation here: every Parameters() runs this, a dashboard page
+    as it opens among them; _jit.plain).
     """
     from . import geometry
+    from ._jit import plain
 
     theta = np.linspace(0.0, np.pi / 2.0, 2001)
     rr, rc = p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3
     length, t = p.chamber_length_mm * 1e-3, p.vane_thickness_mm * 1e-3
-    swept = getattr(geometry.swept_area_integral, "py_func", geometry.swept_area_integral)  # plain with
-    vane_length = getattr(geometry.vane_length, "py_func", geometry.vane_length)  # NUMBA_DISABLE_JIT=1
+    swept = plain(geometry.swept_area_integral)
+    vane_length = plain(geometry.vane_length)
     s = swept(theta, rr, rc, length)
     vane = 0.5 * t * length * (vane_length(theta, rr, rc) - rr)
     return float(max(0.0, -(s - vane).min()) * 1e6)

@@ -33,7 +33,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .geometry import TWO_PI, cylinder_angle, vane_length
+from . import geometry
+from ._jit import plain
+from .geometry import TWO_PI
+
+# The drawing uses the geometry's plain-Python forms (_jit.plain; equal to round-off): the
+# dashboard draws a section as a page opens, and compiling there on a first start would hold
+# the server's interpreter, which must keep serving. For 181 points numpy is as quick.
+vane_length = plain(geometry.vane_length)
+cylinder_angle = plain(geometry.cylinder_angle)
 
 __all__ = ["Section", "cross_section", "polygon_area", "section_of"]
 

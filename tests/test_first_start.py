@@ -1,0 +1,247 @@
+"""The first start of the dashboard from an empty cache (issue 17, "never frozen").
+
+`panel serve app` with a fresh, empty RVMODEL_CACHE: while the model compiles (in its own,
+niced process: app/warmup.py) the server answers a second page and a static file at
+once, the page shows its controls and the "preparing the model" banner, and the first
+plot arrives by itself, without a reload; the run time shown is the run's, not the
+compile's. Before app/warmup.py the compile ran on a thread of the server: its first page
+came 60 s after the start and other requests timed out meanwhile.
+
+Latency margin: the issue asks for answers within 1 s. On a machine that others load
+(these tests share two cores with other work) a page can take longer than that with no
+compile at all, so a request during the compile passes if it answers within 1 s, or within
+1.5 x (+ 0.25 s) of the same request's latency measured after the model is ready; the
+figures are printed. A stalled server (the old behaviour) fails either way.
+
+Also here: unit tests of the pieces that keep the page from compiling in the server
+(rvmodel._jit.plain and its users).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import statistics
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an installed package
+    sys.path.insert(0, str(ROOT))
+STATIC = "/static/js/bokeh.min.js"
+#: Longest wait for the compile to finish and the first plot to show (s): a cold compile
+#: takes 20-60 s on a quiet 2-core machine and several times that on a loaded one.
+PLOT_TIMEOUT_S = 600
+LATENCY_S = 1.0
+
+
+def _panel_command() -> list[str]:
+    script = Path(sys.executable).with_name("panel")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "panel"]
+
+
+@pytest.fixture
+def cold_server(tmp_path):
+    """`panel serve app` on a free port with an empty cache; yields (url, log path, start time)."""
+    cache = tmp_path / "cache"
+    env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR",)}
+    env["RVMODEL_CACHE"] = str(cache)
+    log_path = tmp_path / "panel.log"
+    log = open(log_path, "w")
+    t0 = time.monotonic()
+    proc = subprocess.Popen(
+        [*_panel_command(), "serve", "app", "--port", "0", "--address", "127.0.0.1", "--log-level", "info"],
+        cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True,
+    )  # fmt: skip
+    try:
+        url = None
+        while url is None and time.monotonic() - t0 < 120:
+            if proc.poll() is not None:
+                raise RuntimeError(f"panel serve exited with {proc.returncode}:\n{log_path.read_text()}")
+            m = re.search(r"Bokeh app running at: (http://127\.0\.0\.1:\d+/app)", log_path.read_text())
+            url = m.group(1) if m else None
+            time.sleep(0.05)
+        if url is None:
+            raise RuntimeError(f"panel serve did not start:\n{log_path.read_text()}")
+        yield url, log_path, t0
+    finally:
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)  # the server and its compiling child
+            proc.wait(timeout=10)
+        except (ProcessLookupError, subprocess.TimeoutExpired):
+            try:
+                os.killpg(proc.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        log.close()
+
+
+def _latency(url: str) -> float:
+    t = time.monotonic()
+    with urllib.request.urlopen(url, timeout=30) as r:
+        r.read()
+        assert r.status == 200
+    return time.monotonic() - t
+
+
+_ROWS_JS = """() => {
+    const d = window.Bokeh && Bokeh.documents && Bokeh.documents[0];
+    const m = d && d.get_model_by_name('torque');
+    const c = m && m.data.output_torque_Nm;
+    return m ? (c ? c.length : 0) : -1;
+}"""
+_SUMMARY_JS = "() => Bokeh.documents[0].get_model_by_name('summary').text"
+
+
+@pytest.mark.server
+@pytest.mark.browser
+@pytest.mark.slow
+def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
+    url, log_path, t0 = cold_server
+    base = url.rsplit("/", 1)[0]
+    t_listen = time.monotonic() - t0
+    page, errors = new_page()
+    page.goto(url, timeout=60_000)
+    banner = page.locator("text=Preparing the model")
+    banner.first.wait_for(state="visible", timeout=30_000)
+    t_page = time.monotonic() - t0
+    assert "first start" in banner.first.inner_text()
+    assert page.locator(".noUi-handle").count() >= 4  # the controls are there and usable
+    assert page.evaluate(_ROWS_JS) in (-1, 0)  # no plot yet: the model is not ready
+
+    during = {"page": [], "static": []}
+    progress = []
+    while len(during["page"]) < 4:
+        during["static"].append(_latency(base + STATIC))
+        during["page"].append(_latency(url))  # a second session: its whole page
+        progress.append(banner.first.inner_text())
+        time.sleep(0.5)
+    still_compiling = banner.first.is_visible() and page.evaluate(_ROWS_JS) in (-1, 0)
+    assert still_compiling, "the compile ended before the latencies were measured (no test)"
+    percents = [int(m.group(1)) for t in progress for m in [re.search(r"(\d+) %", t)] if m]
+    assert percents and percents[-1] >= percents[0]  # the progress moves (or holds), never back
+
+    # the first plot arrives in the open page, without a reload
+    deadline = time.monotonic() + PLOT_TIMEOUT_S
+    while page.evaluate(_ROWS_JS) != 361:
+        assert time.monotonic() < deadline, f"no plot after {PLOT_TIMEOUT_S} s:\n{log_path.read_text()[-3000:]}"
+        time.sleep(0.25)
+    t_plot = time.monotonic() - t0
+    page.wait_for_timeout(1500)  # the banner's callback runs twice a second
+    assert not banner.first.is_visible()
+    runtime = float(re.search(r"Model run time.*?([\d.]+)", page.evaluate(_SUMMARY_JS), re.S).group(1))
+    assert runtime < 0.5 * (t_plot - t_page), "the run time shown includes the compile"
+
+    after = {"page": [_latency(url) for _ in range(3)], "static": [_latency(base + STATIC) for _ in range(3)]}
+    print(f"\nfirst start: listening {t_listen:.1f} s, page with banner {t_page:.1f} s, first plot {t_plot:.1f} s "
+          f"after start; run time shown {runtime:.2f} s; load {os.getloadavg()[0]:.1f}")  # fmt: skip
+    for kind in during:
+        ref = statistics.median(after[kind])
+        print(f"{kind}: during the compile {[round(x, 2) for x in during[kind]]} s, after {[round(x, 2) for x in after[kind]]} s")
+        bound = max(LATENCY_S, 1.5 * ref + 0.25)
+        assert max(during[kind]) <= bound, f"{kind} took {max(during[kind]):.2f} s during the compile (bound {bound:.2f} s)"
+    assert "Traceback" not in log_path.read_text()
+    assert not [e for e in errors if "pageerror" in e], errors
+
+
+# --- unit tests: nothing the page draws compiles in the server ------------------------------
+def test_plain_forms_equal_the_compiled_ones_and_compile_nothing():
+    from numba.core import event
+
+    from rvmodel import geometry
+    from rvmodel._jit import plain
+
+    theta = np.linspace(0.0, 2 * np.pi, 181)
+    args = (theta, 0.029, 0.035)
+    compiled = []
+
+    class Listener(event.Listener):
+        def on_start(self, ev):
+            compiled.append(ev.data["dispatcher"].py_func.__name__)
+
+        def on_end(self, ev):
+            pass
+
+    listener = Listener()
+    event.register("numba:compile", listener)
+    try:
+        plain_values = [plain(geometry.vane_length)(*args), plain(geometry.cylinder_angle)(*args),
+                        plain(geometry.swept_area_integral)(*args, 0.05)]  # fmt: skip
+    finally:
+        event.unregister("numba:compile", listener)
+    assert compiled == []  # py_func alone would compile trig, _gamma, ... from Python
+    jitted = [geometry.vane_length(*args), geometry.cylinder_angle(*args), geometry.swept_area_integral(*args, 0.05)]
+    for a, b in zip(plain_values, jitted):
+        np.testing.assert_allclose(a, b, rtol=1e-13, atol=1e-18)
+
+
+_NO_COMPILE_ON_PAGE = """
+import sys, threading
+from numba.core import event
+seen = []
+class L(event.Listener):
+    def on_start(self, ev): seen.append(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev): pass
+event.register("numba:compile", L())
+sys.path.insert(0, sys.argv[1])
+from app import warmup
+warmup.WARMUP._thread = threading.Thread()  # a served app whose model is still being prepared
+from app.dashboard import Dashboard
+d = Dashboard()
+d.template()
+print("compiled:", seen)
+print("result:", d.state.result)
+"""
+
+
+@pytest.mark.slow
+def test_a_page_built_while_the_model_is_prepared_compiles_nothing(tmp_path):
+    # before: Parameters() (its dead-volume check) compiled three geometry functions from
+    # Python, the section drawing two more, and the page ran the model on the event loop
+    env = dict(os.environ, RVMODEL_CACHE=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", _NO_COMPILE_ON_PAGE, str(ROOT)], env=env, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "compiled: []" in proc.stdout, proc.stdout
+    assert "result: None" in proc.stdout  # not run on the loop: the runner asks for it when served
+
+
+def test_wait_ready_gates_only_a_served_app_and_honours_cancel():
+    import threading
+
+    import rvmodel
+    from app import warmup
+
+    w = warmup.Warmup()
+    w.wait_ready()  # not started (unit tests, scripts): no gate
+    w._thread = threading.Thread()  # started, not ready
+    token = rvmodel.CancelToken()
+    token.cancel("session closed")
+    with pytest.raises(rvmodel.RunCancelled):
+        w.wait_ready(token)
+    with pytest.raises(rvmodel.RunTimeout):
+        w.wait_ready(timeout_s=0.3)
+    w._ready.set()
+    w.wait_ready()
+    st = w.status()
+    assert 0.0 <= st["progress"] <= 1.0 and st["expected_s"] > 0
+    assert "Preparing the model" in warmup.status_text(dict(st, first_start=True))
+
+
+def test_an_empty_results_cache_is_still_the_session_simulate():
+    # before: ResultCache had __len__ only, so an empty one was falsy and the session state's
+    # ``simulate or rvmodel.simulate`` took the unguarded rvmodel.simulate on a first start
+    # (seen: a session's run compiling in the server's process beside the compiling child)
+    from app.compute import ResultCache
+    from app.state import DashboardState
+
+    cache = ResultCache(4)
+    assert len(cache) == 0 and bool(cache)
+    assert DashboardState(simulate=cache)._simulate is cache
