@@ -45,6 +45,9 @@ MILESTONES = {"rvmodel.kernel.rhs": 0.25, "rvmodel.integrator.integrate": 0.55, 
 #: File, beside the compiled code, saying that a child filled this cache (and how long it took).
 MARKER = "first-start.json"
 
+#: How often a page's banner looks at the progress (ms).
+UPDATE_MS = 1000
+
 WAITING, COMPILING, LOADING, READY, FAILED = "waiting", "compiling", "loading", "ready", "failed"
 
 
@@ -266,7 +269,7 @@ def status_text(st: dict) -> str:
     what = "first start" if st["first_start"] else "loading the compiled model"
     about = f", about {st['expected_s']:.0f} s" if st["first_start"] else ""
     return (
-        f"Preparing the model ({what}{about}): {100 * st['progress']:.0f} %, {st['elapsed_s']:.0f} s so far. "
+        f"Preparing the model ({what}{about}): {100 * st['progress']:.0f} %. "
         "The controls work now; the plots appear by themselves when it is ready."
     )
 
@@ -274,7 +277,7 @@ def status_text(st: dict) -> str:
 def status_panel():
     """One session's banner: shown while the model is being prepared, hidden once it is ready.
 
-    Updated twice a second by a periodic callback of the session (on its own event loop);
+    Updated every UPDATE_MS by a periodic callback of the session (on its own event loop);
     the callback stops when the model is ready.
     """
     import panel as pn
@@ -289,10 +292,15 @@ def status_panel():
     holder = {}
 
     def update():
+        # only what changed is sent: every change costs the server's event loop a document
+        # patch, and a class of sessions polls at once (the text changes with the percent)
         s = status()
-        text.object = status_text(s)
-        text.alert_type = "danger" if s["state"] == FAILED else "info"
-        bar.value = int(100 * s["progress"])
+        line = status_text(s)
+        if text.object != line:
+            text.object = line
+            bar.value = int(100 * s["progress"])
+        if s["state"] == FAILED and text.alert_type != "danger":
+            text.alert_type = "danger"
         if s["state"] == READY:
             box.visible = False
         if ready() and "cb" in holder:
@@ -300,7 +308,7 @@ def status_panel():
 
     doc = pn.state.curdoc
     if doc is not None and doc.session_context is not None:
-        holder["cb"] = pn.state.add_periodic_callback(update, period=500)
+        holder["cb"] = pn.state.add_periodic_callback(update, period=UPDATE_MS)
     return box
 
 

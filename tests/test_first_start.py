@@ -9,9 +9,12 @@ came 60 s after the start and other requests timed out meanwhile.
 
 Latency margin: the issue asks for answers within 1 s. On a machine that others load
 (these tests share two cores with other work) a page can take longer than that with no
-compile at all, so a request during the compile passes if it answers within 1 s, or within
-1.5 x (+ 0.25 s) of the same request's latency measured after the model is ready; the
-figures are printed. A stalled server (the old behaviour) fails either way.
+compile at all (measured: 1.1-2 s for a whole new session's page at load 8, 3-6 s at load
+12, during the compile and after it alike), so a second page passes if it answers within
+1 s, or within 3 x (+ 1 s) of the median of the same request after the model is ready; a
+static file must answer within 1 s (the event loop is free: 0.01-0.1 s measured). The
+figures are printed. A stalled server (the old behaviour: the first answer after the
+whole compile, 60-200 s) fails either way.
 
 Also here: unit tests of the pieces that keep the page from compiling in the server
 (rvmodel._jit.plain and its users).
@@ -97,7 +100,15 @@ _ROWS_JS = """() => {
     const c = m && m.data.output_torque_Nm;
     return m ? (c ? c.length : 0) : -1;
 }"""
-_SUMMARY_JS = "() => Bokeh.documents[0].get_model_by_name('summary').text"
+
+
+def _shown_run_time_s(page) -> float:
+    """The summary table's "Model run time" of this run (CSS locators pierce the shadow DOM)."""
+    rows = page.locator("table.rv-sum tr")
+    heads = rows.nth(0).locator("th").all_inner_texts()
+    cells = rows.nth(1).locator("td").all_inner_texts()
+    col = next(i for i, h in enumerate(heads) if h.startswith("Model run time"))
+    return float(cells[col])
 
 
 @pytest.mark.server
@@ -134,9 +145,9 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
         assert time.monotonic() < deadline, f"no plot after {PLOT_TIMEOUT_S} s:\n{log_path.read_text()[-3000:]}"
         time.sleep(0.25)
     t_plot = time.monotonic() - t0
-    page.wait_for_timeout(1500)  # the banner's callback runs twice a second
+    page.wait_for_timeout(2500)  # the banner's callback runs once a second
     assert not banner.first.is_visible()
-    runtime = float(re.search(r"Model run time.*?([\d.]+)", page.evaluate(_SUMMARY_JS), re.S).group(1))
+    runtime = _shown_run_time_s(page)
     assert runtime < 0.5 * (t_plot - t_page), "the run time shown includes the compile"
 
     after = {"page": [_latency(url) for _ in range(3)], "static": [_latency(base + STATIC) for _ in range(3)]}
@@ -145,7 +156,9 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
     for kind in during:
         ref = statistics.median(after[kind])
         print(f"{kind}: during the compile {[round(x, 2) for x in during[kind]]} s, after {[round(x, 2) for x in after[kind]]} s")
-        bound = max(LATENCY_S, 1.5 * ref + 0.25)
+        # a static file: the 1 s of the issue (a few ms when the loop is free); a whole new
+        # session's page: its build's own cost grows with the machine's load (see above)
+        bound = LATENCY_S if kind == "static" else max(LATENCY_S, 3.0 * ref + 1.0)
         assert max(during[kind]) <= bound, f"{kind} took {max(during[kind]):.2f} s during the compile (bound {bound:.2f} s)"
     assert "Traceback" not in log_path.read_text()
     assert not [e for e in errors if "pageerror" in e], errors
