@@ -285,7 +285,7 @@ def status_panel():
     st = status()
     text = pn.pane.Alert(status_text(st), alert_type="info", name="model_status", margin=(5, 10))
     bar = pn.indicators.Progress(value=int(100 * st["progress"]), max=100, sizing_mode="stretch_width",
-                                 bar_color="info", name="model_progress", margin=(0, 10, 5, 10))  # fmt: skip
+                                 bar_color="info", margin=(0, 10, 5, 10))  # fmt: skip
     box = pn.Column(text, bar, visible=not ready(), sizing_mode="stretch_width", name="model_preparing")
     if ready():
         return box
