@@ -10,7 +10,9 @@ numba's disk cache checks only the source file of each function, not the files o
 jitted functions it calls, so an edit of (say) ``flows.py`` would leave ``kernel.rhs``
 running the old ``nozzle_flow`` from the cache. The cache therefore lives in a folder named
 by a hash of all of rvmodel's sources: any edit starts a fresh cache. The folder is under
-``RVMODEL_CACHE``, else ``NUMBA_CACHE_DIR``, else ``~/.cache/rvmodel``.
+``RVMODEL_CACHE``, else ``NUMBA_CACHE_DIR``, else ``~/.cache/rvmodel``; it is used only if
+no other user could have written it (numba's index files are pickles: see "trust" below
+and docs/first-start.md), else a private temporary folder is.
 """
 
 import hashlib
