@@ -17,6 +17,7 @@ from bokeh.models import CustomJS, PrintfTickFormatter, Range1d
 from rvmodel import paramfile
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
+from . import warmup
 from .compute import SessionRunner, cached_simulate
 from .lessons import BY_TITLE
 from .safe import plain, plain_html
@@ -560,7 +561,7 @@ class Dashboard(pn.viewable.Viewer):
     def __init__(self, state: DashboardState | None = None, simulate=None, **params):
         super().__init__(**params)
         self.state = state if state is not None else DashboardState(simulate=simulate or cached_simulate)
-        if self.state.result is None:
+        if self.state.result is None and warmup.ready():  # else serve() asks for it off the loop
             self.state.update()
         s = self.state
         self.x_range = Range1d(0, 360, bounds=(0, 360))
@@ -719,6 +720,8 @@ class Dashboard(pn.viewable.Viewer):
             doc.js_on_event("document_ready", CustomJS(code=COLLAPSE_WHEN_NARROW_JS))
             self.controls.upload_guard.install(doc)
             self.state.runner = runner = SessionRunner(doc)
+            if self.state.result is None:  # the model is being prepared (app.warmup)
+                runner(self.state)
             # the browser has gone: stop its run (it would hold a worker for up to the budget)
             doc.on_session_destroyed(runner.close)
             self.studies.serve(doc)
@@ -759,7 +762,7 @@ class Dashboard(pn.viewable.Viewer):
             design=OfflineFast,
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
-            main=[self.tabs],
+            main=[warmup.status_panel(), self.tabs],
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",
