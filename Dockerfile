@@ -1,5 +1,5 @@
-# The rvmodel dashboard: `panel serve app` in a container.
-# Build and run (see the README, "Dashboard" > "Docker"):
+# The rvmodel dashboard: `panel serve app` in a container, with the documentation site it links to.
+# Build and run (see docs/container.md):
 #   docker build -t rvmodel .
 #   docker run --init -p 5006:5006 -e RVMODEL_ORIGIN=localhost:5006 rvmodel
 #   docker run --init --read-only --tmpfs /tmp -p 5006:5006 rvmodel      # read-only root file system
@@ -7,8 +7,12 @@
 # with Python >= 3.12, then the package), with the exact versions of constraints.txt
 # (generated from pyproject.toml by scripts/constraints.py); the server and browser tests
 # run exactly this `panel serve app` command on the same app/ directory.
-# An exact version tag (not a floating `3.13-slim`): the same interpreter constraints.txt was made on.
-FROM python:3.13.0-slim-bookworm
+# The base image is a build argument. Default: the official image by an exact version tag (not a
+# floating `3.13-slim`), the same interpreter constraints.txt was made on. Any image with a Python
+# >= 3.12 (and its venv module) and `useradd` will do: CI builds on one made from Debian's packages
+# (scripts/container.sh), e.g. `podman build --build-arg BASE=localhost/rvmodel-python .`.
+ARG BASE=python:3.13.0-slim-bookworm
+FROM ${BASE}
 
 ENV PYTHONDONTWRITEBYTECODE=1 \
     PYTHONUNBUFFERED=1 \
@@ -32,11 +36,16 @@ ENV PATH=/srv/rvmodel/.venv/bin:$PATH
 # visitor of every new container waits ~30 s for numba).
 RUN python -c "import rvmodel; rvmodel.simulate(rvmodel.Parameters()); rvmodel.simulate(rvmodel.Parameters(slot_clearance_mm=0.02))" \
     && chown -R rv /srv/rvmodel/.cache
+# The documentation site, built with warnings as errors into app/static/docs, where the dashboard
+# serves it (/app/static/docs/; its help links open it, no internet needed); the docs tools are
+# removed again in the same layer (scripts/docs.sh --image).
+COPY docs ./docs
+RUN bash scripts/docs.sh --image
 # The code is root's and read-only for the runtime user: a compromised session cannot change
 # the app. Only the cache is the user's; with --read-only (or another --user) rvmodel copies it
 # to a temporary folder (--tmpfs /tmp) at start-up instead.
-RUN chown -R root:root /srv/rvmodel/app /srv/rvmodel/rvmodel /srv/rvmodel/measured /srv/rvmodel/scripts \
-    && chmod -R a-w,a+rX /srv/rvmodel/app /srv/rvmodel/rvmodel /srv/rvmodel/measured /srv/rvmodel/scripts
+RUN chown -R root:root /srv/rvmodel/app /srv/rvmodel/rvmodel /srv/rvmodel/measured /srv/rvmodel/scripts /srv/rvmodel/docs \
+    && chmod -R a-w,a+rX /srv/rvmodel/app /srv/rvmodel/rvmodel /srv/rvmodel/measured /srv/rvmodel/scripts /srv/rvmodel/docs
 
 USER rv
 EXPOSE 5006

@@ -146,6 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_params_option(val)
     val.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                      help="change a field of the one parameter set, e.g. --set chamber_length_mm=25")  # fmt: skip
+    val.add_argument("--loo", action="store_true",
+                     help="also print the leave-one-out RMS error of the default calibration (six refits, 10-30 s)")  # fmt: skip
 
     cal = sub.add_parser("calibrate", help="fit parameters to Table 3 or a measured trace, with uncertainty")
     cal.add_argument("--fit", metavar="NAME[,NAME...]",
@@ -331,6 +333,11 @@ def _cmd_validate(args) -> int:
         print(f"{c}: {n} of {len(df)} within ±10 %")
     n_paper = int((shown["paper_error_pct"].abs() <= 10.0).sum())
     print(f"paper_error_pct: {n_paper} of {len(df)} within ±10 %")
+    if args.loo:
+        from .validation import leave_one_out_rms_pct
+
+        rms = leave_one_out_rms_pct(_parameters(args), workers=os.cpu_count() or 1)
+        print(f"leave-one-out RMS error (calibration refitted on five cases, predicting the sixth): {rms:.1f} %")
     return 0
 
 

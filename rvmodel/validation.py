@@ -149,3 +149,16 @@ def validate(
         out[col.peak_column] = peaks[k * n : (k + 1) * n]
         out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
     return out.reset_index(drop=True)
+
+
+def leave_one_out_rms_pct(params: Parameters | None = None, workers: int = 1) -> float:
+    """Leave-one-out RMS error (%) of the default calibration started from ``params``.
+
+    Each of the six cases is predicted by the calibration (``rvmodel calibrate``'s default
+    fit: the inlet cut-off and the motor slope, with their priors) refitted on the other
+    five; the RMS of the six prediction errors judges the fit better than its in-sample
+    error. Costs a whole calibration (about 1 200 model runs, 10-30 s on two cores).
+    """
+    from .calibrate import calibrate  # calibrate imports this module's neighbours; import on use
+
+    return float(calibrate(Parameters() if params is None else params, workers=workers).loo_rms_pct)
