@@ -34,15 +34,15 @@ suppress_warnings = ["myst.header"]
 # API reference from the numpydoc docstrings
 autodoc_member_order = "bysource"
 autodoc_typehints = "description"
-autodoc_default_options = {"members": True}
+autodoc_default_options = {}
 napoleon_numpy_docstring = True
 napoleon_google_docstring = False
 napoleon_use_rtype = False
+napoleon_use_ivar = True  # "Attributes" sections as fields: no second entry beside a documented field
 
 # Math offline: MathJax 3 from the pinned sphinx-mathjax-offline wheel, copied into _static
 # (only the CHTML component and its fonts); no page loads anything from another host.
 mathjax_path = "mathjax/tex-chtml.js"
-mathjax3_config = {"chtml": {"fontURL": "mathjax/output/chtml/fonts/woff-v2"}}
 
 
 def _copy_mathjax(app, exc):

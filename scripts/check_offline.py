@@ -12,7 +12,8 @@ The static scan reads every ``.html`` file for resources a browser fetches by it
 them that names another host (``http:``, ``https:``, ``//host``) is reported. Links a reader
 clicks (``<a href>``, e.g. the paper's DOI) are allowed. ``--browser`` then loads the pages
 named by ``--pages`` (default: every page at the top level) from ``file://`` in Debian's
-chromium (Playwright) and fails on any request that is not a ``file:`` or ``data:`` address,
+chromium (Playwright) and fails on any request that is not a ``file:`` or ``data:`` address (and on a
+``file:`` the build lacks),
 which also catches what scripts load at run time (MathJax's fonts and extensions).
 """
 
@@ -102,12 +103,16 @@ def browse(root: Path, pages: list[str]) -> list[str]:
                 r.abort()
 
         page.route("**/*", route)
+        missing: list[str] = []
+        page.on("requestfailed", lambda r: missing.append(r.url) if r.url.startswith("file:") else None)
         for name in pages:
             seen.clear()
+            missing.clear()
             page.goto((root / name).resolve().as_uri())
             page.wait_for_load_state("load")
             page.wait_for_timeout(1500)  # MathJax typesets after load and fetches its fonts then
             problems += [f"{name}: the page requested {u}" for u in seen]
+            problems += [f"{name}: a file the page needs is missing: {u}" for u in missing]
         browser.close()
     return problems
 

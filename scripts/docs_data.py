@@ -18,6 +18,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import re
 import subprocess
 import sys
 import tempfile
@@ -63,7 +64,10 @@ def commit() -> str:
 def record(name: str, argv: list[str], json_out: bool = True) -> None:
     """Run ``argv``, write its stdout to ``docs/data/NAME.txt`` (and its --json to NAME.json)."""
     DATA.mkdir(parents=True, exist_ok=True)
-    meta = dict(command=" ".join(argv), date=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    shown = " ".join(argv).replace(f"{sys.executable} -m rvmodel.bench", "python -m rvmodel.bench")
+    shown = shown.replace(f"{sys.executable} -m rvmodel", "rvmodel")
+    shown = re.sub(re.escape(tempfile.gettempdir()) + r"/[^/ ]+/", "", shown)  # --out fit25.toml, not its temp folder
+    meta = dict(command=shown, date=_dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC"),
                 machine=machine(), commit=commit())  # fmt: skip
     with tempfile.TemporaryDirectory() as tmp:
         cmd = list(argv)

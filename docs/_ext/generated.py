@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 from pathlib import Path
 
 DOCS = Path(__file__).resolve().parents[1]
@@ -91,9 +92,19 @@ def _meta_line(name: str) -> str:
     m = meta["machine"]
     return (
         f"Recorded by `python scripts/docs_data.py` on {meta['date']} at commit `{meta['commit']}`: "
-        f"`{meta['command'].replace(str(Path.cwd()), '.')}`, {meta['wall_s']} s, on {m['cores']} cores "
+        f"`{_shown(meta['command'])}`, {meta['wall_s']} s, on {m['cores']} cores "
         f"({m['cpu'] or 'CPU not named'}, {m['memory']}), load average {m['load_average_before']} before."
     )
+
+
+def _shown(command: str) -> str:
+    """The command as a user types it (older records name the interpreter's path)."""
+    command = re.sub(r"/tmp/[^/ ]+/", "", command)
+    for prefix in (" -m rvmodel.bench", " -m rvmodel"):
+        head, sep, tail = command.partition(prefix)
+        if sep and "/" in head:
+            return ("python -m rvmodel.bench" if prefix.endswith("bench") else "rvmodel") + tail
+    return command
 
 
 def _text_block(name: str) -> str:
