@@ -66,9 +66,7 @@ if ! podman image exists "$BASE"; then
     log "python base image on $BASE0"
     cat >"$WORK/Containerfile.python" <<EOF
 FROM $BASE0
-RUN printf 'Types: deb\nURIs: $MIRROR\nSuites: $SUITE\nComponents: main\nSigned-By: /usr/share/keyrings/debian-archive-keyring.gpg\n' \
-        > /etc/apt/sources.list.d/debian.sources \
-    && apt-get update -qq \
+RUN apt-get update -qq \
     && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
         python3 python3-venv python3-pip ca-certificates passwd >/dev/null \
     && rm -rf /var/lib/apt/lists/*

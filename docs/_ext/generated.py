@@ -173,6 +173,34 @@ def calibration_summary_md(name: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def dashboard_timings_md() -> str:
+    """The browser test's timings (docs/dashboard_timings.json, written by tests/test_browser.py)."""
+    path = DOCS / "dashboard_timings.json"
+    if not path.exists():
+        return "*(no docs/dashboard_timings.json: run the browser tests)*\n"
+    t = json.loads(path.read_text())
+
+    def ms(v):
+        return ", ".join(f"{x:g}" for x in v) if isinstance(v, list) else f"{v:g}"
+
+    rows = [
+        ("page load → first plot", "page_load_to_first_plot_ms", None),
+        ("slider release → updated plot (seen from Python)", "slider_release_to_plot_ms",
+         "slider_release_to_plot_median_ms"),
+        ("slider release → painted frame (timed in the page)", "slider_release_to_painted_frame_ms",
+         "slider_release_to_painted_frame_median_ms"),
+        ("mouse drag → release → plot", "mouse_release_to_plot_ms", None),
+    ]  # fmt: skip
+    out = ["| what | each run, ms | median, ms |", "|---|---|---|"]
+    for label, key, med in rows:
+        if key in t:
+            out.append(f"| {label} | {ms(t[key])} | {'' if med is None or med not in t else ms(t[med])} |")
+    loads = t.get("load_average_before_after")
+    if loads:
+        out += ["", f"Load average (1, 5, 15 min) before and after: {loads[0]} → {loads[-1]}."]
+    return "\n".join(out) + "\n"
+
+
 def write_all() -> list[Path]:
     OUT.mkdir(exist_ok=True)
     pages = {
@@ -181,6 +209,7 @@ def write_all() -> list[Path]:
         "validation-table.md": validation_table_md(),
         "calibration-l10.md": calibration_summary_md("calibrate"),
         "calibration-l25.md": calibration_summary_md("calibrate_l25"),
+        "dashboard-timings.md": dashboard_timings_md(),
     }
     for name in ("validate", "validate_l25", "calibrate", "calibrate_l25", "bench"):
         pages[f"{name}-output.md"] = _meta_line(name) + "\n\n" + _text_block(name)
