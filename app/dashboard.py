@@ -17,6 +17,7 @@ from bokeh.models import CustomJS, Range1d
 from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from .compute import SessionRunner, cached_simulate
+from .docs_links import link_docs
 from .safe import plain, plain_html
 from .state import ADVANCED_GROUPS, CONTROLS, MAIN_FIELDS, PRESETS, DashboardState, describe, run_label
 from .studies import StudiesView
@@ -244,7 +245,8 @@ class Controls(pn.viewable.Viewer):
 
     def _advanced_widget(self, name: str, d: dict):
         prm = self.state.param[name]
-        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. Source: {d['provenance']}."
+        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. "
+        desc += f"Source: {link_docs(d['provenance'])}."  # docs citations link to the docs the app serves
         if isinstance(getattr(self.state, name), bool):
             w = pn.widgets.Checkbox(label=prm.label, value=getattr(self.state, name))
         elif prm.__class__.__name__ == "Selector":
