@@ -115,6 +115,7 @@ log "/liveness answers after $(( $(date +%s) - t_built )) s"
 
 # 5. A real page render in chromium (Playwright from the project's test environment).
 . scripts/venv.sh
+python -m pip install -q -e ".[test]" -c constraints.txt  # Playwright, as scripts/test.sh installs it
 mkdir -p test-results
 python - "$port" <<'EOF'
 import os
