@@ -10,7 +10,9 @@ cd "$(dirname "$0")/.."
 . scripts/venv.sh
 image=0
 if [ "${1:-}" = "--image" ]; then image=1; shift; python -m pip freeze --exclude-editable | sort > /tmp/rvmodel-runtime.txt; fi
-python -m pip install -q -e ".[docs]" -c constraints.txt -c docs/constraints.txt
+extras=docs
+case " $* " in *" --browser "*) extras=docs,test ;; esac  # the browser check uses Playwright
+python -m pip install -q -e ".[$extras]" -c constraints.txt -c docs/constraints.txt
 rm -rf docs/_build/html docs/_build/doctrees
 python -m sphinx -W --keep-going -q -b html -d docs/_build/doctrees docs docs/_build/html
 python scripts/check_offline.py docs/_build/html "$@"

@@ -13,8 +13,10 @@ LINES = [line.strip() for line in TEXT.splitlines() if line.strip() and not line
 
 
 def test_base_image_has_an_exact_version_tag():
-    (base,) = [line for line in LINES if line.startswith("FROM ")]
-    image = base.split()[1]
+    # the base is a build argument (CI builds on a Debian-made base); its default is the official image
+    (arg,) = [line for line in LINES if line.startswith("ARG BASE=")]
+    assert LINES.index(arg) < LINES.index("FROM ${BASE}")
+    image = arg.split("=", 1)[1]
     assert re.fullmatch(r"python:3\.1[2-9]\.\d+-slim(-[a-z]+)?(@sha256:[0-9a-f]{64})?", image), image
 
 
@@ -53,6 +55,6 @@ def test_app_files_are_read_only_for_the_runtime_user():
 
 
 def test_read_only_root_run_is_documented():
-    readme = (ROOT / "README.md").read_text()
+    page = (ROOT / "docs" / "container.md").read_text()
     assert "--read-only" in TEXT and "--tmpfs /tmp" in TEXT
-    assert "docker run --init --read-only --tmpfs /tmp" in readme
+    assert "docker run --init --read-only --tmpfs /tmp" in page

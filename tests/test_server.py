@@ -81,7 +81,7 @@ def test_dockerfile_runs_the_tested_command():
     from pathlib import Path
 
     text = (Path(__file__).resolve().parents[1] / "Dockerfile").read_text()
-    base = next(line for line in text.splitlines() if line.startswith("FROM "))
+    base = next(line for line in text.splitlines() if line.startswith("ARG BASE="))  # FROM ${BASE}
     major, minor = base.split(":")[1].split("-")[0].split(".")[:2]
     assert (int(major), int(minor)) >= (3, 12)
     assert ". scripts/venv.sh && pip install -q -e ." in text
