@@ -56,7 +56,7 @@ def test_readme_keeps_the_two_commands():
 OUTSIDE = re.compile(r"(?<![\w.])\.\./|" + "|".join(["/wo" + "rk/", "shared" + "/spec", "shared" + "/seed"]))
 #: A name that looks like a document of ours: a Markdown (or reST) file name, with its folders.
 FILE_NAME = re.compile(r"(?<![\w/.-])((?:[\w-]+/)*\w[\w-]*\.(?:md|rst))\b")
-#: An address whose "host" is a file name, as a Markdown renderer makes of PHYSICS.md.
+#: An address whose "host" is a file name, as a Markdown renderer makes of a bare document name.
 FILE_HOST = re.compile(r"https?://[\w.-]+\.(?:md|rst|py|txt|toml|csv|json)\b", re.I)
 
 
@@ -119,7 +119,8 @@ def test_docs_links_point_at_pages_the_app_serves():
 
     md = link_docs("assumption (docs/model.md §5); see docs/validation.md")
     assert md == (
-        f"assumption ([docs: model §5]({DOCS_URL}model.html#model-s5)); see [docs: validation]({DOCS_URL}validation.html)"
+        f"assumption ([docs: model §5]({DOCS_URL}model.html#model-s5)); "
+        f"see [docs: validation]({DOCS_URL}validation.html)"
     )
     model = (DOCS / "model.md").read_text()
     for d in Parameters.describe():
