@@ -66,6 +66,7 @@ def setup(app):
 html_theme = "pydata_sphinx_theme"
 html_title = "rvmodel"
 html_static_path = []
+html_sidebars = {"**": []}  # one level of pages: no empty "Section Navigation" column
 html_last_updated_fmt = None
 html_show_sourcelink = False
 html_copy_source = False
