@@ -162,3 +162,15 @@ def test_recorded_validation_is_current():
     for old, new in zip(rows, now, strict=True):
         for key in ("model_peak_Nm", "clearance_model_peak_Nm"):
             assert new[key] == pytest.approx(old[key], rel=5e-3), (old["speed_rpm"], old["inlet_bar_g"], key)
+
+
+@pytest.mark.slow
+def test_validate_prints_the_leave_one_out_rms(monkeypatch, capsys):
+    """`rvmodel validate --loo` prints the leave-one-out RMS (the refits themselves are calibrate's, tested there)."""
+    import rvmodel.validation
+    from rvmodel.cli import main
+
+    monkeypatch.setattr(rvmodel.validation, "leave_one_out_rms_pct", lambda params, workers=1: 10.47)
+    assert main(["validate", "--loo"]) == 0
+    out = capsys.readouterr().out
+    assert "leave-one-out RMS error (calibration refitted on five cases, predicting the sixth): 10.5 %" in out
