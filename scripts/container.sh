@@ -88,6 +88,7 @@ log "image built in $((t_built - t_base)) s (base images $((t_base - t_start)) s
 # 4. Serve it: the image's own command, from its file system.
 cid=$(podman create "$IMAGE")
 mnt=$(podman mount "$cid")
+log "where the size is: $(du -sh "$mnt/usr" "$mnt/srv/rvmodel/.venv" "$mnt/srv/rvmodel/.cache" "$mnt/srv/rvmodel/app/static/docs" 2>/dev/null | sed "s|$mnt||" | awk '{printf "%s %s; ", $2, $1}')"
 mount --bind /proc "$mnt/proc"
 mount --bind /dev "$mnt/dev"
 port=$(python3 -c 'import socket; s = socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
