@@ -3,11 +3,11 @@
 # the image, check it, and clean up (CI calls this from .ci/run; run it as root).
 #
 #   bash scripts/container.sh              # build, serve, check /liveness, a dashboard page and a docs page
-#   RVMODEL_KEEP_BASE=1 bash scripts/container.sh    # keep the two base images for the next run
+#   RVMODEL_KEEP_BASE=1 bash scripts/container.sh    # keep the base image for the next run
 #
 # Why this way: no image registry is reachable here, but Debian's archive is. So
-#   1. debootstrap makes a minimal Debian trixie (Python 3.13) and podman imports it as a base;
-#   2. a small image on it adds python3, venv, pip, CA certificates and useradd;
+#   1-2. debootstrap makes a minimal Debian trixie with python3 (3.13), venv, pip, CA certificates
+#      and useradd, and podman imports it as the base image;
 #   3. the Dockerfile is built on that (--build-arg BASE=...), with --isolation=chroot (the
 #      default OCI runtime fails on cgroups here) and the host's CA bundle mounted for pip;
 #   4. `podman run` cannot set its rlimits in this sandbox, so the image is served from its own
@@ -22,7 +22,6 @@ cd "$(dirname "$0")/.."
 ROOT=$PWD
 MIRROR=${RVMODEL_DEBIAN_MIRROR:-http://deb.debian.org/debian}
 SUITE=trixie
-BASE0=localhost/rvmodel-trixie-minbase
 BASE=localhost/rvmodel-python
 IMAGE=localhost/rvmodel:ci
 WORK=$(mktemp -d /var/tmp/rvmodel-container.XXXXXX)
@@ -40,7 +39,7 @@ cleanup() {
     fi
     [ -n "$cid" ] && { podman umount "$cid" >/dev/null; podman rm -f "$cid" >/dev/null; }
     podman rmi -f "$IMAGE" >/dev/null 2>&1
-    if [ "${RVMODEL_KEEP_BASE:-0}" != 1 ]; then podman rmi -f "$BASE" "$BASE0" >/dev/null 2>&1; fi
+    if [ "${RVMODEL_KEEP_BASE:-0}" != 1 ]; then podman rmi -f "$BASE" >/dev/null 2>&1; fi
     podman image prune -f >/dev/null 2>&1
     rm -rf "$WORK"
 }
@@ -54,25 +53,15 @@ if ! command -v podman >/dev/null || ! command -v debootstrap >/dev/null; then
     apt-get install -y -qq podman debootstrap >/dev/null
 fi
 
-# 1-2. The base images (skipped when they are still there from an earlier run).
+# 1-2. The base image (skipped when it is still there from an earlier run): a minimal trixie with
+# the few packages the Dockerfile needs of its base, installed by debootstrap itself.
 if ! podman image exists "$BASE"; then
-    if ! podman image exists "$BASE0"; then
-        log "debootstrap $SUITE (minbase) from $MIRROR"
-        nice debootstrap --variant=minbase "$SUITE" "$WORK/rootfs" "$MIRROR" >"$WORK/debootstrap.log" 2>&1 \
-            || { tail -20 "$WORK/debootstrap.log"; exit 1; }
-        rm -rf "$WORK/rootfs/var/cache/apt/archives/"*.deb "$WORK/rootfs/var/lib/apt/lists/"*  # debootstrap's downloads
-        tar -C "$WORK/rootfs" -c . | podman import - "$BASE0" >/dev/null 2>&1
-        rm -rf "$WORK/rootfs"
-    fi
-    log "python base image on $BASE0"
-    cat >"$WORK/Containerfile.python" <<EOF
-FROM $BASE0
-RUN apt-get update -qq \
-    && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
-        python3 python3-venv python3-pip ca-certificates passwd >/dev/null \
-    && rm -rf /var/lib/apt/lists/*
-EOF
-    nice podman build -q --isolation=chroot -f "$WORK/Containerfile.python" -t "$BASE" "$WORK" >/dev/null
+    log "debootstrap $SUITE (minbase + python3, venv, pip, CA certificates, useradd) from $MIRROR"
+    nice debootstrap --variant=minbase --include=python3,python3-venv,python3-pip,ca-certificates,passwd \
+        "$SUITE" "$WORK/rootfs" "$MIRROR" >"$WORK/debootstrap.log" 2>&1 || { tail -20 "$WORK/debootstrap.log"; exit 1; }
+    rm -rf "$WORK/rootfs/var/cache/apt/archives/"*.deb "$WORK/rootfs/var/lib/apt/lists/"*  # debootstrap's downloads
+    tar -C "$WORK/rootfs" -c . | podman import - "$BASE" >/dev/null 2>&1
+    rm -rf "$WORK/rootfs"
 fi
 t_base=$(date +%s)
 
@@ -83,7 +72,7 @@ nice podman build -q --format docker --isolation=chroot --build-arg BASE="$BASE"
     || { tail -40 "$WORK/build.log"; exit 1; }
 t_built=$(date +%s)
 size=$(podman image inspect --format '{{.Size}}' "$IMAGE")
-log "image built in $((t_built - t_base)) s (base images $((t_base - t_start)) s); size $((size / 1000000)) MB"
+log "image built in $((t_built - t_base)) s (base image $((t_base - t_start)) s); size $((size / 1000000)) MB"
 
 # 4. Serve it: the image's own command, from its file system.
 cid=$(podman create "$IMAGE")
