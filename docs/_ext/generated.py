@@ -21,6 +21,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import re
 from pathlib import Path
 
@@ -69,6 +70,7 @@ def parameters_md() -> str:
 def cli_md() -> str:
     from rvmodel.cli import build_parser
 
+    os.environ["COLUMNS"] = "100"  # argparse wraps to the terminal's width: the same page everywhere
     ap = build_parser()
     out = ["```text", ap.format_help().rstrip(), "```", ""]
     for action in ap._actions:
