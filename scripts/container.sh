@@ -37,7 +37,7 @@ cleanup() {
     if [ -n "$mnt" ]; then
         umount "$mnt/dev/pts" 2>/dev/null; umount "$mnt/dev" 2>/dev/null; umount "$mnt/proc" 2>/dev/null
     fi
-    [ -n "$cid" ] && { podman umount "$cid" >/dev/null; podman rm -f "$cid" >/dev/null; }
+    [ -n "$cid" ] && { podman umount "$cid" >/dev/null 2>&1; podman rm -f "$cid" >/dev/null 2>&1; }
     podman rmi -f "$IMAGE" >/dev/null 2>&1
     if [ "${RVMODEL_KEEP_BASE:-0}" != 1 ]; then podman rmi -f "$BASE" >/dev/null 2>&1; fi
     podman image prune -f >/dev/null 2>&1
@@ -106,7 +106,8 @@ log "/liveness answers after $(( $(date +%s) - t_built )) s"
 
 # 5. A real page render in chromium (Playwright from the project's test environment).
 . scripts/venv.sh
-python -m pip install -q -e ".[test]" -c constraints.txt  # Playwright, as scripts/test.sh installs it
+python -m pip install -q -e ".[test]" -c constraints.txt >"$WORK/pip.log" 2>&1 \
+    || { tail -20 "$WORK/pip.log"; exit 1; }  # Playwright, as scripts/test.sh installs it
 mkdir -p test-results
 python - "$port" <<'EOF'
 import os
