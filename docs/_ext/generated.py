@@ -203,6 +203,32 @@ def dashboard_timings_md() -> str:
     return "\n".join(out) + "\n"
 
 
+_WARM = re.compile(r"^warm, (?P<what>.+?)\s*: median (?P<ms>[\d.]+) ms.*?(?:; (?P<revs>[^;()]*revolutions), (?P<rhs>\d+) rhs)?\)"
+                   r"(?:\s+target <= (?P<target>\d+) ms)?$")
+_VALIDATE = re.compile(r"^validate, (?P<what>.+?): median (?P<ms>[\d.]+) ms.*?(?:target <= (?P<target>\d+) ms)?$")
+_REV = re.compile(r"^one revolution, rtol 1e-5: scipy LSODA on the compiled rhs (?P<lsoda>[\d.]+) ms \((?P<lrhs>\d+) rhs\), "
+                  r"compiled (?P<m>\w+) (?P<ms>[\d.]+) ms \((?P<rhs>\d+) rhs\)")
+
+
+def bench_table_md() -> str:
+    """The benchmark's lines as one table (parsed from docs/data/bench.txt; the full output follows it)."""
+    path = DATA / "bench.txt"
+    if not path.exists():
+        return ""
+    out = ["| what | median, ms | right-hand sides | revolutions | target, ms |", "|---|---|---|---|---|"]
+    for line in path.read_text().splitlines():
+        if m := _WARM.match(line):
+            out.append(f"| warm: {_cell(m['what'])} | {m['ms']} | {m['rhs'] or ''} | {_cell(m['revs'] or '')} "
+                       f"| {m['target'] or ''} |")  # fmt: skip
+        elif m := _VALIDATE.match(line):
+            out.append(f"| validate: {_cell(m['what'])} | {m['ms']} | | | {m['target'] or ''} |")
+        elif m := _REV.match(line):
+            out.append(f"| one revolution, compiled {m['m']} | {m['ms']} | {m['rhs']} | 1 | |")
+            out.append(f"| one revolution, scipy LSODA on the compiled right-hand side (beside {m['m']}) "
+                       f"| {m['lsoda']} | {m['lrhs']} | 1 | |")  # fmt: skip
+    return "\n".join(out) + "\n" if len(out) > 2 else ""
+
+
 def write_all() -> list[Path]:
     OUT.mkdir(exist_ok=True)
     pages = {
@@ -212,6 +238,7 @@ def write_all() -> list[Path]:
         "calibration-l10.md": calibration_summary_md("calibrate"),
         "calibration-l25.md": calibration_summary_md("calibrate_l25"),
         "dashboard-timings.md": dashboard_timings_md(),
+        "bench-table.md": bench_table_md(),
     }
     for name in ("validate", "validate_l25", "calibrate", "calibrate_l25", "bench"):
         pages[f"{name}-output.md"] = _meta_line(name) + "\n\n" + _text_block(name)
