@@ -3,7 +3,7 @@
 Every function in the integrator's inner loop is compiled with ``jit``: the readable
 model functions *are* the fast path. ``cache=True`` keeps the machine code on disk, so only
 the first run after an install or a change of the source pays the compilation (see the
-benchmark in the README). Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python
+benchmark, docs/benchmark.md). Set ``NUMBA_DISABLE_JIT=1`` to run the same code as plain Python
 (slow, for debugging).
 
 numba's disk cache checks only the source file of each function, not the files of the

@@ -20,26 +20,11 @@ error there grows as h³, integrator.py); and a step costs one to six Newton rig
 plus one free one at its end, with a Jacobian every few steps (nd right-hand sides: the
 Newton iteration needs no ∂f/∂θ, which a Rosenbrock step does), instead of Rodas4's 12. A
 default revolution: 656 steps, 184 Jacobians (most after an iteration that did not converge
-on an older one), 4 596 right-hand sides against Rodas4's 9 232 (README, "Benchmark").
+on an older one), 4 596 right-hand sides against Rodas4's 9 232 (docs/benchmark.md).
 The default integrator (solver.DEFAULT_METHOD).
 
-Why its iterations fail: at an open port a chamber sits within 5-40 Pa of the reservoir,
-where the regularised nozzle law (flows.R_LINEAR) changes its slope threefold; the stiff
-eigenvalue (h λ ≈ 3 000-5 600 at 0.5°) then changes by 15-20 % between the predicted and
-the corrected state, and a modified Newton iteration on a Jacobian one step old diverges
-(the iteration matrix's eigenvalues measured 1.05 ± 1.02i at 42.3° of a default
-revolution; 0.13 ± 0.47i on a fresh one). Tried against it, with the Jacobian's forward
-differences at 1e-9 (h J's error 0.013 instead of JAC_EPS's 1.3 at 0.5°, but no fewer
-right-hand sides by itself: 4 701): halving a correction that reverses the last one (5 268),
-a Jacobian every 1 / 2 / 4 steps instead of JAC_AGE_MAX (5 626 / 5 033 / 4 514; at 1e-7 and
-over four cases, 4 steps saved 3 % at the defaults and cost 4 % with a clearance). A wider
-linear band of the nozzle law would cut the cost by a third (R_LINEAR 0.99: 3 032) but
-changes the physics (PHYSICS.md §9's 0.9999).
-LSODE's other rules were tried: carrying the convergence rate over steps (4 879) and a new
-Jacobian once h l₀ has changed by 30 % (4 908). Holding the flows does not change its cost
-(4 711 free) but keeps its stages on the same smooth function as Rodas4's. Starting each
-revolution at a tenth of the last step (its order-1 restart fails its first attempts at the
-full one) changed a whole point's right-hand sides by −0.6 to +2.3 %: not kept.
+Why many of its Newton iterations fail at an open port, and what was tried against that
+(damping, Jacobian ages, lower highest orders, LSODE's other rules): docs/numerics.md, NR-7.
 
 As in integrator.integrate: the Newton iteration runs over the ``nd`` leading states; the
 trailing ones (time and the books) are integrals, corrected explicitly; every step holds the

@@ -1,4 +1,4 @@
-"""Benchmark: ``python -m rvmodel.bench`` (not a timed test; figures quoted in the README).
+"""Benchmark: ``python -m rvmodel.bench`` (not a timed test; its output is docs/benchmark.md).
 
 Prints
 
@@ -8,7 +8,7 @@ Prints
   the processes' medians: on this shared machine one process can run a third slower than
   the next, and a long one was seen to slow by a third after some hundred runs, 25 → 33 ms
   a clearance point), for the default integrator (BDF) with and without
-  the solver's cheap warm-up revolutions, the solver before this session (Rodas4 after one
+  the solver's cheap warm-up revolutions, the earlier solver (Rodas4 after one
   warm-up revolution at rtol 1e-3), the same with the flows' directions free in every stage
   (the solver before they were held over each step, with its two warm-up revolutions) and,
   side by side in the same run, the methods it is compared with (Rodas4, ROS2, the
@@ -78,8 +78,8 @@ def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True,
               warmup_rtol: float | None = None, **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
-    ``warmup=False``: without the solver's cheap warm-up revolutions (the solver before
-    issue 8's warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
+    ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver
+    the warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
     without holding the flows' directions over each step (the solver before,
     ``solver.HOLD_FLOWS = False``, with the two warm-up revolutions it had then);
     ``warmup_rtol``: the warm-up's tolerance instead of the solver's, one warm-up
@@ -230,7 +230,7 @@ def main(argv=None) -> int:
                                                             inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
     for label, changes, target in cases:
         # (method, warm-up, held flows, warm-up rtol): the default, without its warm-up, then
-        # the solver before this session (Rodas4 after a warm-up at rtol 1e-3) and before the held
+        # the earlier solver (Rodas4 after a warm-up at rtol 1e-3) and before the held
         # flows, then each other method with today's warm-up
         runs = [(DEFAULT_METHOD, True, True, None), (DEFAULT_METHOD, False, True, None),
                 ("rodas4", True, True, 1e-3), ("rodas4", True, False, 1e-3)]  # fmt: skip

@@ -7,7 +7,7 @@
     rvmodel calibrate --trace rig.csv --inlet-bar-g 3 --speed-rpm 240 --fit inlet_cutoff_deg
     rvmodel calibrate --out fit.toml --json report.json
 
-Method (PHYSICS.md §8)
+Method (docs/model.md §8)
 ----------------------
 - **Data**: the six measured Table-3 peaks (default), or one measured trace in the format of
   ``measured/README.md``, whose whole output-torque curve is fitted (model interpolated at
@@ -33,9 +33,9 @@ Method (PHYSICS.md §8)
 - **Leave-one-out** (Table 3): fit on five cases, predict the sixth, for each case; the RMS
   of those prediction errors measures how well the fit predicts, not only how well it fits.
 
-The package defaults are the result of ``rvmodel calibrate`` (the README's calibration
+The package defaults are the result of ``rvmodel calibrate`` (docs/validation.md shows its
 section is its output); fields it does not fit come from physics or a catalogue
-(PHYSICS.md §8: ξ from Table 1, l from the working volume, a₁ and J_m from a motor class,
+(docs/model.md §8: ξ from Table 1, l from the working volume, a₁ and J_m from a motor class,
 I_c from a mass estimate).
 """
 
@@ -65,7 +65,7 @@ __all__ = ["DEFAULT_FIT", "Data", "Prior", "CalibrationReport", "table3_data", "
 #: The parameters fitted for the package defaults: the inlet cut-off (no value in the paper,
 #: the largest sensitivity) and the motor slope (a catalogue class gives only its order).
 DEFAULT_FIT: tuple[str, ...] = ("inlet_cutoff_deg", "motor_a1")
-#: Default Gaussian priors of the defaults' fit: the motor class of PHYSICS.md §5 (0.37 kW,
+#: Default Gaussian priors of the defaults' fit: the motor class of docs/model.md §5 (0.37 kW,
 #: a₁ ≈ −0.18 N·m/(rad/s); the 0.18-0.75 kW classes span −0.09 … −0.4).
 DEFAULT_PRIORS: dict[str, tuple[float, float]] = {"motor_a1": (-0.18, 0.1)}
 #: Assumed relative scatter of a measured peak (or of a trace point, relative to its peak).
@@ -422,7 +422,7 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     if not fit:
         raise ValueError("--fit: name at least one parameter")
     if len(fit) > 4:
-        raise ValueError(f"--fit: {len(fit)} parameters; six peaks cannot identify more than a few (PHYSICS.md §8)")
+        raise ValueError(f"--fit: {len(fit)} parameters; six peaks cannot identify more than a few (docs/model.md §8)")
     data = table3_data() if data is None else data
     if priors is None:
         priors = {n: Prior(*v) for n, v in DEFAULT_PRIORS.items() if n in fit}

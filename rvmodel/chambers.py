@@ -1,4 +1,4 @@
-"""Mass and energy balance of one chamber in (m, T) (paper §2.2, Eq. 1-10; PHYSICS.md §3)."""
+"""Mass and energy balance of one chamber in (m, T) (paper §2.2, Eq. 1-10; docs/model.md §3)."""
 
 from __future__ import annotations
 

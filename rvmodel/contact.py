@@ -1,4 +1,4 @@
-"""Vane–slot contact with a clearance: vane knocking (PHYSICS.md §7; beyond the paper's model).
+"""Vane–slot contact with a clearance: vane knocking (docs/model.md §7; beyond the paper's model).
 
 The paper assumes no clearance between the vane and the cylinder's slot, and blames the
 "vane knocking" a manufacturing clearance causes for its largest errors (§4.4). Here the

@@ -1,4 +1,4 @@
-"""Rotational dynamics of rotor and cylinder (paper §2.3.2, Eq. 15-20, 24; PHYSICS.md §6).
+"""Rotational dynamics of rotor and cylinder (paper §2.3.2, Eq. 15-20, 24; docs/model.md §6).
 
 Rigid vane (no slot clearance): one degree of freedom θ (rotor angle), the cylinder
 following with θ_c = θ − γ(θ), ω_c = k ω. Kinetic energy ½(I_r + I_c k²) ω², so
@@ -90,7 +90,7 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
     the shaft member's speed (θ̈ = 0 of the rotor for Type-I, of the cylinder for Type-II).
     With ``coupled`` the shaft drives the motor rotor through the transducer coupling, whose
     torque ``coupling_torque`` (N·m) is the load on the shaft instead of the motor curve; the
-    caller integrates the motor rotor (PHYSICS.md §5; kernel.rhs).
+    caller integrates the motor rotor (docs/model.md §5; kernel.rhs).
 
     Returns
     -------
@@ -139,7 +139,7 @@ def torque_components(gas, friction, alpha, alpha_c, k, i_rotor, i_cyl, variant)
         M_out = (M_g − M_f − I_r θ̈)/k − I_c θ̈_c.
     For the rigid vane θ̈_c = k θ̈ + k' ω². With a slot clearance the same identities hold
     with the actual accelerations, because the vane's torques on cylinder and rotor are in
-    the ratio −1/k (PHYSICS.md §7). Returns gas, friction, rotor inertia, cylinder inertia
+    the ratio −1/k (docs/model.md §7). Returns gas, friction, rotor inertia, cylinder inertia
     and output torque; output = gas − friction − rotor inertia − cylinder inertia in both
     variants. Works on numpy arrays.
 

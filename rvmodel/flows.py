@@ -1,4 +1,4 @@
-"""Mass flows: port nozzles, port area schedules and internal leakage (paper §2.2, PHYSICS.md §2, §4).
+"""Mass flows: port nozzles, port area schedules and internal leakage (paper §2.2, docs/model.md §2, §4).
 
 All flows in kg/s, pressures in Pa, temperatures in K, areas in m², angles in rad.
 """
@@ -11,7 +11,7 @@ from ._jit import inline_jit, jit
 from .fluid import KAPPA_AIR, R_AIR
 from .layout import LEAK
 
-#: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (PHYSICS.md §9).
+#: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (docs/model.md §9).
 R_LINEAR = 0.9999
 _K = KAPPA_AIR
 R_CRIT = (2.0 / (_K + 1.0)) ** (_K / (_K - 1.0))
@@ -45,7 +45,7 @@ def nozzle_flow(area, p1, t1, p2, t2):
 
     ṁ = A p_u √(2κ/((κ−1) R T_u) (r^{2/κ} − r^{(κ+1)/κ})), r = max(p_d/p_u, r_crit),
     with the upstream state upstream and a smooth regularisation for p_d/p_u > 0.9999 so
-    that dṁ/dp stays finite at Δp = 0 (PHYSICS.md §4, §9).
+    that dṁ/dp stays finite at Δp = 0 (docs/model.md §4, §9).
 
     Parameters
     ----------

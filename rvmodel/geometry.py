@@ -218,7 +218,7 @@ def angle_at_swept_volume(volume, r_rotor, r_cyl, length, vane_thickness=0.0, de
     """Rotor angle (rad) at which the suction volume V_s reaches ``volume`` (m³).
 
     Used to read the paper's "working volume 12 cm³" as an inlet cut-off angle
-    (PHYSICS.md §1: ≈ 163° without the vane correction, ≈ 166° with it).
+    (docs/model.md §1: ≈ 163° without the vane correction, ≈ 166° with it).
     """
     from scipy.optimize import brentq
 

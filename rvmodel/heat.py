@@ -12,7 +12,7 @@ def heat_flow(rho, T, volume, wall_area, omega, t_wall, mu, k_gas, r_mean, cp):
     h = 0.025 (k/D_h) Re^0.8 Pr^0.4 (1 + 1.77 D_h / r̄)   (Liu & Zhou, as used in
     rolling-piston simulators), D_h = 4V/A_wall, characteristic velocity u = ω D_h/2,
     Re = ρ u D_h/μ, Pr = c_p μ/k. The original correlation paper was not at hand
-    (PHYSICS.md §4): the form is taken as restated there.
+    (docs/model.md §4): the form is taken as restated there.
 
     Parameters
     ----------

@@ -2,15 +2,15 @@
 
 The chamber equations are stiff where a small volume meets an open port (the newborn
 pocket near θ = 0, the discharge chamber near 2π), the motor load couples the speed
-stiffly and a vane–slot contact rings at kHz: explicit steps blow up there (PHYSICS.md
+stiffly and a vane–slot contact rings at kHz: explicit steps blow up there (docs/model.md
 §9). A Rosenbrock method solves one linear system per stage with the matrix
 I/(hγ) − J, factorised once per step, and needs no Newton iteration.
 
-Methods (one step loop, the method is a tableau; README, "Why numba", for the comparison):
+Methods (one step loop, the method is a tableau; docs/numerics.md, NR-3, for the comparison):
 
 - **Rodas4** (Hairer & Wanner, Solving ODEs II, §VI.4): order 4, 6 stages, L-stable and
   stiffly accurate, embedded order-3 solution, a stiff-aware order-3 dense output. On this
-  model the fastest of the three at rtol 1e-5 (README, "Why numba"), ``method="rodas4"``
+  model the fastest of the three at rtol 1e-5 (docs/numerics.md, NR-3), ``method="rodas4"``
   (the default before the BDF).
 - **Rodas5P** (Steinebach 2023, BIT 63, 27): order 5, 8 stages, the same properties one
   order higher; more accurate per step, but slower here.
@@ -20,7 +20,7 @@ Methods (one step loop, the method is a tableau; README, "Why numba", for the co
   the loose warm-up's (solver.WARMUP_METHOD).
 
 (``rvmodel.bdf``, the variable-order BDF built from this module's pieces, is the default
-integrator: README, "Benchmark".)
+integrator: docs/numerics.md, NR-2.)
 
 All are written in the transformed form of Hairer & Wanner (§IV.7, Eq. 7.25):
 
@@ -41,17 +41,12 @@ switches to the other side's (kernel.rhs): a kink, continuous but with a slope j
 dṁ/dp · Δh, which is large at an open port (the discharge chamber sits within about 1 Pa
 of p_out, the suction chamber within a few Pa of p_in while the inlet is open). The stages
 of a stiff step overshoot such a reversal even where the solution never reaches it, and
-the step control, which assumes a smooth function, then rejects step after step: before
-this, 300 of 1 450 attempted steps of a default revolution, most of them at 300-360°.
+the step control, which assumes a smooth function, then rejects step after step.
 Each step therefore holds every flow in the direction its pressure difference has at the
 step's start (``hold``; kernel.rhs ``lock``); outputs and step ends are evaluated free.
 A reversal on the solution itself falls inside one step, which integrates its remainder
 with the held enthalpy: since the flow is zero at the reversal, that costs an error of
-second order in the step (measured: no change against LSODA at rtol 1e-8, whose steps
-follow the kinks, tests/test_reference.py; ending such steps at the reversal by a secant
-retry was tried, saved 4 % of the right-hand sides at rtol 1e-5 and chattered in the
-loose warm-up, where the flows' signs are within the integration noise). A default
-revolution: 9 300 right-hand sides and 35 rejections instead of 15 300 and 320.
+second order in the step (tests/test_reference.py; the measurements: docs/numerics.md, NR-5).
 
 scipy's LSODA on the same right-hand side is the slow reference (tests/test_reference.py,
 ``python -m rvmodel.bench``).

@@ -147,7 +147,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
 
     # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor.
     # The chambers' p dV work (w_ind) plus the slot back space's: the vane leaves in the back
-    # space the volume t l dR_rc it takes from the chambers (PHYSICS.md §5), so the vane
+    # space the volume t l dR_rc it takes from the chambers (docs/model.md §5), so the vane
     # term is −(p_s + p_d − 2 p_back)(t l / 2) dR_rc/dθ. Over a revolution it does no work.
     w_ind = p_s * dv_s + p_d * dv_d
     m_g = w_ind + P[PARAM.PBACK] * P[PARAM.TV] * length * _vane_length_derivative(eps, sn, cs, root)

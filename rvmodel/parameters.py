@@ -2,8 +2,8 @@
 
 Defaults describe the paper's prototype (Table 1, Table 2). Values the paper does not give
 are marked ``assumption`` (a physically argued estimate: a mass estimate, a catalogue motor
-class, PHYSICS.md) or ``calibrated`` (fitted once, for all six Table-3 cases together, by
-``rvmodel calibrate``: the inlet cut-off and the motor slope; see the README).
+class, docs/model.md) or ``calibrated`` (fitted once, for all six Table-3 cases together, by
+``rvmodel calibrate``: the inlet cut-off and the motor slope; see docs/validation.md).
 """
 
 from __future__ import annotations
@@ -193,10 +193,10 @@ class Parameters:
     chamber_length_mm: float = _f(
         10.0,
         "mm",
-        "paper Table 2's working volume 12.0 cm^3 = crescent pi(R_c^2 - R_r^2) l (PHYSICS.md §1)",
+        "paper Table 2's working volume 12.0 cm^3 = crescent pi(R_c^2 - R_r^2) l (docs/model.md §1)",
         "Axial chamber length l. Table 2 contradicts itself: it states l = 25 mm, but its working volume "
         "12.0 cm^3 is the crescent volume for l = 10 mm (12.06 cm^3; 25 mm gives 30.2 cm^3). 10 mm is the "
-        "reading that matches the measured peaks (README, validation); 25 mm is one --set away.",
+        "reading that matches the measured peaks (docs/validation.md); 25 mm is one --set away.",
         1.0,
         500.0,
         control=Control(_GEOMETRY, (5.0, 100.0), 0.5),
@@ -222,7 +222,7 @@ class Parameters:
     slot_back_pressure_bar: float | None = _f(
         None,
         "bar (absolute)",
-        "assumption: the slot's back space is vented to the outlet (PHYSICS.md §5)",
+        "assumption: the slot's back space is vented to the outlet (docs/model.md §5)",
         "Pressure in the vane slot's back space, which takes the volume t l dR_rc the vane leaves the chambers: "
         "the vane term of the gas torque is -(p_s + p_d - 2 p_back)(t l/2) dR_rc/dθ. None = the outlet pressure; "
         "0 = the paper's implicit zero.",
@@ -233,7 +233,7 @@ class Parameters:
     dead_volume_cm3: float = _f(
         0.1,
         "cm^3",
-        "assumption (PHYSICS.md §1)",
+        "assumption (docs/model.md §1)",
         "Dead (port) volume V0 added to each chamber.",
         0.0,
         10.0,
@@ -244,19 +244,19 @@ class Parameters:
     inlet_area_mm2: float = _f(
         20.0,
         "mm^2",
-        "assumption: the middle of PHYSICS.md §2's 10-30 mm^2 (not identifiable from Table 3, PHYSICS.md §8)",
+        "assumption: the middle of docs/model.md §2's 10-30 mm^2 (not identifiable from Table 3, docs/model.md §8)",
         "Largest effective inlet port area A_in,max.",
         0.0,
         500.0,
         lo_open=True,
-        plausible=(10.0, 30.0, "PHYSICS.md §2: A_in,max of order 10-30 mm^2"),
+        plausible=(10.0, 30.0, "docs/model.md §2: A_in,max of order 10-30 mm^2"),
         control=Control(_PORTS, (1.0, 100.0), 1.0),
     )
     inlet_open_deg: float = _f(0.0, "deg", "assumption", "Inlet port opening angle θ_io.", 0.0, 90.0)
     inlet_cutoff_deg: float = _f(
         182.59,
         "deg",
-        "calibrated: `rvmodel calibrate` on Table 3, 1-sigma 7.1 (README)",
+        "calibrated: `rvmodel calibrate` on Table 3, 1-sigma 7.1 (docs/validation.md)",
         "Inlet cut-off angle θ_ic (the paper gives none; it sets the built-in volume ratio S(2π)/S(θ_ic)).",
         20.0,
         350.0,
@@ -266,12 +266,12 @@ class Parameters:
     discharge_area_mm2: float = _f(
         50.0,
         "mm^2",
-        "assumption (PHYSICS.md §2)",
+        "assumption (docs/model.md §2)",
         "Largest effective discharge port area A_d,max.",
         0.0,
         1000.0,
         lo_open=True,
-        plausible=(20.0, 100.0, "PHYSICS.md §2: A_d,max of order 50 mm^2"),
+        plausible=(20.0, 100.0, "docs/model.md §2: A_d,max of order 50 mm^2"),
         control=Control(_PORTS, (5.0, 200.0), 1.0),
     )
     port_ramp_deg: float = _f(10.0, "deg", "assumption", "Opening/closing ramp Δ of both ports.", 0.1, 90.0)
@@ -292,7 +292,7 @@ class Parameters:
         "Radial rotor-cylinder gap at the tangency line.",
         0.0,
         500.0,
-        plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
+        plausible=(10.0, 30.0, "docs/model.md §4: clearances 10-30 µm"),
         control=Control(_LEAKAGE, (0.0, 100.0), 1.0),
     )
     end_gap_um: float = _f(
@@ -302,7 +302,7 @@ class Parameters:
         "Axial gap at each vane end face (the rotor end-face paths are not modelled separately).",
         0.0,
         500.0,
-        plausible=(10.0, 30.0, "PHYSICS.md §4: clearances 10-30 µm"),
+        plausible=(10.0, 30.0, "docs/model.md §4: clearances 10-30 µm"),
         control=Control(_LEAKAGE, (0.0, 100.0), 1.0),
     )
     leak_flow_coefficient: float = _f(
@@ -341,7 +341,7 @@ class Parameters:
         5.0e-3 / (2.0 * math.pi),
         "N m s/rad",
         "paper Table 1: ζ = 5.0e-3 with no unit given, read as N m per (rev/s) = 7.96e-4 N m s/rad; the reading "
-        "per rad/s (5e-3 N m s/rad) leaves 4 of 6 Table-3 peaks and a fit drives ζ to zero (README)",
+        "per rad/s (5e-3 N m s/rad) leaves 4 of 6 Table-3 peaks and a fit drives ζ to zero (docs/validation.md)",
         "ζ: viscous friction torque per unit speed (Eq. 22 reads ζθ_r; taken as ζω). The paper gives no unit "
         "and says its ξ and ζ were chosen to fit its measurements.",
         0.0,
@@ -357,7 +357,7 @@ class Parameters:
     friction_form: str = _f(
         "abs",
         "-",
-        "PHYSICS.md §5 (departure from Eq. 22)",
+        "docs/model.md §5 (departure from Eq. 22)",
         "'abs': M_f = ξ|M_g| + ζω (friction opposes motion; default). 'paper': the literal signed M_f = ξ M_g + ζω.",
         choices=("abs", "paper"),
         control=Control(_FRICTION),
@@ -396,12 +396,12 @@ class Parameters:
         -0.1532,
         "N m/(rad/s)",
         "calibrated: `rvmodel calibrate` on Table 3 with the prior -0.18±0.1 of a 0.37 kW 4-pole motor "
-        "(rated torque / rated slip speed, PHYSICS.md §5), 1-sigma 0.057 (README)",
+        "(rated torque / rated slip speed, docs/model.md §5), 1-sigma 0.057 (docs/validation.md)",
         "Eq. 23 coefficient a1, the motor's torque-speed slope (negative: braking above the zero-torque speed).",
         -100.0,
         0.0,
         hi_open=True,
-        plausible=(-0.9, -0.05, "PHYSICS.md §5: 4-pole motors of 0.18-0.75 kW (rated torque / rated slip)"),
+        plausible=(-0.9, -0.05, "docs/model.md §5: 4-pole motors of 0.18-0.75 kW (rated torque / rated slip)"),
         control=Control(_LOAD, (-5.0, -0.01), 0.01),
     )
     motor_a2: float = _f(0.0, "N m/(rad/s)^2", "assumption", "Eq. 23 coefficient a2.", -1e3, 1e3)
@@ -427,29 +427,29 @@ class Parameters:
         1.5e-3,
         "kg m^2",
         "assumption: mass estimate at l = 10 mm (steel ring R 35-50 mm x 10 mm: 0.59e-3; two end plates "
-        "R 50 mm x 6 mm: 0.92e-3); PHYSICS.md §6 range 1.1-2.2e-3",
+        "R 50 mm x 6 mm: 0.92e-3); docs/model.md §6 range 1.1-2.2e-3",
         "Cylinder (with its end plates) moment of inertia I_c. The paper says it is the heavier part.",
         0.0,
         1.0,
         lo_open=True,
-        plausible=(1.1e-3, 2.2e-3, "PHYSICS.md §6: steel cylinder with end plates at l = 10 mm"),
+        plausible=(1.1e-3, 2.2e-3, "docs/model.md §6: steel cylinder with end plates at l = 10 mm"),
         control=Control(_LOAD, (1e-4, 1e-2), 1e-4),
     )
     motor_inertia_kgm2: float = _f(
         8.5e-4,
         "kg m^2",
         "assumption: motor class 0.37 kW 4-pole IEC 71 induction motor (catalogue rotor inertia 7-9e-4) plus "
-        "coupling halves 0.5e-4; PHYSICS.md §5 range 2e-4-3.3e-3 for 0.25-0.75 kW",
+        "coupling halves 0.5e-4; docs/model.md §5 range 2e-4-3.3e-3 for 0.25-0.75 kW",
         "Inertia J_m of the brake motor's rotor and coupling, beyond the torque transducer (paper §3). It adds to "
         "the shaft member in the equation of motion; the transducer reads J_m dω/dt - M_m (output_torque_Nm). "
         "0 gives the paper's M_out = -M_m. No effect with load = 'constant_speed'.",
         0.0,
         1.0,
-        plausible=(2e-4, 3.3e-3, "PHYSICS.md §5: catalogue rotor inertias of 0.25-0.75 kW motors"),
+        plausible=(2e-4, 3.3e-3, "docs/model.md §5: catalogue rotor inertias of 0.25-0.75 kW motors"),
         control=Control(_LOAD, (0.0, 5e-3), 1e-5),
     )
 
-    # --- vane-slot contact (beyond the paper, PHYSICS.md §7) -------------------------
+    # --- vane-slot contact (beyond the paper, docs/model.md §7) -------------------------
     contact_stiffness_N_m: float = _f(
         5.0e7,
         "N/m",

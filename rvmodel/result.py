@@ -19,7 +19,7 @@ from .dynamics import slot_displacement, torque_components
 from .geometry import TWO_PI
 from .layout import AUX, PARAM, STATE
 
-#: Per-angle columns guaranteed in ``Result.frame`` (DESIGN.md), in this order.
+#: Per-angle columns guaranteed in ``Result.frame`` (docs/api.md), in this order.
 FRAME_COLUMNS = (
     "crank_angle_deg", "time_s", "rotor_speed_rpm", "cylinder_speed_rpm", "output_torque_Nm",
     "gas_torque_Nm", "rotor_inertia_torque_Nm", "cylinder_inertia_torque_Nm", "friction_torque_Nm",

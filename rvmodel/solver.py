@@ -1,8 +1,8 @@
-"""Periodic steady state of the expander: revolutions are run until they repeat (PHYSICS.md §6).
+"""Periodic steady state of the expander: revolutions are run until they repeat (docs/model.md §6).
 
 One revolution integrates both chambers from θ = 0 to 2π. At 2π the vane passes the
 tangency line: the suction pocket becomes the discharge chamber of the next revolution
-and a new pocket is born with inlet gas in the dead volume V₀ (PHYSICS.md §2). The run
+and a new pocket is born with inlet gas in the dead volume V₀ (docs/model.md §2). The run
 stops when the change still to come (estimated from the cycle-to-cycle changes of the
 revolution's books, mean speed, end speed and output-torque extremes, and with a clearance
 of the knock pattern; see :func:`marks` and :func:`_distance_to_periodic`) is below
@@ -51,7 +51,7 @@ from .run import Run
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
 #: The integration method: the variable-order BDF (rvmodel.bdf), chosen on the measurements
-#: in the README ("Benchmark", "Why numba"): a default revolution takes 4 508 right-hand sides
+#: in docs/numerics.md (NR-2): a default revolution takes 4 508 right-hand sides
 #: against Rodas4's 9 232 (about half the time), within the same bounds of the LSODA reference
 #: (tests/test_bdf.py). Its revolutions repeat only to 1-5e-5 in the cycle's marks (Rodas4's
 #: to 1e-6-1e-5), a factor 2-5 below the default steady_tol; a tighter steady_tol is reached
@@ -107,7 +107,7 @@ class Setup:
         self.omega_set = p.speed_rpm * TWO_PI / 60.0
         # i_rotor, i_cyl: the members on the expander side of the torque transducer (the
         # flywheel sits there, paper §5.2); the motor rotor J_m lies beyond it and adds to
-        # the shaft member only in the equation of motion (PHYSICS.md §5)
+        # the shaft member only in the equation of motion (docs/model.md §5)
         fw = p.flywheel_inertia_kgm2
         self.i_rotor = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
         self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
@@ -115,7 +115,7 @@ class Setup:
         # with a slot clearance the motor rotor sits behind the transducer coupling's
         # compliance (its own degree of freedom): a vane impact (≈ 3 kHz) is far above the
         # coupling's resonance (≈ 0.2-0.5 kHz) and does not shake the motor rotor. The rigid
-        # vane has no such excitation: there J_m is coupled rigidly (PHYSICS.md §5).
+        # vane has no such excitation: there J_m is coupled rigidly (docs/model.md §5).
         self.coupled = p.slot_clearance_mm > 0.0 and j_m > 0.0 and p.load == "motor"
         self.p_back = (p.outlet_pressure_bar if p.slot_back_pressure_bar is None else p.slot_back_pressure_bar) * 1e5
 
@@ -173,7 +173,7 @@ class Setup:
 
 
 def _newborn_pocket(s: Setup, y):
-    """The hand-over rule at θ = 0: the new suction pocket holds inlet gas in its volume (PHYSICS.md §2)."""
+    """The hand-over rule at θ = 0: the new suction pocket holds inlet gas in its volume (docs/model.md §2)."""
     v_s, _ = s.volumes_at_zero()
     y[STATE.MS], y[STATE.TS] = s.rho_in * v_s, s.t_in
 

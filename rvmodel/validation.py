@@ -73,7 +73,7 @@ def _with_clearance(p: Parameters) -> Parameters:
     return p if p.slot_clearance_mm > 0.0 else p.replace(slot_clearance_mm=VALIDATION_CLEARANCE_MM)
 
 
-#: The model columns of ``rvmodel validate``: the rigid-vane model of PHYSICS.md §1-6 and,
+#: The model columns of ``rvmodel validate``: the rigid-vane model of docs/model.md §1-6 and,
 #: side by side, the vane-knocking model of §7.
 MODEL_COLUMNS: list[ModelColumn] = [
     ModelColumn("model_peak_Nm", "error_pct", _rigid),

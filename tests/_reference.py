@@ -1,5 +1,5 @@
 """Reference solutions for tests/test_reference.py: the ideal cycle in closed form, and a slow,
-tight-tolerance scipy integration of the model's own right-hand side (PHYSICS.md §8, §9)."""
+tight-tolerance scipy integration of the model's own right-hand side (docs/model.md §8, §9)."""
 
 from __future__ import annotations
 

@@ -3,7 +3,7 @@
 Run in CI (never skipped there, see conftest.py). The plots' data are read in the page from
 the named Bokeh data sources, ``Bokeh.documents[0].get_model_by_name(name).data``.
 The timings printed here (and written to the test log) are the figures quoted in
-the README ("Response times").
+docs/dashboard-guide.md ("Response times").
 """
 
 from __future__ import annotations

@@ -141,7 +141,7 @@ def test_parse_prior(text, ok):
 
 def test_bounds_are_the_plausible_ranges():
     lo, hi, prov = Parameters.plausible_range("motor_a1")
-    assert (lo, hi) == (-0.9, -0.05) and "PHYSICS.md" in prov
+    assert (lo, hi) == (-0.9, -0.05) and "docs/model.md" in prov
     with pytest.raises(ValueError, match="no plausible range"):
         calibrate.calibrate(Parameters(), ["friction_xi"], priors={})
     with pytest.raises(ValueError, match="not a fitted parameter"):

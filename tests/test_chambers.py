@@ -1,4 +1,4 @@
-"""chambers.temperature_rate against hand-computed cases (PHYSICS.md §3)."""
+"""chambers.temperature_rate against hand-computed cases (docs/model.md §3)."""
 
 import pytest
 

@@ -1,4 +1,4 @@
-"""Vane knocking: the vane–slot clearance as a second degree of freedom (PHYSICS.md §7)."""
+"""Vane knocking: the vane–slot clearance as a second degree of freedom (docs/model.md §7)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The command line (rvmodel.cli): contracts of DESIGN.md, and every bad input -> exit 2, one line."""
+"""The command line (rvmodel.cli): contracts of docs/cli.md, and every bad input -> exit 2, one line."""
 
 from __future__ import annotations
 

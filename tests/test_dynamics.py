@@ -1,4 +1,4 @@
-"""dynamics and contact: the equations of motion against hand-computed values (PHYSICS.md §6, §7)."""
+"""dynamics and contact: the equations of motion against hand-computed values (docs/model.md §6, §7)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Port nozzles and leakage channels (rvmodel.flows) against closed forms (PHYSICS.md §4, §9)."""
+"""Port nozzles and leakage channels (rvmodel.flows) against closed forms (docs/model.md §4, §9)."""
 
 import numpy as np
 import pytest
@@ -57,7 +57,7 @@ def test_nozzle_antisymmetric(p1, t1, p2, t2):
 
 def test_nozzle_regularised_near_zero_dp():
     """Zero at Δp = 0, continuous, a finite slope there (no √Δp), and continuous where the regularisation
-    takes over at p_d/p_u = R_LINEAR (PHYSICS.md §4, §9)."""
+    takes over at p_d/p_u = R_LINEAR (docs/model.md §4, §9)."""
     p = 2e5
     assert flows.nozzle_flow(A, p, T_U, p, T_U) == 0.0
     dps = np.array([1e-4, 1e-3, 1e-2])  # far inside the regularised band (1 − R_LINEAR) p = 20 Pa

@@ -1,4 +1,4 @@
-"""Air properties (rvmodel.fluid): tables against direct CoolProp AbstractState calls (PHYSICS.md §3)."""
+"""Air properties (rvmodel.fluid): tables against direct CoolProp AbstractState calls (docs/model.md §3)."""
 
 import CoolProp.CoolProp as CP
 import numpy as np

@@ -1,6 +1,6 @@
 """Geometry and kinematics (rvmodel.geometry) against closed forms, finite differences and quadrature.
 
-Prototype of the paper's Table 2; PHYSICS.md §1.
+Prototype of the paper's Table 2; docs/model.md §1.
 """
 
 import numpy as np
@@ -87,7 +87,7 @@ def test_crescent_volume():
     s_full = G.swept_area_integral(2.0 * np.pi, RR, RC, L)
     assert s_full == pytest.approx(np.pi * (RC**2 - RR**2) * L, rel=1e-13)
     assert G.crescent_volume(RR, RC, L) == pytest.approx(np.pi * (RC**2 - RR**2) * L, rel=1e-15)
-    assert s_full * 1e6 == pytest.approx(30.16, abs=0.005)  # cm³, PHYSICS.md §1
+    assert s_full * 1e6 == pytest.approx(30.16, abs=0.005)  # cm³, docs/model.md §1
 
 
 @pytest.mark.parametrize("theta", np.linspace(0.0, 2.0 * np.pi, 13))
@@ -135,7 +135,7 @@ def test_chamber_volumes_end_points_and_handover():
 
 
 def test_angle_at_working_volume():
-    """12 cm³ working volume: θ ≈ 163° without the vane correction, ≈ 166° with it (PHYSICS.md §1)."""
+    """12 cm³ working volume: θ ≈ 163° without the vane correction, ≈ 166° with it (docs/model.md §1)."""
     th_plain = np.degrees(G.angle_at_swept_volume(12e-6, RR, RC, L))
     th_vane = np.degrees(G.angle_at_swept_volume(12e-6, RR, RC, L, vane_thickness=TV))
     assert th_plain == pytest.approx(163.0, abs=0.5)

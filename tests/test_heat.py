@@ -1,4 +1,4 @@
-"""heat.heat_flow against the Liu & Zhou correlation evaluated by hand (PHYSICS.md §4)."""
+"""heat.heat_flow against the Liu & Zhou correlation evaluated by hand (docs/model.md §4)."""
 
 import pytest
 

@@ -1,4 +1,4 @@
-"""loads: friction (Eq. 22 as read in PHYSICS.md §5) and the motor polynomial (Eq. 23)."""
+"""loads: friction (Eq. 22 as read in docs/model.md §5) and the motor polynomial (Eq. 23)."""
 
 import numpy as np
 import pytest

@@ -25,9 +25,9 @@ def _raises(field_name, value, allowed_pattern, **kw):
 
 def test_defaults_valid_and_describe_the_prototype():
     p = Parameters()
-    assert (p.rotor_radius_mm, p.cylinder_radius_mm, p.chamber_length_mm) == (29.0, 35.0, 10.0)  # PHYSICS.md §1
+    assert (p.rotor_radius_mm, p.cylinder_radius_mm, p.chamber_length_mm) == (29.0, 35.0, 10.0)  # docs/model.md §1
     assert (p.vane_length_mm, p.vane_thickness_mm) == (16.0, 4.0)
-    # Table 1: ξ = 0.3, ζ = 5.0e-3 per (rev/s) (no unit printed; README)
+    # Table 1: ξ = 0.3, ζ = 5.0e-3 per (rev/s) (no unit printed; docs/validation.md)
     assert (p.friction_xi, p.friction_zeta_Nms) == (0.3, pytest.approx(5.0e-3 / (2 * np.pi)))
     assert p.pressure_ratio == pytest.approx((P_ATM_BAR + p.inlet_pressure_bar_g) / p.outlet_pressure_bar)
 
@@ -179,7 +179,7 @@ def test_describe_lists_every_field_with_unit_and_provenance():
         assert r["default"] == defaults[r["name"]]
 
 
-# PHYSICS.md marks these as not given by the paper (assumptions the code must expose as such).
+# docs/model.md marks these as not given by the paper (assumptions the code must expose as such).
 ASSUMED = ["dead_volume_cm3", "inlet_area_mm2", "inlet_open_deg", "inlet_cutoff_deg", "discharge_area_mm2",
            "port_ramp_deg", "radial_gap_um", "end_gap_um", "rotor_inertia_kgm2", "cylinder_inertia_kgm2",
            "motor_a1", "inlet_temperature_K", "wall_temperature_K", "contact_stiffness_N_m",

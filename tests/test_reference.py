@@ -1,5 +1,5 @@
-"""The model against references: the closed-form ideal cycle (PHYSICS.md §8) and a slow,
-tight-tolerance scipy integration of the same right-hand side (PHYSICS.md §9).
+"""The model against references: the closed-form ideal cycle (docs/model.md §8) and a slow,
+tight-tolerance scipy integration of the same right-hand side (docs/model.md §9).
 
 Closed form. An ideal-gas, adiabatic, lossless, constant-speed run with wide-open ports
 (400 mm² inlet, 900 mm² discharge, 1° ramps, cut-off 163°) is compared with the ideal cycle of one pocket
@@ -31,7 +31,7 @@ IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi
              load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,
              speed_rpm=120.0, rtol=1e-6, inlet_cutoff_deg=163.0, dead_volume_cm3=0.1,
              chamber_length_mm=25.0)  # fmt: skip
-# (the closed-form checks and PHYSICS.md's 12 cm³-intake magnitudes are for Table 2's stated
+# (the closed-form checks and docs/model.md's 12 cm³-intake magnitudes are for Table 2's stated
 # l = 25 mm, where 12 cm³ is an intake short of the 30.2 cm³ crescent)
 CLOSED_FORM_TOL = 3e-3
 
@@ -97,7 +97,7 @@ def test_ideal_cycle_pressure_trace(ideal_runs):
 
 @pytest.mark.parametrize("p_gauge,torque", [(2.0, 0.53), (3.0, 0.87)])
 def test_physics_md_magnitudes_for_12_cm3_intake(ideal_runs, p_gauge, torque):
-    """PHYSICS.md §8: a 12 cm³ intake gives a mean gas torque of 0.53 N·m (2 bar g) and 0.87 N·m (3 bar g)."""
+    """docs/model.md §8: a 12 cm³ intake gives a mean gas torque of 0.53 N·m (2 bar g) and 0.87 N·m (3 bar g)."""
     p = Parameters(**IDEAL)
     cut = np.degrees(geometry.angle_at_swept_volume(12e-6, p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3,
                                                     p.chamber_length_mm * 1e-3, p.vane_thickness_mm * 1e-3,

@@ -20,7 +20,7 @@ RPM = 60.0 / (2.0 * np.pi)
 SUMMARY_KEYS = ("peak_output_torque_Nm", "min_output_torque_Nm", "mean_output_torque_Nm", "shaft_power_W",
                 "mean_speed_rpm", "mass_flow_g_s", "indicated_work_J", "revolutions", "residual",
                 "knocks_per_rev", "runtime_s")  # fmt: skip
-# adiabatic, leak-free, constant speed: the "clean" cycle of PHYSICS.md §9
+# adiabatic, leak-free, constant speed: the "clean" cycle of docs/model.md §9
 CLEAN = dict(heat_transfer=False, leakage_model="none", load="constant_speed")
 
 
@@ -199,7 +199,7 @@ def test_motor_torque_is_the_motor_curve(runs, kw):
     np.testing.assert_allclose(f.motor_torque_Nm, expected, atol=1e-3 * f.motor_torque_Nm.abs().max())
 
 
-# --- the rig's drive train: transducer torque T = J_m ω̇_shaft − M_m (PHYSICS.md §5) --------------
+# --- the rig's drive train: transducer torque T = J_m ω̇_shaft − M_m (docs/model.md §5) --------------
 
 
 def _shaft_acceleration(r):
@@ -244,7 +244,7 @@ def test_motor_inertia_changes_nothing_at_constant_speed(runs, variant):
     assert a.summary["peak_output_torque_Nm"] == pytest.approx(b.summary["peak_output_torque_Nm"], abs=1e-9)
 
 
-# --- the vane slot's back space (PHYSICS.md §5) --------------------------------------------------
+# --- the vane slot's back space (docs/model.md §5) --------------------------------------------------
 
 
 def test_back_space_pressure_adds_its_vane_term_to_the_gas_torque(runs):
@@ -314,7 +314,7 @@ def test_cylinder_speed_ratio_is_kinematic_ratio(runs, kw):
 
 
 def test_cylinder_inertia_torque_magnitude(runs):
-    """PHYSICS.md §8: amplitude ≈ I_c (ε/R_c) ω² (order of magnitude) at constant speed."""
+    """docs/model.md §8: amplitude ≈ I_c (ε/R_c) ω² (order of magnitude) at constant speed."""
     r = runs(speed_rpm=360.0, **CLEAN)
     p = r.params
     w = p.speed_rpm / RPM
@@ -346,7 +346,7 @@ def test_constant_speed_load_holds_rotor_speed(runs):
 
 
 def test_constant_speed_load_holds_shaft_speed_type2(runs):
-    """PHYSICS.md §5: the ideal speed controller holds the shaft speed; the Type-II shaft is the cylinder.
+    """docs/model.md §5: the ideal speed controller holds the shaft speed; the Type-II shaft is the cylinder.
 
     (The rotor speed is integrated from θ̈ = −k'ω²/k, so the cylinder speed is constant to the
     integration tolerance: measured 1.1e-5 with BDF, 1e-8 with Rodas4; each revolution starts on

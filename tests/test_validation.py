@@ -126,7 +126,7 @@ def test_validate_refuses_a_bad_thread_count(workers):
 
 
 def test_calibrated_defaults_reach_the_readme_figures():
-    """The README's validation table (calibrated defaults): at least 5 of 6 peaks within ±10 %."""
+    """The validation table (docs/validation.md) (calibrated defaults): at least 5 of 6 peaks within ±10 %."""
     df = validate(columns=[MODEL_COLUMNS[0]])
     within = int((df["error_pct"].abs() <= 10.0).sum())
     assert within >= 5
@@ -169,7 +169,7 @@ def test_low_speed_output_is_expansion_driven(table3_runs):
 def test_cylinder_inertia_torque_grows_with_speed(table3_runs):
     """§4.3: the cylinder inertia torque grows with speed. Under the calibrated soft motor the
     120 rpm value carries the rotor's speed ripple (±13 %), so it grows ≈ 3.7× from 120 to 360 rpm
-    rather than the 9× of speed² (README: which findings hold); at constant speed it is speed²."""
+    rather than the 9× of speed² (docs/validation.md: which findings hold); at constant speed it is speed²."""
     for bar in (2, 3):
         a = [_amplitude(table3_runs[n, bar].frame.cylinder_inertia_torque_Nm) for n in (120, 236 if bar == 2 else 240,
                                                                                           360)]  # fmt: skip
