@@ -19,6 +19,7 @@ from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from . import warmup
 from .compute import SessionRunner, cached_simulate
+from .docs_links import link_docs
 from .lessons import BY_TITLE
 from .safe import plain, plain_html
 from .state import (
@@ -332,7 +333,8 @@ class Controls(pn.viewable.Viewer):
 
     def _advanced_widget(self, name: str, d: dict):
         prm = self.state.param[name]
-        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. Source: {d['provenance']}."
+        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. "
+        desc += f"Source: {link_docs(d['provenance'])}."  # docs citations link to the docs the app serves
         if isinstance(getattr(self.state, name), bool):
             w = pn.widgets.Checkbox(label=prm.label, value=getattr(self.state, name))
         elif prm.__class__.__name__ == "Selector":

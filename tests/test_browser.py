@@ -3,7 +3,7 @@
 Run in CI (never skipped there, see conftest.py). The plots' data are read in the page from
 the named Bokeh data sources, ``Bokeh.documents[0].get_model_by_name(name).data``.
 The timings printed here (and written with the screenshot, conftest.screenshot_dir) are
-the figures quoted in the README ("Response times"); ``python scripts/screenshots.py``
+the figures quoted in docs/dashboard-guide.md ("Response times"); ``python scripts/screenshots.py``
 writes them and the screenshot to docs/. A plain test run changes no tracked file.
 """
 
