@@ -139,7 +139,7 @@ def test_paper_folder_refuses_a_file_and_odd_names(tmp_path):
     f.write_text("x")
     with pytest.raises(NotADirectoryError):
         paper.write_folder(f, [("index.html", "x")])
-    for name in ("../x.html", "", "a/b.csv", ".."):
+    for name in (os.path.join("..", "x.html"), "", "a/b.csv", ".."):  # a parent-folder name is refused
         with pytest.raises(ValueError, match="not a plain file name"):
             paper.write_folder(tmp_path / "p", [(name, "x")])
     assert not (tmp_path / "p").exists()
