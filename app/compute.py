@@ -9,7 +9,13 @@ Every run has an owner and a budget: it runs with ``timeout_s = RUN_BUDGET_S`` (
 ``$RVMODEL_RUN_BUDGET_S``) and a :class:`rvmodel.CancelToken` that the session cancels when
 it ends or when a newer request supersedes a slow run. The pool of worker threads is
 bounded (``$RVMODEL_WORKERS``, default 4) and a session has at most one run in it at a
-time, so one session can never take all workers.
+time, so one session can never take all workers. The sessions' runs are thus served in
+turn (first come, first served, one each), apart from the studies' points, which run in a
+pool of their own (:mod:`app.fairshare`) at a lower priority.
+
+A session whose browser has gone (the page closed, the network lost) has its work
+cancelled within seconds (:func:`watch_connection`), not when the server discards the
+session (15-30 s later with Bokeh's defaults).
 """
 
 from __future__ import annotations
@@ -87,6 +93,7 @@ class SessionRunner:
 
     def __init__(self, doc, budget_s: float | None = None, executor: ThreadPoolExecutor | None = None):
         self.doc = doc
+        watch_connection(doc, self.suspend)
         self.budget_s = RUN_BUDGET_S if budget_s is None else budget_s
         self.executor = executor or _EXECUTOR
         self.busy = False
@@ -189,9 +196,55 @@ class SessionRunner:
     def close(self, *args) -> None:
         """The session ended: cancel its run, drop what is pending, apply nothing more."""
         self.closed = True
+        self.suspend("session closed")
+
+    def suspend(self, reason: str = "browser gone") -> None:
+        """The browser has gone: cancel the run in flight and drop what is pending.
+
+        (Not :meth:`close`: should the same page reconnect, its next change runs as usual.)
+        """
         self.pending = None
         if self.token is not None:
-            self.token.cancel("session closed")
+            self.token.cancel(reason)
+
+
+#: A session's browser gone for this long (s) has its work cancelled; checked every
+#: CONNECTION_CHECK_MS. (A closed page unsubscribes at once; a lost network when the
+#: websocket times out.)
+DISCONNECT_GRACE_S = 1.0
+CONNECTION_CHECK_MS = 1000
+
+
+def watch_connection(doc, on_lost) -> bool:
+    """Call ``on_lost()`` each time a served session's browser has been gone DISCONNECT_GRACE_S.
+
+    A periodic callback of the session's document reads its Bokeh server session's
+    connection count. A session is watched once it has been connected (a session whose
+    page never opened its websocket has no work to stop). Returns False (nothing
+    watched) for a document that is not served (tests, ``pn.serve`` stand-ins).
+    """
+    context = getattr(doc, "session_context", None)
+    if context is None or not hasattr(doc, "add_periodic_callback"):
+        return False
+    seen = {"connected": False, "lost": False}
+
+    def check():
+        session = getattr(context, "session", None)
+        if session is None or getattr(session, "destroyed", False):
+            return
+        if session.connection_count > 0:
+            seen.update(connected=True, lost=False)
+        elif (
+            seen["connected"]
+            and not seen["lost"]
+            and session.milliseconds_since_last_unsubscribe > 1e3 * DISCONNECT_GRACE_S
+        ):
+            seen["lost"] = True
+            log.info("session %s: browser gone, its work is cancelled", getattr(context, "id", "?"))
+            on_lost()
+
+    doc.add_periodic_callback(check, CONNECTION_CHECK_MS)
+    return True
 
 
 #: A run still going after this (s) yields the CPU to the quick ones: its worker thread's

@@ -4,11 +4,18 @@ One or two parameters with their ranges (n points each, at most :data:`MAX_POINT
 request) and one or more outputs (summary scalars of :func:`rvmodel.simulate`); every other
 parameter is the single-run view's. The sweep is :func:`rvmodel.sweep`, the same engine as
 ``rvmodel sweep``: on the Dask cluster named by ``RVMODEL_DASK_SCHEDULER`` when it is set,
-otherwise on a process pool shared by the server's sessions (its workers run at a lower
-priority, so that the single-run views of other sessions stay quick). Progress shows as the
-points finish; *Cancel* drops the points not yet started. One parameter: lines; two: a heat
-map per output. A click on a point opens that operating point in the single-run view. The
-table downloads as CSV (the format of ``rvmodel sweep --out``).
+otherwise on a process pool shared by the server's sessions in fair shares
+(:mod:`app.fairshare`: the sessions' studies take turns point by point; its workers run at
+a lower priority, so that the single-run views of other sessions stay quick). Every point
+has a time budget (:data:`POINT_BUDGET_S`); a point over it is a failed point with that
+message. Progress shows as the points finish; *Cancel* drops the points not yet started
+and stops the running ones, and so does the browser going away (:func:`app.compute.watch_connection`).
+One parameter: lines; two: a heat map per output. A click on a point opens that operating
+point in the single-run view. The table downloads as CSV (the format of ``rvmodel sweep --out``).
+
+A request the view cannot run (a number of points that is empty, below 1 or over
+:data:`MAX_POINTS`, an empty end of a range) is named in the page as soon as it is typed,
+and *Run study* then refuses it with that message (it never runs the previous values).
 
 :class:`StudyState` holds the choices and the results (no Panel import, testable without a
 server); :class:`StudiesView` draws it.
@@ -31,10 +38,16 @@ import param
 import rvmodel
 from rvmodel import sweeps
 
+from .fairshare import FairPool
+
 log = logging.getLogger(__name__)
 
 #: Most points of one study request (n1 x n2): a request is bounded, whoever sends it.
 MAX_POINTS = 400
+#: Time budget of one study point, s (``$RVMODEL_STUDY_POINT_BUDGET_S``; default: the single run's).
+POINT_BUDGET_S = float(os.environ.get("RVMODEL_STUDY_POINT_BUDGET_S", "0") or 0) or None
+#: Worker processes of the shared study pool (``$RVMODEL_STUDY_WORKERS``; default: the cores).
+STUDY_WORKERS = int(os.environ.get("RVMODEL_STUDY_WORKERS", "0") or 0) or (os.cpu_count() or 1)
 #: Environment variable naming a Dask scheduler ("tcp://HOST:PORT") for the studies.
 DASK_ENV = "RVMODEL_DASK_SCHEDULER"
 NONE = "(none)"
@@ -67,40 +80,45 @@ def study_fields(state_cls) -> list[str]:
 
 # --- the engine, shared by the sessions of this server process ---------------------------
 _ENGINE_LOCK = threading.Lock()
-_POOL = None  # module level on purpose: one process pool per server, holds no session object
+_FAIR: FairPool | None = None  # module level on purpose: one pool per server, holds no session object
 _CLIENTS: dict[str, object] = {}
 
 
-def engine() -> dict:
-    """Keyword arguments for :func:`rvmodel.sweep`: a Dask client or the shared process pool."""
-    global _POOL
-    address = os.environ.get(DASK_ENV, "").strip()
+def fair_pool() -> FairPool:
+    """The server's study pool, shared fairly by the sessions (made on first use)."""
+    global _FAIR
     with _ENGINE_LOCK:
-        if address:
+        if _FAIR is None:
+            _FAIR = FairPool(STUDY_WORKERS, lambda flags: sweeps.process_pool(STUDY_WORKERS, 10, flags))
+        return _FAIR
+
+
+def engine() -> dict:
+    """Keyword arguments for :func:`rvmodel.sweep`: a Dask client, or a session's share of the pool."""
+    address = os.environ.get(DASK_ENV, "").strip()
+    if address:
+        with _ENGINE_LOCK:
             client = _CLIENTS.get(address)
             if client is None or client.status not in ("running", "connecting"):
                 from distributed import Client
 
                 client = _CLIENTS[address] = Client(address, timeout="10s")
             return {"client": client}
-        if _POOL is None:
-            _POOL = sweeps.process_pool(os.cpu_count() or 1, niceness=10)
-        return {"executor": _POOL}
+    return {"executor": fair_pool().session()}
 
 
-def _drop_broken_pool(exc: BaseException) -> None:
-    """A worker of the shared pool died (killed, out of memory): the next study starts a new pool."""
-    global _POOL
-    from concurrent.futures.process import BrokenProcessPool
+def point_budget_s() -> float:
+    """The time budget of one study point, s."""
+    from .compute import RUN_BUDGET_S
 
-    if isinstance(exc, BrokenProcessPool):
-        with _ENGINE_LOCK:
-            _POOL = None
+    return POINT_BUDGET_S or RUN_BUDGET_S
 
 
 def engine_name() -> str:
     address = os.environ.get(DASK_ENV, "").strip()
-    return f"the Dask cluster at {address}" if address else f"{os.cpu_count() or 1} local worker processes"
+    if address:
+        return f"the Dask cluster at {address}"
+    return f"{STUDY_WORKERS} local worker processes shared by the sessions in turn"
 
 
 # --- state ---------------------------------------------------------------------------------
@@ -112,13 +130,15 @@ class StudyState(param.Parameterized):
     """
 
     param1 = param.Selector(default="inlet_pressure_bar_g", objects=["inlet_pressure_bar_g"], label="Parameter 1")
-    start1 = param.Number(1.0, label="from")
-    stop1 = param.Number(5.0, label="to")
-    n1 = param.Integer(5, bounds=(1, MAX_POINTS), label="points")
+    # no bounds on the request's numbers: a value out of range (or a cleared field) must
+    # reach the state, to be named in the page and refused, not dropped by param
+    start1 = param.Number(1.0, allow_None=True, label="from")
+    stop1 = param.Number(5.0, allow_None=True, label="to")
+    n1 = param.Integer(5, allow_None=True, label="points")
     param2 = param.Selector(default="speed_rpm", objects=[NONE, "speed_rpm"], label="Parameter 2")
-    start2 = param.Number(120.0, label="from")
-    stop2 = param.Number(600.0, label="to")
-    n2 = param.Integer(5, bounds=(1, MAX_POINTS), label="points")
+    start2 = param.Number(120.0, allow_None=True, label="from")
+    stop2 = param.Number(600.0, allow_None=True, label="to")
+    n2 = param.Integer(5, allow_None=True, label="points")
     outputs = param.ListSelector(
         default=["peak_output_torque_Nm", "mean_output_torque_Nm"], objects=[k for k, *_ in OUTPUTS], label="Outputs"
     )
@@ -128,6 +148,7 @@ class StudyState(param.Parameterized):
     done = param.Integer(0)
     failed = param.Integer(0)
     message = param.String("")
+    problem = param.String("", doc="What is wrong with the request as it stands ('' if it can run).")
     first_error = param.String("")
     rows = param.Parameter(None, doc="{point: row} finished so far (a new dict at each update).")
     table = param.Parameter(None, doc="The sweep's DataFrame when it has finished or been cancelled.")
@@ -143,8 +164,10 @@ class StudyState(param.Parameterized):
         self.dispatch = dispatch or (lambda fn: fn())
         self._engine = run_engine
         self._cancel: threading.Event | None = None
+        self._executor = None  # the running study's share of the pool (to stop its points)
         self.thread: threading.Thread | None = None
         self.base: rvmodel.Parameters | None = None
+        self.param.watch(self._check, ["param1", "param2", "start1", "stop1", "n1", "start2", "stop2", "n2", "outputs"])
 
     # --- the request ---------------------------------------------------------------------
     def axes(self) -> dict[str, np.ndarray]:
@@ -154,6 +177,11 @@ class StudyState(param.Parameterized):
             if self.param2 == self.param1:
                 raise ValueError("choose two different parameters (or none as the second)")
             axes[self.param2] = (self.start2, self.stop2, self.n2)
+        for which, (_, _, k) in enumerate(axes.values(), 1):
+            if k is None:
+                raise ValueError(f"give the number of points of parameter {which} (1 to {MAX_POINTS})")
+            if not 1 <= k <= MAX_POINTS:
+                raise ValueError(f"{k} points of parameter {which}: give 1 to {MAX_POINTS}")
         n = math.prod(a[2] for a in axes.values())
         if n > MAX_POINTS:
             raise ValueError(f"{n} points requested; a study runs at most {MAX_POINTS} (n1 × n2)")
@@ -169,6 +197,15 @@ class StudyState(param.Parameterized):
             raise ValueError("choose at least one output")
         return out
 
+    def _check(self, *events) -> None:
+        """Name what is wrong with the request as soon as it is typed (``problem``)."""
+        try:
+            self.axes()
+        except ValueError as exc:
+            self.problem = str(exc)
+        else:
+            self.problem = ""
+
     def start(self, base: rvmodel.Parameters) -> bool:
         """Start the sweep over ``base`` in the background; False (and a message) if refused."""
         if self.running:
@@ -176,27 +213,34 @@ class StudyState(param.Parameterized):
         try:
             axes = self.axes()
         except ValueError as exc:
-            self.message = f"Not started: {exc}"
+            self.param.update(problem=str(exc), message=f"Not started: {exc}")
             return False
         total = math.prod(len(v) for v in axes.values())
         self.base = base
         self._cancel = threading.Event()
+        kwargs = self._engine()
+        self._executor = kwargs.get("executor")
         self.param.update(
             running=True, total=total, done=0, failed=0, rows={}, table=None, grid=axes, first_error="",
             message=f"Running {total} points on {engine_name()}…",
         )  # fmt: skip
-        self.thread = threading.Thread(target=self._run, args=(axes, base, self._cancel), daemon=True,
+        self.thread = threading.Thread(target=self._run, args=(axes, base, self._cancel, kwargs), daemon=True,
                                        name="rvmodel-study")  # fmt: skip
         self.thread.start()
         return True
 
-    def cancel(self) -> None:
-        if self._cancel is not None and self.running:
+    def cancel(self, why: str = "") -> None:
+        """Stop the study: drop the points not started, stop the running ones (any thread)."""
+        if self._cancel is not None and not self._cancel.is_set():
             self._cancel.set()
-            self.message = "Cancelling: the points not yet started are dropped…"
+            stop = getattr(self._executor, "stop", None)
+            if stop is not None:
+                stop()  # the running points stop within an integrator step
+            if self.running:
+                self.dispatch(lambda: setattr(self, "message", why or "Cancelling: the running points are stopped…"))
 
     # --- on the sweep's thread -----------------------------------------------------------------
-    def _run(self, axes, base, cancel):
+    def _run(self, axes, base, cancel, kwargs):
         def progress(p: sweeps.SweepProgress):
             rows = dict(p.rows)
             done, failed = p.done, p.failed
@@ -204,10 +248,10 @@ class StudyState(param.Parameterized):
             self.dispatch(lambda: self.param.update(rows=rows, done=done, failed=failed, first_error=err))
 
         try:
-            table = rvmodel.sweep(axes, base, batch_size=1, on_progress=progress, cancel=cancel, **self._engine())
+            table = rvmodel.sweep(axes, base, batch_size=1, on_progress=progress, cancel=cancel,
+                                  point_timeout_s=point_budget_s(), **kwargs)  # fmt: skip
         except Exception as exc:  # the engine itself failed (a lost cluster, ...): say so, keep serving
             log.exception("study failed")
-            _drop_broken_pool(exc)
             msg = f"The study failed: {type(exc).__name__}: {exc}"
             self.dispatch(lambda: self.param.update(running=False, message=msg))
             return
@@ -325,7 +369,7 @@ class StudiesView:
         self.run_button.on_click(lambda e: self.start())
         self.cancel_button.on_click(lambda e: s.cancel())
         s.param.watch(self._on_param, ["param1", "param2"])
-        s.param.watch(self._show_progress, ["running", "done", "failed", "total", "message", "first_error"])
+        s.param.watch(self._show_progress, ["running", "done", "failed", "total", "message", "first_error", "problem"])
         s.param.watch(self._update_data, ["rows"])
         self._on_param()
         self._show_progress()
@@ -372,6 +416,8 @@ class StudiesView:
             parts.append(_escaped(s.message))
         if s.first_error:
             parts.append(f"<span style='color:#a00'>First failure: {_escaped(s.first_error)}</span>")
+        if s.problem and not s.running and not s.message.startswith("Not started"):
+            parts.append(f"<span style='color:#a00'>Cannot run this: {_escaped(s.problem)}</span>")
         self.status.object = "<br>".join(parts)
 
     # --- plots ---------------------------------------------------------------------------------
@@ -469,6 +515,9 @@ class StudiesView:
                     state._cancel.set()
 
         state.dispatch = dispatch
+        from .compute import watch_connection
+
+        watch_connection(doc, lambda: state.cancel("Cancelled: the page was closed or lost its connection."))
 
     def _csv_file(self):
         names = "_".join(self.state.grid or ["study"])

@@ -40,8 +40,10 @@ class CancelToken:
     (True, 'cancelled')
     """
 
-    def __init__(self):
-        self.flag = np.zeros(1, dtype=np.int64)
+    def __init__(self, flag: np.ndarray | None = None):
+        # ``flag``: an int64 array of length 1 to use as the flag, e.g. a view of memory
+        # shared with another process (a sweep's pool: the parent cancels a running point)
+        self.flag = np.zeros(1, dtype=np.int64) if flag is None else flag
         self.reason: str | None = None
         self._lock = threading.Lock()
 

@@ -29,7 +29,11 @@ Where the points run (the table is the same, point by point; only ``runtime_s`` 
 
 A sweep is cancelled by setting ``cancel`` (a :class:`threading.Event`): points not yet
 started are not run (pending tasks are cancelled on the pool or the cluster) and are
-recorded with status ``cancelled``; a task already running finishes its batch.
+recorded with status ``cancelled``; a task already running finishes its batch, unless it
+runs in a pool made with ``process_pool(cancel_flags=...)`` through an executor that sets
+its slot's flag (the dashboard's: the running point stops within a step, see
+:func:`in_cancel_slot`). ``point_timeout_s`` gives every point a time budget: a point
+over it stops and is recorded as an error (``RunTimeout: this case needs more than …``).
 """
 
 from __future__ import annotations
@@ -146,20 +150,34 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
 
 
-def run_batch(base: dict, batch: list[tuple[int, dict]], per_angle: bool = False) -> list[tuple[int, dict, str | None]]:
+def run_batch(
+    base: dict, batch: list[tuple[int, dict]], per_angle: bool = False, timeout_s: float | None = None
+) -> list[tuple[int, dict, str | None]]:
     """Run ``batch`` [(point number, {field: value})] over the parameters ``base`` (a dict).
 
     Returns [(point number, row, per-angle CSV text or None)]. Never raises for a point:
     a failure becomes a row with status ``error`` and the exception's one-line message.
-    A module-level function so that process pools and Dask workers import it by name.
+    ``timeout_s``: each point's time budget (s; None: none). A module-level function so
+    that process pools and Dask workers import it by name.
     """
+    from .cancel import CancelToken, RunCancelled, RunTimeout
     from .solver import simulate
 
     out = []
     for index, changes in batch:
+        flag = _slot_flag()
+        token = CancelToken(flag) if flag is not None else None
         try:
-            res = simulate(Parameters(**{**base, **changes}))
+            if token is None and timeout_s is None:
+                res = simulate(Parameters(**{**base, **changes}))
+            else:
+                res = simulate(Parameters(**{**base, **changes}), timeout_s=timeout_s, cancel=token)
         except Exception as exc:  # noqa: BLE001 - every failure is recorded, the sweep goes on
+            if isinstance(exc, RunTimeout) and flag is not None:
+                flag[0] = 0  # the budget set the shared flag, not the parent: the next point runs
+            elif isinstance(exc, RunCancelled) and not isinstance(exc, RunTimeout):
+                out.append((index, {"status": STATUS_CANCELLED, "error": "stopped: the sweep was cancelled"}, None))
+                continue
             out.append((index, {"status": STATUS_ERROR, "error": _one_line(exc)}, None))
             continue
         row = {"status": STATUS_OK, "error": ""}
@@ -168,17 +186,26 @@ def run_batch(base: dict, batch: list[tuple[int, dict]], per_angle: bool = False
     return out
 
 
-def _safe_run_batch(base, batch, per_angle):
+def _safe_run_batch(base, batch, per_angle, timeout_s=None):
     """run_batch, but a failure of the batch itself (not of a point) fails its points."""
     try:
-        return run_batch(base, batch, per_angle)
+        return run_batch(base, batch, per_angle, timeout_s)
     except Exception as exc:  # noqa: BLE001
         msg = _one_line(exc)
         return [(i, {"status": STATUS_ERROR, "error": msg}, None) for i, _ in batch]
 
 
-def _worker_init(niceness: int = 0) -> None:
+#: In a worker of a pool made with ``cancel_flags``: the shared int64 flags, and the slot
+#: of the task running now (set by :func:`in_cancel_slot`).
+_CANCEL_FLAGS = None
+_SLOT: int | None = None
+
+
+def _worker_init(niceness: int = 0, cancel_flags=None) -> None:
     """Process-pool worker start: lower the priority if asked (the dashboard's pool)."""
+    global _CANCEL_FLAGS
+    if cancel_flags is not None:
+        _CANCEL_FLAGS = np.frombuffer(cancel_flags, dtype=np.int64)
     if niceness:
         try:
             os.nice(niceness)
@@ -186,18 +213,43 @@ def _worker_init(niceness: int = 0) -> None:
             pass
 
 
-def process_pool(workers: int | None = None, niceness: int = 0) -> ProcessPoolExecutor:
+def process_pool(workers: int | None = None, niceness: int = 0, cancel_flags=None) -> ProcessPoolExecutor:
     """A process pool for sweeps: ``workers`` processes (default: all cores), started fresh.
 
     Started with "spawn": a forked child of a process with threads (a server) can
     deadlock; a spawned one imports rvmodel and loads the compiled model from the disk cache.
+    ``cancel_flags``: shared int64 flags (``cancel_flag_array(n)``), one per task slot: a
+    task submitted as ``in_cancel_slot(slot, fn, ...)`` stops its running point when the
+    parent sets ``flags[slot] = 1``.
     """
     return ProcessPoolExecutor(
         max_workers=workers or os.cpu_count() or 1,
         mp_context=multiprocessing.get_context("spawn"),
         initializer=_worker_init,
-        initargs=(niceness,),
+        initargs=(niceness, cancel_flags),
     )
+
+
+def cancel_flag_array(n: int):
+    """``n`` int64 cancel flags in memory shared with the workers of a spawned pool (all 0)."""
+    return multiprocessing.get_context("spawn").RawArray("q", n)
+
+
+def in_cancel_slot(slot: int, fn, *args):
+    """In a pool worker: ``fn(*args)`` with its points' cancel tokens on the shared flag ``slot``."""
+    global _SLOT
+    _SLOT = slot
+    try:
+        return fn(*args)
+    finally:
+        _SLOT = None
+
+
+def _slot_flag():
+    """The shared flag of the task running in this worker (a length-1 view), or None."""
+    if _CANCEL_FLAGS is None or _SLOT is None:
+        return None
+    return _CANCEL_FLAGS[_SLOT : _SLOT + 1]
 
 
 # --- progress -----------------------------------------------------------------------------
@@ -246,15 +298,15 @@ def _auto_batch_size(n_points: int, n_workers: int) -> int:
     return max(1, min(4, math.ceil(n_points / (8 * max(1, n_workers)))))
 
 
-def _run_local(base, batches, per_angle, cancel):
+def _run_local(base, batches, per_angle, cancel, timeout_s=None):
     for batch in batches:
         if cancel.is_set():
             return
-        yield run_batch(base, batch, per_angle)
+        yield run_batch(base, batch, per_angle, timeout_s)
 
 
-def _run_executor(executor: Executor, base, batches, per_angle, cancel):
-    futures = [executor.submit(_safe_run_batch, base, batch, per_angle) for batch in batches]
+def _run_executor(executor: Executor, base, batches, per_angle, cancel, timeout_s=None):
+    futures = [executor.submit(_safe_run_batch, base, batch, per_angle, timeout_s) for batch in batches]
     try:
         pending = set(futures)
         while pending:
@@ -274,11 +326,12 @@ def _run_executor(executor: Executor, base, batches, per_angle, cancel):
             f.cancel()
 
 
-def _run_dask(client, base, batches, per_angle, cancel):
+def _run_dask(client, base, batches, per_angle, cancel, timeout_s=None):
     from distributed import as_completed
 
     # pure=False: every submission runs (a re-run after a model change must not reuse a result)
-    futures = client.map(_safe_run_batch, [base] * len(batches), batches, [per_angle] * len(batches), pure=False)
+    n = len(batches)
+    futures = client.map(_safe_run_batch, [base] * n, batches, [per_angle] * n, [timeout_s] * n, pure=False)
     batch_of = {f.key: batch for f, batch in zip(futures, batches, strict=True)}
     try:
         stream = as_completed(futures, with_results=False)
@@ -323,6 +376,7 @@ def sweep(
     progress: bool = False,
     on_progress: Callable[[SweepProgress], None] | None = None,
     cancel: threading.Event | None = None,
+    point_timeout_s: float | None = None,
 ) -> pd.DataFrame:
     """Simulate every point of ``grid`` over ``base``; one row per point (module docstring).
 
@@ -344,6 +398,8 @@ def sweep(
     progress : show a tqdm progress bar (points done, failures, rate) on stderr
     on_progress : called with a :class:`SweepProgress` after every finished batch
     cancel : threading.Event; set it to stop the sweep (points not run: status ``cancelled``)
+    point_timeout_s : time budget of each point, s (default none); a point over it is an
+        error row ``RunTimeout: this case needs more than … s; …``
 
     Returns
     -------
@@ -376,17 +432,17 @@ def sweep(
     try:
         if client is not None:
             size = batch_size or _auto_batch_size(len(points), _dask_workers(client))
-            runs = _run_dask(client, base_dict, _batches(points, size), keep_text, cancel)
+            runs = _run_dask(client, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
         elif executor is not None:
             n = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
             size = batch_size or _auto_batch_size(len(points), n)
-            runs = _run_executor(executor, base_dict, _batches(points, size), keep_text, cancel)
+            runs = _run_executor(executor, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
         elif (workers or os.cpu_count() or 1) <= 1 or len(points) <= 1:
-            runs = _run_local(base_dict, _batches(points, batch_size or 1), keep_text, cancel)
+            runs = _run_local(base_dict, _batches(points, batch_size or 1), keep_text, cancel, point_timeout_s)
         else:
             n = workers or os.cpu_count() or 1
             size = batch_size or _auto_batch_size(len(points), n)
-            runs = _collect_pool(n, base_dict, _batches(points, size), keep_text, cancel)
+            runs = _collect_pool(n, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
         rows, written = _gather(runs, len(points), folder, progress, on_progress, cancel)
     finally:
         if own_client is not None:
@@ -394,10 +450,10 @@ def sweep(
     return _table(names, points, rows, written, folder, base_dict, cancel.is_set())
 
 
-def _collect_pool(n, base, batches, per_angle, cancel):
+def _collect_pool(n, base, batches, per_angle, cancel, timeout_s=None):
     pool = process_pool(n)
     try:
-        yield from _run_executor(pool, base, batches, per_angle, cancel)
+        yield from _run_executor(pool, base, batches, per_angle, cancel, timeout_s)
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
 
@@ -412,7 +468,7 @@ def _gather(runs, total, folder, progress, on_progress, cancel):
             failed = 0
             for index, row, text in results:
                 rows[index] = row
-                failed += row["status"] != STATUS_OK
+                failed += row["status"] == STATUS_ERROR
                 if text is not None and folder is not None:
                     _write_text(folder / _per_angle_name(index), text)
                     written.add(index)
