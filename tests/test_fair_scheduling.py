@@ -9,6 +9,7 @@ Behaviour, not speed: orders of events, states and messages; the time limits are
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
@@ -255,7 +256,8 @@ def test_a_number_of_points_out_of_range_is_named_and_refused(typed, message):
     view.state._engine = lambda: {"workers": 1}
     view.state.param.update(n1=2, n2=3)
     widget = view.inputs["n1"]
-    widget._process_events({"value": typed})  # what the browser sends when the field is typed in
+    with contextlib.suppress(ValueError):  # (the old code: param refused it; the server only logs that)
+        widget._process_events({"value": typed})  # what the browser sends when the field is typed in
     assert view.state.n1 == typed  # the value reached the state ...
     assert f"Cannot run this: {message}" in view.status.object  # ... and the page names the problem
     view.run_button.clicks += 1  # "Run study"
@@ -269,6 +271,7 @@ def test_a_number_of_points_out_of_range_is_named_and_refused(typed, message):
 def test_an_emptied_range_end_is_named():
     db = Dashboard()
     view = db.studies
-    view.inputs["stop1"]._process_events({"value": None})
+    with contextlib.suppress(ValueError):
+        view.inputs["stop1"]._process_events({"value": None})
     assert view.state.stop1 is None
     assert "Cannot run this: inlet_pressure_bar_g: give both ends of the range" in view.status.object

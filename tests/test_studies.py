@@ -268,17 +268,18 @@ def test_a_broken_pool_is_replaced(monkeypatch):
     import os
     import signal
 
-    first = studies.engine()["executor"]
+    fair = studies.fair_pool()
     s = studies.StudyState(studies.study_fields(DashboardState), param1="speed_rpm", start1=100.0, stop1=400.0,
                            n1=100, param2=studies.NONE)  # fmt: skip
     assert s.start(DashboardState().parameters())
     deadline = time.time() + 60
     while s.done < 1 and time.time() < deadline:
         time.sleep(0.02)
+    first = fair._pool  # the process pool under the sessions' fair shares
     os.kill(next(iter(first._processes)), signal.SIGKILL)
     _wait(s)
     assert s.message.startswith("The study failed: BrokenProcessPool")
-    assert studies.engine()["executor"] is not first
+    assert fair._pool is not first
     s.param.update(n1=2)
     assert s.start(DashboardState().parameters())
     _wait(s)
