@@ -306,7 +306,8 @@ def _run_local(base, batches, per_angle, cancel, timeout_s=None):
 
 
 def _run_executor(executor: Executor, base, batches, per_angle, cancel, timeout_s=None):
-    futures = [executor.submit(_safe_run_batch, base, batch, per_angle, timeout_s) for batch in batches]
+    budget = () if timeout_s is None else (timeout_s,)  # (no budget: the call of before)
+    futures = [executor.submit(_safe_run_batch, base, batch, per_angle, *budget) for batch in batches]
     try:
         pending = set(futures)
         while pending:
@@ -331,7 +332,8 @@ def _run_dask(client, base, batches, per_angle, cancel, timeout_s=None):
 
     # pure=False: every submission runs (a re-run after a model change must not reuse a result)
     n = len(batches)
-    futures = client.map(_safe_run_batch, [base] * n, batches, [per_angle] * n, [timeout_s] * n, pure=False)
+    budget = () if timeout_s is None else ([timeout_s] * n,)
+    futures = client.map(_safe_run_batch, [base] * n, batches, [per_angle] * n, *budget, pure=False)
     batch_of = {f.key: batch for f, batch in zip(futures, batches, strict=True)}
     try:
         stream = as_completed(futures, with_results=False)
