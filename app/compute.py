@@ -98,6 +98,7 @@ class SessionRunner:
         self.executor = executor or _EXECUTOR
         self.busy = False
         self.closed = False
+        self.suspended = False  # the browser has gone: start nothing until it asks again
         self.pending: rvmodel.Parameters | None = None
         self.token: rvmodel.CancelToken | None = None
         self.started = 0.0
@@ -111,6 +112,7 @@ class SessionRunner:
             return
         if self.closed:
             return
+        self.suspended = False
         state.computing = True
         if self.busy:
             self.pending = p
@@ -143,7 +145,9 @@ class SessionRunner:
     def _apply_held(self, state, p, future: Future) -> None:
         self.busy = False
         self.token = None
-        if self.pending is None:
+        if self.suspended:
+            self.pending = None
+        elif self.pending is None:
             try:  # the last value wins: if the controls moved on without a request, run them
                 now = state.parameters()
             except ValueError:
@@ -203,6 +207,7 @@ class SessionRunner:
 
         (Not :meth:`close`: should the same page reconnect, its next change runs as usual.)
         """
+        self.suspended = True
         self.pending = None
         if self.token is not None:
             self.token.cancel(reason)

@@ -3,6 +3,7 @@
     python scripts/class_load.py                      # the class: 30 sessions, 5 of them run 100-point studies
     python scripts/class_load.py --quick              # a smoke run: 6 sessions, 2 studies of 12 points
     python scripts/class_load.py --markdown docs/class-load.md   # also write the figures as a MyST page
+    python scripts/class_load.py --gone-only --json F # only the browser-gone check (tests/test_fair_scheduling.py)
 
 Bounded: the server listens on 127.0.0.1 only, on a free port, and is stopped at the end;
 every wait has a limit (``--max-seconds`` for the whole study phase).
@@ -300,6 +301,9 @@ def browser_gone(server: Server, points: int, watch_s: float) -> dict:
     from bokeh.events import ButtonClick
 
     a, b = Client(server.url), Client(server.url)
+    # the pool's workers started (a first study): their start-up is not the session's work
+    start_study(b, 1, 2)
+    b.run_until(lambda: _study_points(b) >= 2, 300.0)
     for c in (a, b):
         for name, value in SLOW_FIELDS.items():
             c.model("Spinner", name).value = value
@@ -397,6 +401,23 @@ computers would not: the figures are on the pessimistic side.
 """
 
 
+def gone_only(args) -> dict:
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
+    out = dict(load_before=load_average())
+    server = Server(args.serve_arg)
+    try:
+        Client(server.url).close()  # the warm-up
+        out["idle_before"] = round(server.cores_busy(2.0), 3)
+        out["browser_gone"] = browser_gone(server, 20, 30.0)
+    finally:
+        server.stop()
+    out["load_after"] = load_average()
+    print(json.dumps(out, indent=2))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+    return out
+
+
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="smoke run: 6 sessions, 2 studies of 12 points")
@@ -410,7 +431,10 @@ def main(argv=None) -> dict:
     ap.add_argument("--markdown", metavar="FILE", help="write the figures as a MyST page")
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--serve-arg", action="append", default=[], help="an extra `panel serve` option")
+    ap.add_argument("--gone-only", action="store_true", help="only the browser-gone check")
     args = ap.parse_args(argv)
+    if args.gone_only:
+        return gone_only(args)
     if args.quick:
         args.sessions, args.studies, args.points, args.client_procs = 6, 2, 20, 2
     n1 = max(1, args.points // 10)

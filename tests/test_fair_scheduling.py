@@ -12,7 +12,7 @@ from __future__ import annotations
 import contextlib
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 
 import pytest
 
@@ -211,9 +211,18 @@ class _Doc:
             fn()
 
 
+class _Executor:
+    def __init__(self):
+        self.submitted = []
+
+    def submit(self, *args):
+        self.submitted.append(args)
+        return Future()
+
+
 def test_a_session_whose_browser_has_gone_has_its_run_and_study_cancelled():
     doc = _Doc()
-    runner = compute.SessionRunner(doc)
+    runner = compute.SessionRunner(doc, executor=_Executor())
     db = Dashboard()
     db.studies.serve(doc)
     assert len(doc.callbacks) == 2  # the runner's watch and the study's
@@ -237,7 +246,15 @@ def test_a_session_whose_browser_has_gone_has_its_run_and_study_cancelled():
     doc.tick()
     assert token.cancelled and token.reason == "browser gone" and runner.pending is None
     assert state._cancel.is_set() and state.message.startswith("Cancelled: the page was closed")
+    # the cancelled run comes back: the controls' newer values are not run for a page that has gone
+    cancelled = Future()
+    cancelled.set_exception(rvmodel.RunCancelled("browser gone"))
+    runner.busy = True
+    runner._apply_held(db.state, db.state.parameters().replace(speed_rpm=999.0), cancelled)
+    assert runner.executor.submitted == [] and not runner.busy
     assert not runner.closed  # should the page reconnect, its next change still runs
+    runner(db.state)
+    assert len(runner.executor.submitted) == 1
 
 
 # --- N9: a number of points the view cannot run is named, and refused ------------------------
@@ -275,3 +292,26 @@ def test_an_emptied_range_end_is_named():
         view.inputs["stop1"]._process_events({"value": None})
     assert view.state.stop1 is None
     assert "Cannot run this: inlet_pressure_bar_g: give both ends of the range" in view.status.object
+
+
+# --- the real server: closing the page stops the work (N2) ------------------------------------
+@pytest.mark.server
+def test_closing_the_pages_stops_their_work_on_the_real_server(tmp_path):
+    """N2 on `panel serve app` with Bokeh's default session lifetimes: two sessions start work of
+    minutes (a slow single run, a study of slow points), their websockets close, and the
+    server's processes (the pool's too) go idle before Bokeh would even discard the sessions."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    out_path = tmp_path / "gone.json"
+    # in a process of its own: bokeh.client runs event loops of its own
+    proc = subprocess.run([sys.executable, str(root / "scripts" / "class_load.py"), "--gone-only", "--json", str(out_path)],
+                          capture_output=True, text=True, timeout=900, cwd=root)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    gone = json.loads(out_path.read_text())["browser_gone"]
+    assert gone["cores_busy_before_close"] > 0.2, gone  # the slow work really ran
+    # idle before Bokeh's 15 s session lifetime: the app stopped the work itself
+    assert gone["idle_after_s"] is not None and gone["idle_after_s"] < 12, gone
