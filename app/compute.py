@@ -25,6 +25,7 @@ import logging
 import os
 import threading
 import time
+import weakref
 from collections import OrderedDict
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
@@ -215,22 +216,28 @@ class SessionRunner:
 
 #: A session's browser gone for this long (s) has its work cancelled; checked every
 #: CONNECTION_CHECK_MS. (A closed page unsubscribes at once; a lost network when the
-#: websocket times out.)
-DISCONNECT_GRACE_S = 1.0
-CONNECTION_CHECK_MS = 1000
+#: websocket times out. Bokeh does not reconnect a page to its session: nothing is lost.)
+DISCONNECT_GRACE_S = 0.5
+CONNECTION_CHECK_MS = 500
+#: {document: callbacks for its browser going away}; weak: it keeps no session alive
+_ON_LOST: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 
 def watch_connection(doc, on_lost) -> bool:
     """Call ``on_lost()`` each time a served session's browser has been gone DISCONNECT_GRACE_S.
 
-    A periodic callback of the session's document reads its Bokeh server session's
-    connection count. A session is watched once it has been connected (a session whose
-    page never opened its websocket has no work to stop). Returns False (nothing
-    watched) for a document that is not served (tests, ``pn.serve`` stand-ins).
+    One periodic callback per document reads its Bokeh server session's connection count
+    (every callback given for the document is called). A session is watched once it has
+    been connected (a session whose page never opened its websocket has no work to stop).
+    Returns False (nothing watched) for a document that is not served (tests, stand-ins).
     """
     context = getattr(doc, "session_context", None)
     if context is None or not hasattr(doc, "add_periodic_callback"):
         return False
+    if doc in _ON_LOST:
+        _ON_LOST[doc].append(on_lost)
+        return True
+    callbacks = _ON_LOST[doc] = [on_lost]
     seen = {"connected": False, "lost": False}
 
     def check():
@@ -246,7 +253,11 @@ def watch_connection(doc, on_lost) -> bool:
         ):
             seen["lost"] = True
             log.info("session %s: browser gone, its work is cancelled", getattr(context, "id", "?"))
-            on_lost()
+            for fn in list(callbacks):
+                try:
+                    fn()
+                except Exception:  # the others still run
+                    log.exception("cancelling the work of a session whose browser has gone")
 
     doc.add_periodic_callback(check, CONNECTION_CHECK_MS)
     return True

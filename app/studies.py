@@ -29,6 +29,7 @@ import logging
 import math
 import os
 import threading
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -51,6 +52,8 @@ STUDY_WORKERS = int(os.environ.get("RVMODEL_STUDY_WORKERS", "0") or 0) or (os.cp
 #: Environment variable naming a Dask scheduler ("tcp://HOST:PORT") for the studies.
 DASK_ENV = "RVMODEL_DASK_SCHEDULER"
 NONE = "(none)"
+#: A study's page is updated at most this often (s) while it runs (and once at the end).
+PROGRESS_INTERVAL_S = 0.25
 #: Heat maps of at most this many cells have their values written on the cells.
 MAX_LABELLED_CELLS = 64
 
@@ -241,7 +244,13 @@ class StudyState(param.Parameterized):
 
     # --- on the sweep's thread -----------------------------------------------------------------
     def _run(self, axes, base, cancel, kwargs):
+        last = [0.0]
+
         def progress(p: sweeps.SweepProgress):
+            now = time.monotonic()
+            if now - last[0] < PROGRESS_INTERVAL_S:
+                return  # the next one (or the end) shows it: a class's studies must not flood the event loop
+            last[0] = now
             rows = dict(p.rows)
             done, failed = p.done, p.failed
             err = next((r["error"] for _, r in p.rows if r["status"] == sweeps.STATUS_ERROR), "")

@@ -225,7 +225,7 @@ def test_a_session_whose_browser_has_gone_has_its_run_and_study_cancelled():
     runner = compute.SessionRunner(doc, executor=_Executor())
     db = Dashboard()
     db.studies.serve(doc)
-    assert len(doc.callbacks) == 2  # the runner's watch and the study's
+    assert len(doc.callbacks) == 1  # one watch of the document: the runner's and the study's callbacks
     token = runner.token = rvmodel.CancelToken()  # a run in flight
     runner.pending = rvmodel.Parameters()
     state = db.studies.state
