@@ -205,9 +205,11 @@ class StudyState(param.Parameterized):
         try:
             self.axes()
         except ValueError as exc:
-            self.problem = str(exc)
+            problem = str(exc)
         else:
-            self.problem = ""
+            problem = ""
+        stale = self.message.startswith("Not started") and not self.running  # said of the request before
+        self.param.update(problem=problem, **({"message": ""} if stale else {}))
 
     def start(self, base: rvmodel.Parameters) -> bool:
         """Start the sweep over ``base`` in the background; False (and a message) if refused."""
@@ -425,7 +427,7 @@ class StudiesView:
             parts.append(_escaped(s.message))
         if s.first_error:
             parts.append(f"<span style='color:#a00'>First failure: {_escaped(s.first_error)}</span>")
-        if s.problem and not s.running and not s.message.startswith("Not started"):
+        if s.problem and not s.running and s.message != f"Not started: {s.problem}":
             parts.append(f"<span style='color:#a00'>Cannot run this: {_escaped(s.problem)}</span>")
         self.status.object = "<br>".join(parts)
 

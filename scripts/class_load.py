@@ -366,6 +366,8 @@ def markdown(out: dict) -> str:
         ("Machine", f"{out['cores']} cores; load average (1, 5, 15 min) {out['load_before']} before, "
                     f"{out['load_during']} during, {out['load_after']} after"),
         ("Slider think time", f"{out['think'][0]:g}–{out['think'][1]:g} s between releases"),
+        ("Timed phase", f"{out['timed_phase_s']:.0f} s (until the last study finished); the server's processes "
+                        f"used {out['server_cores_busy_during']:.2f} cores on average"),
         ("Slider releases timed", f"{s['n']} ({s['timeouts']} without a plot within 60 s)"),
         ("Release → plot, median", f"{s['median_s']:.2f} s (target ≤ 1 s: {ok(s['median_s'] <= 1)})"),
         ("Release → plot, 95th percentile", f"{s['p95_s']:.2f} s (target ≤ 3 s: {ok(s['p95_s'] <= 3)})"),

@@ -315,3 +315,27 @@ def test_closing_the_pages_stops_their_work_on_the_real_server(tmp_path):
     assert gone["cores_busy_before_close"] > 0.2, gone  # the slow work really ran
     # idle before Bokeh's 15 s session lifetime: the app stopped the work itself
     assert gone["idle_after_s"] is not None and gone["idle_after_s"] < 12, gone
+
+
+# --- in the browser (N9) ----------------------------------------------------------------------
+@pytest.mark.browser
+def test_browser_points_out_of_range_are_named_and_not_run(app_server, new_page):
+    import re
+
+    from test_browser import open_dashboard
+
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    page.locator(".bk-tab", has_text="Studies").click()
+    box = page.locator(".study-n1 input")
+    for typed, shown in (("1000000", "1000000 points of parameter 1: give 1 to 400"),
+                         ("-5", "-5 points of parameter 1: give 1 to 400"),
+                         ("", "give the number of points of parameter 1 (1 to 400)")):  # fmt: skip
+        box.fill(typed)
+        box.press("Enter")
+        page.get_by_text(f"Cannot run this: {shown}").wait_for(timeout=20_000)
+        page.get_by_role("button", name="Run study").click()
+        page.get_by_text(f"Not started: {shown}").wait_for(timeout=20_000)
+        assert page.locator("progress").count() == 0 or not page.locator("progress").is_visible()
+        assert not page.get_by_text(re.compile(r"^Running \d+ points")).count()
+    assert errors == [], errors
