@@ -1,7 +1,7 @@
 """A class on one server: the real `panel serve app` driven by 30 websocket sessions at once.
 
     python scripts/class_load.py                      # the class: 30 sessions, 5 of them run 100-point studies
-    python scripts/class_load.py --quick              # a smoke run: 6 sessions, 2 studies of 12 points
+    python scripts/class_load.py --quick              # a smoke run: 6 sessions, 2 studies of 20 points
     python scripts/class_load.py --markdown docs/class-load.md   # also write the figures as a MyST page
     python scripts/class_load.py --gone-only --json F # only the browser-gone check (tests/test_fair_scheduling.py)
 
@@ -17,7 +17,8 @@ no two sessions share a result and a plot from another session would be seen:
 - **slider sessions** (the rest): click a slider (inlet pressure or speed, in turn) to a value
   this session has not had (the "value" change and the release, ``value_throttled``, as a
   browser sends them), time the release until the output-torque plot's data arrives, then
-  think for a while (``--think``, default 1–3 s, uniform); until every study has finished.
+  think for a while (``--think``, default 1–3 s, uniform); until every study has finished,
+  and then ``--after-s`` (30 s) more without any study, for comparison.
 - **study sessions** (``--studies``): a study of ``--points`` points (inlet pressure × speed),
   timed from the "Run study" click until every point is in the study plot's data.
 
@@ -198,7 +199,7 @@ def run_slider_session(c: Client, k: int, stop, think: tuple[float, float], rng:
         dt = c.result_events[n0] - t0 if len(c.result_events) > n0 else float("nan")
         # the plot as it stands once this release has been answered (a later patch of the
         # same result is part of it; the data are compared after the timed phase)
-        records.append(dict(session=k, latency_s=dt, pressure=values["Inlet pressure, bar (gauge)"],
+        records.append(dict(session=k, latency_s=dt, at=time.time(), pressure=values["Inlet pressure, bar (gauge)"],
                             speed=values["Speed, rev/min"], torque=_torque(c).tolist()))  # fmt: skip
         time.sleep(rng.uniform(*think))  # thinking (what the server sends meanwhile waits in the socket)
     return records
@@ -352,12 +353,20 @@ def percentile(values: list[float], q: float) -> float:
     return s[lo] + (s[hi] - s[lo]) * (i - lo)
 
 
+def latency_summary(lat: list[float]) -> dict:
+    good = [x for x in lat if x == x]
+    nan = float("nan")
+    return dict(n=len(lat), timeouts=len(lat) - len(good), median_s=statistics.median(good) if good else nan,
+                p95_s=percentile(good, 0.95), max_s=max(good) if good else nan)  # fmt: skip
+
+
 def load_average() -> str:
     return " ".join(Path("/proc/loadavg").read_text().split()[:3])
 
 
 def markdown(out: dict) -> str:
     s, st, x, g = out["sliders"], out["studies"], out["cross_talk"], out["browser_gone"]
+    a = out.get("sliders_alone") or {"n": 0}
     times = [round(t["seconds"], 1) for t in st["each"]]
     ok = lambda b: "yes" if b else "**no**"  # noqa: E731
     rows = [
@@ -368,10 +377,13 @@ def markdown(out: dict) -> str:
         ("Slider think time", f"{out['think'][0]:g}–{out['think'][1]:g} s between releases"),
         ("Timed phase", f"{out['timed_phase_s']:.0f} s (until the last study finished); the server's processes "
                         f"used {out['server_cores_busy_during']:.2f} cores on average"),
-        ("Slider releases timed", f"{s['n']} ({s['timeouts']} without a plot within 60 s)"),
+        ("Slider releases timed while the studies ran", f"{s['n']} ({s['timeouts']} without a plot within 60 s)"),
         ("Release → plot, median", f"{s['median_s']:.2f} s (target ≤ 1 s: {ok(s['median_s'] <= 1)})"),
         ("Release → plot, 95th percentile", f"{s['p95_s']:.2f} s (target ≤ 3 s: {ok(s['p95_s'] <= 3)})"),
         ("Release → plot, largest", f"{s['max_s']:.2f} s"),
+        *([] if not a["n"] else [
+            ("The same sliders alone afterwards", f"{a['n']} releases in {out['after_s']:g} s: median {a['median_s']:.2f} s, "
+             f"p95 {a['p95_s']:.2f} s; the studies added {s['median_s'] - a['median_s']:+.2f} s to the median")]),
         ("Studies completed", f"{st['completed']} of {st['started']} (every one: {ok(st['completed'] == st['started'])})"),
         ("Study completion times", ", ".join(f"{t:g} s" for t in sorted(times)) or "none"),
         ("Cross-talk: slider plots recomputed", f"{x['sliders']['checked']} checked, {x['sliders']['mismatched']} differ"),
@@ -422,7 +434,7 @@ def gone_only(args) -> dict:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="smoke run: 6 sessions, 2 studies of 12 points")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 6 sessions, 2 studies of 20 points")
     ap.add_argument("--sessions", type=int, default=30)
     ap.add_argument("--studies", type=int, default=5, help="how many of the sessions run a study")
     ap.add_argument("--points", type=int, default=100, help="points per study (n1 x 10)")
@@ -430,6 +442,8 @@ def main(argv=None) -> dict:
     ap.add_argument("--client-procs", type=int, default=5)
     ap.add_argument("--check", type=int, default=8, help="plots recomputed per slider session (0: all)")
     ap.add_argument("--max-seconds", type=float, default=1200.0, help="limit of the study phase")
+    ap.add_argument("--after-s", type=float, default=30.0,
+                    help="the sliders go on alone this long after the studies (0: not)")  # fmt: skip
     ap.add_argument("--markdown", metavar="FILE", help="write the figures as a MyST page")
     ap.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     ap.add_argument("--serve-arg", action="append", default=[], help="an extra `panel serve` option")
@@ -438,12 +452,12 @@ def main(argv=None) -> dict:
     if args.gone_only:
         return gone_only(args)
     if args.quick:
-        args.sessions, args.studies, args.points, args.client_procs = 6, 2, 20, 2
+        args.sessions, args.studies, args.points, args.client_procs, args.after_s = 6, 2, 20, 2, 10.0
     n1 = max(1, args.points // 10)
     grid = (n1, 10)
     points = n1 * 10
     t_start = time.perf_counter()
-    out: dict = dict(sessions=args.sessions, study_sessions=args.studies, points=points, think=list(args.think),
+    out: dict = dict(after_s=args.after_s, sessions=args.sessions, study_sessions=args.studies, points=points, think=list(args.think),
                      cores=os.cpu_count(), load_before=load_average(),
                      date=time.strftime("%Y-%m-%d %H:%M %Z"),
                      command="python scripts/class_load.py " + " ".join(argv if argv is not None else sys.argv[1:]))  # fmt: skip
@@ -508,6 +522,10 @@ def main(argv=None) -> dict:
         out["load_during"] = load_average()
         out["server_cores_busy_during"] = round((server.cpu_s() - cpu0) / (time.perf_counter() - t_go), 2)
         out["timed_phase_s"] = round(time.perf_counter() - t_go, 1)
+        studies_over = time.time()
+        if args.after_s > 0:  # the same slider sessions without any study: what the studies cost them
+            print(f"studies over; the sliders go on alone for {args.after_s:g} s", flush=True)
+            time.sleep(args.after_s)
         stop.set()
         deadline = time.time() + 300
         while exited < nproc and time.time() < deadline:
@@ -515,10 +533,8 @@ def main(argv=None) -> dict:
                 take(1.0)
             except queue.Empty:
                 pass
-        lat = [r["latency_s"] for r in records]
-        good = [x for x in lat if x == x]
-        out["sliders"] = dict(n=len(lat), timeouts=len(lat) - len(good), median_s=statistics.median(good) if good else float("nan"),
-                              p95_s=percentile(good, 0.95), max_s=max(good) if good else float("nan"))  # fmt: skip
+        out["sliders"] = latency_summary([r["latency_s"] for r in records if r["at"] < studies_over])
+        out["sliders_alone"] = latency_summary([r["latency_s"] for r in records if r["at"] >= studies_over])
         out["studies"] = dict(started=args.studies, completed=sum(s["points"] == s["total"] for s in studies),
                               each=sorted(studies, key=lambda s: s["session"]))  # fmt: skip
         print(f"timed phase {out['timed_phase_s']} s; sliders: {out['sliders']}", flush=True)
