@@ -81,12 +81,16 @@ class Server:
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
         deadline = time.time() + 120
         self.url = None
-        while self.url is None:
-            if time.time() > deadline or self.proc.poll() is not None:
-                raise RuntimeError("panel serve did not start:\n" + self.log_path.read_text())
-            m = re.search(r"Bokeh app running at: (http://127\.0\.0\.1:\d+/app)", self.log_path.read_text())
-            self.url = m.group(1) if m else None
-            time.sleep(0.1)
+        try:
+            while self.url is None:
+                if time.time() > deadline or self.proc.poll() is not None:
+                    raise RuntimeError("panel serve did not start:\n" + self.log_path.read_text())
+                m = re.search(r"Bokeh app running at: (http://127\.0\.0\.1:\d+/app)", self.log_path.read_text())
+                self.url = m.group(1) if m else None
+                time.sleep(0.1)
+        except BaseException:  # (stopped while it started: leave no server behind)
+            self.stop()
+            raise
 
     def cpu_s(self) -> float:
         """CPU seconds used so far by the server's processes (its process group: the pool too)."""
