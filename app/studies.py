@@ -53,7 +53,7 @@ STUDY_WORKERS = int(os.environ.get("RVMODEL_STUDY_WORKERS", "0") or 0) or (os.cp
 DASK_ENV = "RVMODEL_DASK_SCHEDULER"
 NONE = "(none)"
 #: A study's page is updated at most this often (s) while it runs (and once at the end).
-PROGRESS_INTERVAL_S = 0.25
+PROGRESS_INTERVAL_S = 1.0
 #: Heat maps of at most this many cells have their values written on the cells.
 MAX_LABELLED_CELLS = 64
 
