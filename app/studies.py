@@ -52,7 +52,10 @@ STUDY_WORKERS = int(os.environ.get("RVMODEL_STUDY_WORKERS", "0") or 0) or (os.cp
 #: Environment variable naming a Dask scheduler ("tcp://HOST:PORT") for the studies.
 DASK_ENV = "RVMODEL_DASK_SCHEDULER"
 NONE = "(none)"
-#: A study's page is updated at most this often (s) while it runs (and once at the end).
+#: A study's page shows its first PROGRESS_FIRST points as they come, then is updated at most
+#: every PROGRESS_INTERVAL_S (s) while it runs, and at the end (an update costs the server's
+#: event loop ~5-10 ms: a class's studies at every point took it from the slider sessions).
+PROGRESS_FIRST = 3
 PROGRESS_INTERVAL_S = 1.0
 #: Heat maps of at most this many cells have their values written on the cells.
 MAX_LABELLED_CELLS = 64
@@ -250,7 +253,7 @@ class StudyState(param.Parameterized):
 
         def progress(p: sweeps.SweepProgress):
             now = time.monotonic()
-            if now - last[0] < PROGRESS_INTERVAL_S:
+            if p.done > PROGRESS_FIRST and now - last[0] < PROGRESS_INTERVAL_S:
                 return  # the next one (or the end) shows it: a class's studies must not flood the event loop
             last[0] = now
             rows = dict(p.rows)
