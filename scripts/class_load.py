@@ -386,12 +386,16 @@ def markdown(out: dict) -> str:
         ("Release → plot, 95th percentile", f"{s['p95_s']:.2f} s (target ≤ 3 s: {ok(s['p95_s'] <= 3)})"),
         ("Release → plot, largest", f"{s['max_s']:.2f} s"),
         *([] if not a["n"] else [
-            ("The same sliders alone afterwards", f"{a['n']} releases in {out['after_s']:g} s: median {a['median_s']:.2f} s, "
+            ("The same sliders alone afterwards",
+             f"{a['n']} releases in {out['after_s']:g} s: median {a['median_s']:.2f} s, "
              f"p95 {a['p95_s']:.2f} s; the studies added {s['median_s'] - a['median_s']:+.2f} s to the median")]),
-        ("Studies completed", f"{st['completed']} of {st['started']} (every one: {ok(st['completed'] == st['started'])})"),
+        ("Studies completed",
+         f"{st['completed']} of {st['started']} (every one: {ok(st['completed'] == st['started'])})"),
         ("Study completion times", ", ".join(f"{t:g} s" for t in sorted(times)) or "none"),
-        ("Cross-talk: slider plots recomputed", f"{x['sliders']['checked']} checked, {x['sliders']['mismatched']} differ"),
-        ("Cross-talk: study points recomputed", f"{x['studies']['checked']} checked, {x['studies']['mismatched']} differ"),
+        ("Cross-talk: slider plots recomputed",
+         f"{x['sliders']['checked']} checked, {x['sliders']['mismatched']} differ"),
+        ("Cross-talk: study points recomputed",
+         f"{x['studies']['checked']} checked, {x['studies']['mismatched']} differ"),
         ("Browser gone: server CPU while the slow work ran", f"{g['cores_busy_before_close']:.2f} cores"),
         ("Browser gone: server CPU idle (< 0.1 core) after", "not within the watch" if g["idle_after_s"] is None
          else f"{g['idle_after_s']:.1f} s (target ≤ 5 s: {ok(g['idle_after_s'] <= 5)})"),
@@ -461,10 +465,12 @@ def main(argv=None) -> dict:
     grid = (n1, 10)
     points = n1 * 10
     t_start = time.perf_counter()
-    out: dict = dict(after_s=args.after_s, sessions=args.sessions, study_sessions=args.studies, points=points, think=list(args.think),
+    out: dict = dict(after_s=args.after_s, sessions=args.sessions, study_sessions=args.studies, points=points,
+                     think=list(args.think),
                      cores=os.cpu_count(), load_before=load_average(),
                      date=time.strftime("%Y-%m-%d %H:%M %Z"),
-                     command="python scripts/class_load.py " + " ".join(argv if argv is not None else sys.argv[1:]))  # fmt: skip
+                     command="python scripts/class_load.py "
+                     + " ".join(argv if argv is not None else sys.argv[1:]))  # fmt: skip
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))  # stopped: still stop the server (finally)
     server = Server(args.serve_arg)
     procs = []
@@ -478,7 +484,8 @@ def main(argv=None) -> dict:
         for r in range(nproc):
             specs = [(k, kinds[k]) for k in range(args.sessions) if k % nproc == r]
             p = ctx.Process(target=client_process, daemon=True,
-                            args=(server.url, specs, tuple(args.think), grid, go, stop, q, r, args.max_seconds))  # fmt: skip
+                            args=(server.url, specs, tuple(args.think), grid, go, stop, q, r,
+                                  args.max_seconds))  # fmt: skip
             p.start()
             procs.append(p)
         ready, errors, studies, records, study_data, exited = 0, [], [], [], [], 0
@@ -543,7 +550,9 @@ def main(argv=None) -> dict:
                               each=sorted(studies, key=lambda s: s["session"]))  # fmt: skip
         print(f"timed phase {out['timed_phase_s']} s; sliders: {out['sliders']}", flush=True)
         rng = random.Random(1)
-        out["cross_talk"] = dict(sliders=check_sliders(records, args.check, rng), studies=check_studies(study_data, rng))
+        out["cross_talk"] = dict(
+            sliders=check_sliders(records, args.check, rng), studies=check_studies(study_data, rng)
+        )
         print("cross-talk:", out["cross_talk"], flush=True)
         time.sleep(2.0)
         out["browser_gone"] = browser_gone(server, points, 30.0)

@@ -137,7 +137,7 @@ def test_the_fair_pool_takes_sessions_in_turn():
     fc = [c.submit(task, "c") for _ in range(3)]
     for k in range(11):
         gate.release()
-        assert _wait_until(lambda: len(starts) == 2 + k, 5)
+        assert _wait_until(lambda k=k: len(starts) == 2 + k, 5)
     assert starts == ["a", "b", "c", "a", "b", "c", "a", "b", "c", "a", "a", "a"]
     for _ in range(40):
         gate.release()
@@ -308,7 +308,8 @@ def test_closing_the_pages_stops_their_work_on_the_real_server(tmp_path):
     root = Path(__file__).resolve().parents[1]
     out_path = tmp_path / "gone.json"
     # in a process of its own: bokeh.client runs event loops of its own
-    proc = subprocess.run([sys.executable, str(root / "scripts" / "class_load.py"), "--gone-only", "--json", str(out_path)],
+    script = str(root / "scripts" / "class_load.py")
+    proc = subprocess.run([sys.executable, script, "--gone-only", "--json", str(out_path)],
                           capture_output=True, text=True, timeout=900, cwd=root)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     gone = json.loads(out_path.read_text())["browser_gone"]
