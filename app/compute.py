@@ -9,7 +9,13 @@ Every run has an owner and a budget: it runs with ``timeout_s = RUN_BUDGET_S`` (
 ``$RVMODEL_RUN_BUDGET_S``) and a :class:`rvmodel.CancelToken` that the session cancels when
 it ends or when a newer request supersedes a slow run. The pool of worker threads is
 bounded (``$RVMODEL_WORKERS``, default 4) and a session has at most one run in it at a
-time, so one session can never take all workers.
+time, so one session can never take all workers. The sessions' runs are thus served in
+turn (first come, first served, one each), apart from the studies' points, which run in a
+pool of their own (:mod:`app.fairshare`) at a lower priority.
+
+A session whose browser has gone (the page closed, the network lost) has its work
+cancelled within seconds (:func:`watch_connection`), not when the server discards the
+session (15-30 s later with Bokeh's defaults).
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import logging
 import os
 import threading
 import time
+import weakref
 from collections import OrderedDict
 from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
@@ -98,10 +105,12 @@ class SessionRunner:
 
     def __init__(self, doc, budget_s: float | None = None, executor: ThreadPoolExecutor | None = None):
         self.doc = doc
+        watch_connection(doc, self.suspend)
         self.budget_s = RUN_BUDGET_S if budget_s is None else budget_s
         self.executor = executor or _EXECUTOR
         self.busy = False
         self.closed = False
+        self.suspended = False  # the browser has gone: start nothing until it asks again
         self.pending: rvmodel.Parameters | None = None
         self.token: rvmodel.CancelToken | None = None
         self.started = 0.0
@@ -115,6 +124,7 @@ class SessionRunner:
             return
         if self.closed:
             return
+        self.suspended = False
         state.computing = True
         if self.busy:
             self.pending = p
@@ -147,7 +157,9 @@ class SessionRunner:
     def _apply_held(self, state, p, future: Future) -> None:
         self.busy = False
         self.token = None
-        if self.pending is None:
+        if self.suspended:
+            self.pending = None
+        elif self.pending is None:
             try:  # the last value wins: if the controls moved on without a request, run them
                 now = state.parameters()
             except ValueError:
@@ -200,9 +212,66 @@ class SessionRunner:
     def close(self, *args) -> None:
         """The session ended: cancel its run, drop what is pending, apply nothing more."""
         self.closed = True
+        self.suspend("session closed")
+
+    def suspend(self, reason: str = "browser gone") -> None:
+        """The browser has gone: cancel the run in flight and drop what is pending.
+
+        (Not :meth:`close`: should the same page reconnect, its next change runs as usual.)
+        """
+        self.suspended = True
         self.pending = None
         if self.token is not None:
-            self.token.cancel("session closed")
+            self.token.cancel(reason)
+
+
+#: A session's browser gone for this long (s) has its work cancelled; checked every
+#: CONNECTION_CHECK_MS. (A closed page unsubscribes at once; a lost network when the
+#: websocket times out. Bokeh does not reconnect a page to its session: nothing is lost.)
+DISCONNECT_GRACE_S = 0.5
+CONNECTION_CHECK_MS = 500
+#: {document: callbacks for its browser going away}; weak: it keeps no session alive
+_ON_LOST: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def watch_connection(doc, on_lost) -> bool:
+    """Call ``on_lost()`` each time a served session's browser has been gone DISCONNECT_GRACE_S.
+
+    One periodic callback per document reads its Bokeh server session's connection count
+    (every callback given for the document is called). A session is watched once it has
+    been connected (a session whose page never opened its websocket has no work to stop).
+    Returns False (nothing watched) for a document that is not served (tests, stand-ins).
+    """
+    context = getattr(doc, "session_context", None)
+    if context is None or not hasattr(doc, "add_periodic_callback"):
+        return False
+    if doc in _ON_LOST:
+        _ON_LOST[doc].append(on_lost)
+        return True
+    callbacks = _ON_LOST[doc] = [on_lost]
+    seen = {"connected": False, "lost": False}
+
+    def check():
+        session = getattr(context, "session", None)
+        if session is None or getattr(session, "destroyed", False):
+            return
+        if session.connection_count > 0:
+            seen.update(connected=True, lost=False)
+        elif (
+            seen["connected"]
+            and not seen["lost"]
+            and session.milliseconds_since_last_unsubscribe > 1e3 * DISCONNECT_GRACE_S
+        ):
+            seen["lost"] = True
+            log.info("session %s: browser gone, its work is cancelled", getattr(context, "id", "?"))
+            for fn in list(callbacks):
+                try:
+                    fn()
+                except Exception:  # the others still run
+                    log.exception("cancelling the work of a session whose browser has gone")
+
+    doc.add_periodic_callback(check, CONNECTION_CHECK_MS)
+    return True
 
 
 #: A run still going after this (s) yields the CPU to the quick ones: its worker thread's
