@@ -371,7 +371,8 @@ class StudiesView:
         )
         self.run_button = pn.widgets.Button(label="Run study", color="primary", width=140)
         self.cancel_button = pn.widgets.Button(label="Cancel", color="warning", width=100, disabled=True)
-        self.progress = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width", height=14, visible=False)
+        self.progress = pn.indicators.Progress(value=0, max=1, sizing_mode="stretch_width", height=14, visible=False,
+                                               css_classes=["study-progress"])  # tests find it by this
         self.status = pn.pane.HTML("", sizing_mode="stretch_width", name="study_status")
         self.download = pn.widgets.FileDownload(
             callback=self._csv_file, filename="study.csv", label="CSV: study table", embed=False, color="light",

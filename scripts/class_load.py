@@ -53,7 +53,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from load_bench import Client  # noqa: E402  (the websocket client of the first round's benchmark)
+from load_bench import Client, control_label  # noqa: E402  (the websocket client of the first round's benchmark)
 
 #: Slider fields clicked by the slider sessions: (slider title, step, low, high).
 SLIDERS = (("Inlet pressure, bar (gauge)", 0.1, 1.0, 7.0), ("Speed, rev/min", 1.0, 120.0, 900.0))
@@ -158,7 +158,7 @@ def _torque(c: Client):
 
 
 def _set_area(c: Client, k: int) -> None:
-    dt = c.set_and_wait(c.model("Spinner", "inlet_area_mm2"), area_of(k), timeout=120)
+    dt = c.set_and_wait(c.model("Spinner", control_label("inlet_area_mm2")), area_of(k), timeout=120)
     if dt != dt:
         raise RuntimeError(f"session {k}: no result for its inlet area")
 
@@ -311,7 +311,7 @@ def browser_gone(server: Server, points: int, watch_s: float) -> dict:
     b.run_until(lambda: _study_points(b) >= 2, 300.0)
     for c in (a, b):
         for name, value in SLOW_FIELDS.items():
-            c.model("Spinner", name).value = value
+            c.model("Spinner", control_label(name)).value = value
         for title, value in SLOW_SLIDERS.items():
             _release(c, c.model("Slider", title), value)
         c.session.force_roundtrip()

@@ -162,7 +162,17 @@ class Client:
 
 
 def _spinner(client, name):
-    return client.model("Spinner", name)
+    """The Advanced spinner of the parameter ``name``, found by its label (words and unit)."""
+    return client.model("Spinner", control_label(name))
+
+
+def control_label(name: str) -> str:
+    """The dashboard's label of a parameter's control, from the app's own declarations."""
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    from app.state import label
+
+    return label(name)
 
 
 def run_clients(url: str, n: int, updates: int) -> list[float]:

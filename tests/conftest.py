@@ -118,6 +118,11 @@ def queued_tasks(executor) -> int:
     (at most the points already running finish first). A count, where a clock would depend
     on the machine's load.
     """
+    fair = getattr(executor, "fair", None)  # app.fairshare.SessionExecutor: the whole shared pool
+    if fair is not None:
+        waiting = [item[0] for sess in list(fair._sessions) for item in list(sess._waiting)]
+        inner = fair._pool
+        return sum(not (f.done() or f.running()) for f in waiting) + (queued_tasks(inner) if inner is not None else 0)
     items = getattr(executor, "_pending_work_items", None)  # ProcessPoolExecutor
     if items is not None:
         futures = [w.future for w in list(items.values())]

@@ -52,7 +52,7 @@ class _Summary:
         self.summary = {"peak_output_torque_Nm": peak, "mean_output_torque_Nm": 0.1}
 
 
-def _linear_model(p, start=None):
+def _linear_model(p, start=None, **_run_options):  # timeout_s and the like: no run to limit
     v = p.values
     x = np.array([v[n] - TRUE[n] for n in NAMES])
     return _Summary(PEAK[v["speed_rpm"]] + float(_gradient(v["speed_rpm"]) @ x))

@@ -337,6 +337,6 @@ def test_browser_points_out_of_range_are_named_and_not_run(app_server, new_page)
         page.get_by_text(f"Cannot run this: {shown}").wait_for(timeout=20_000)
         page.get_by_role("button", name="Run study").click()
         page.get_by_text(f"Not started: {shown}").wait_for(timeout=20_000)
-        assert page.locator("progress").count() == 0 or not page.locator("progress").is_visible()
+        assert page.locator(".study-progress progress").count() == 0 or not page.locator(".study-progress progress").is_visible()
         assert not page.get_by_text(re.compile(r"^Running \d+ points")).count()
     assert errors == [], errors

@@ -103,12 +103,13 @@ _ROWS_JS = """() => {
 
 
 def _shown_run_time_s(page) -> float:
-    """The summary table's "Model run time" of this run (CSS locators pierce the shadow DOM)."""
-    rows = page.locator("table.rv-sum tr")
-    heads = rows.nth(0).locator("th").all_inner_texts()
-    cells = rows.nth(1).locator("td").all_inner_texts()
-    col = next(i for i, h in enumerate(heads) if h.startswith("Model run time"))
-    return float(cells[col])
+    """The summary table's "Model run time" of this run: the row so labelled, its first value
+    (one row per quantity; CSS locators pierce the shadow DOM)."""
+    for row in page.locator("table.rv-sum tr").all():
+        cells = row.locator("td").all_inner_texts()
+        if cells and cells[0].startswith("Model run time"):
+            return float(cells[1])
+    raise AssertionError("the summary table has no 'Model run time' row")
 
 
 @pytest.mark.server

@@ -202,7 +202,7 @@ def test_browser_study_heat_map_and_click(app_server, new_page, screenshot_dir):
     fill("study-n2", 3)
     page.get_by_role("button", name="Run study").click()
     page.get_by_text(re.compile(r"^\d / 6$")).wait_for(timeout=60_000)  # progress: "k / 6 points"
-    assert page.locator("progress").is_visible()
+    assert page.locator(".study-progress progress").is_visible()
     page.wait_for_function(
         "() => { const s = Bokeh.documents[0].get_model_by_name('study');"
         " return s && s.data.status.filter(v => v === 'ok').length === 6 }",
