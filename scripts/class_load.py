@@ -50,6 +50,8 @@ import time
 import traceback
 from pathlib import Path
 
+from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -436,7 +438,7 @@ def gone_only(args) -> dict:
     out["load_after"] = load_average()
     print(json.dumps(out, indent=2))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        write_atomic(args.json, json.dumps(out, indent=2) + "\n")
     return out
 
 
@@ -573,9 +575,9 @@ def main(argv=None) -> dict:
     print()
     print(table)
     if args.markdown:
-        Path(args.markdown).write_text(PAGE_HEAD + table)
+        write_atomic(args.markdown, PAGE_HEAD + table)
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2, default=float) + "\n")
+        write_atomic(args.json, json.dumps(out, indent=2, default=float) + "\n")
     return out
 
 

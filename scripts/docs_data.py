@@ -24,6 +24,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data"
 
@@ -79,10 +81,10 @@ def record(name: str, argv: list[str], json_out: bool = True) -> None:
         if run.returncode != 0:
             sys.exit(f"docs_data: {' '.join(argv)} failed ({run.returncode}):\n{run.stderr}")
         meta["wall_s"] = round((_dt.datetime.now() - t0).total_seconds(), 1)
-        (DATA / f"{name}.txt").write_text(run.stdout)
+        write_atomic(DATA / f"{name}.txt", run.stdout)
         if json_out:
-            (DATA / f"{name}.json").write_text((Path(tmp) / "out.json").read_text())
-    (DATA / f"{name}.meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+            write_atomic(DATA / f"{name}.json", (Path(tmp) / "out.json").read_text())
+    write_atomic(DATA / f"{name}.meta.json", json.dumps(meta, indent=2) + "\n")
 
 
 def validation() -> None:

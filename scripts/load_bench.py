@@ -34,6 +34,8 @@ import threading
 import time
 from pathlib import Path
 
+from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+
 ROOT = Path(__file__).resolve().parents[1]
 SLOW_FIELDS = {"rotor_inertia_kgm2": 1e-9, "cylinder_inertia_kgm2": 1e-9}
 SLOW_SLIDERS = {"Slot clearance, mm": 0.2, "Speed, rev/min": 60.0, "Inlet pressure, bar (gauge)": 8.0}
@@ -299,7 +301,7 @@ def main(argv=None) -> dict:
     out["load_average_after"] = load_average()
     print(json.dumps(out, indent=2))
     if args.json:
-        Path(args.json).write_text(json.dumps(out, indent=2) + "\n")
+        write_atomic(args.json, json.dumps(out, indent=2) + "\n")
     return out
 
 
