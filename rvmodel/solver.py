@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from . import fluid
+from . import _aside, fluid
 from . import integrator as I
 from .bdf import integrate_bdf
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
@@ -241,6 +241,11 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     trace = np.full((MAX_TRACE, 4), np.nan)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     y0 = np.array(y0, dtype=float)
+    if name == "bdf":  # on a cold start compiled by a second process (rvmodel._aside)
+        if not _aside.wait(stop):
+            raise RunStopped(f"stopped in revolution {revolution}")
+    else:
+        _aside.wait_rhs(stop)  # the right-hand side that process compiled first
     integrate = integrate_bdf if name == "bdf" else I.integrate  # (BDF takes, and ignores, a tableau)
     status = integrate(
         y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
@@ -350,6 +355,12 @@ WARMUP_MAX_CLEARANCE = 2
 WARMUP_ON_RIGID_VANE = True
 
 
+def _warms_up(p: Parameters) -> bool:
+    """Whether a cold start of ``p`` runs warm-up revolutions: not at constant speed (nothing
+    to settle) nor at an rtol no tighter than WARMUP_RTOL (nothing cheaper)."""
+    return p.load == "motor" and p.rtol < WARMUP_RTOL
+
+
 def _warm_up(s: Setup, y0, omega_zero: float, stop):
     """Cheap revolutions from a cold start (see WARMUP_METHOD); returns (y0, omega_zero, revolutions, steps, rhs).
 
@@ -358,7 +369,7 @@ def _warm_up(s: Setup, y0, omega_zero: float, stop):
     the warm-up: the accurate revolutions then start from the last good state.
     """
     n = steps = rhs_calls = 0
-    if s.params.load != "motor" or s.params.rtol >= WARMUP_RTOL:  # nothing to settle, or nothing cheaper
+    if not _warms_up(s.params):
         return y0, omega_zero, 0, 0, 0
     rigid = s.clearance and WARMUP_ON_RIGID_VANE
     sw = Setup(s.params.replace(slot_clearance_mm=0.0)) if rigid else s
@@ -608,6 +619,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
         raise TypeError("simulate() takes an rvmodel.Parameters")
     if start is not None and not isinstance(start, Result):
         raise TypeError(f"start must be an rvmodel.Result of an earlier run, not {type(start).__name__}")
+    if start is None and _method_name(method) == "bdf" and _warms_up(p):
+        _aside.start()  # both integrators are needed: the BDF one compiles beside this process
     s = Setup(p)
     motor = p.load == "motor"
     warm = warm_start(start, p) if start is not None else None
