@@ -39,9 +39,12 @@ CHILD_NICENESS = 5
 #: Longest wait for the compiling process (s); after it the server compiles itself.
 CHILD_TIMEOUT_S = 900.0
 #: Progress (0..1) at the end of each large piece of the compilation (from the per-function
-#: compile costs in docs/first-start.md: the right-hand side, the Rosenbrock integrator of
-#: the warm-up revolution, the BDF integrator; the rest is small).
-MILESTONES = {"rvmodel.kernel.rhs": 0.25, "rvmodel.integrator.integrate": 0.55, "rvmodel.bdf.integrate_bdf": 0.93}
+#: compile costs in docs/first-start.md). The child compiles the Rosenbrock integrator of the
+#: warm-up revolution while a process of its own compiles the right-hand side and the BDF
+#: integrator into the cache (rvmodel._aside), which the child then loads: its last compile
+#: ends about three quarters into the first start. The other two are seen only where the
+#: child compiles everything itself.
+MILESTONES = {"rvmodel.kernel.rhs": 0.25, "rvmodel.integrator.integrate": 0.75, "rvmodel.bdf.integrate_bdf": 0.93}
 #: File, beside the compiled code, saying that a child filled this cache (and how long it took).
 MARKER = "first-start.json"
 

@@ -22,6 +22,7 @@ Also here: unit tests of the pieces that keep the page from compiling in the ser
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import signal
@@ -258,3 +259,43 @@ def test_an_empty_results_cache_is_still_the_session_simulate():
     cache = ResultCache(4)
     assert len(cache) == 0 and bool(cache)
     assert DashboardState(simulate=cache)._simulate is cache
+
+
+# --- a cold simulate compiles the BDF integrator in a second process (rvmodel._aside) -------
+_COLD_SIMULATE = """
+import json
+from numba.core import event
+seen = []
+class L(event.Listener):
+    def on_start(self, ev):
+        f = ev.data["dispatcher"].py_func
+        seen.append(f.__module__ + "." + f.__qualname__)
+    def on_end(self, ev): pass
+event.register("numba:compile", L())
+import rvmodel
+from rvmodel import bdf, kernel
+r = rvmodel.simulate()
+print(json.dumps({"compiled": seen, "peak": r.summary["peak_output_torque_Nm"], "rhs": r.summary["rhs_evaluations"],
+                  "bdf_hits": sum(bdf.integrate_bdf.stats.cache_hits.values()),
+                  "rhs_hits": sum(kernel.rhs.stats.cache_hits.values())}))
+"""
+
+
+@pytest.mark.slow
+def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp_path):
+    env = dict(os.environ, RVMODEL_CACHE=str(tmp_path))
+    proc = subprocess.run([sys.executable, "-c", _COLD_SIMULATE], env=env, capture_output=True, text=True,
+                          timeout=900)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    # this process compiled the Rosenbrock integrator of the warm-up, not the BDF one nor
+    # the right-hand side: both came from the cache the second process filled
+    assert "rvmodel.integrator.integrate" in out["compiled"]
+    assert "rvmodel.bdf.integrate_bdf" not in out["compiled"]
+    assert "rvmodel.kernel.rhs" not in out["compiled"]
+    assert out["bdf_hits"] == 1 and out["rhs_hits"] >= 1
+    assert len(out["compiled"]) <= 25  # 52 when one process compiled all
+    import rvmodel
+
+    warm = rvmodel.simulate().summary  # this process: the whole model compiled (or loaded) here
+    assert out["peak"] == warm["peak_output_torque_Nm"] and out["rhs"] == warm["rhs_evaluations"]
