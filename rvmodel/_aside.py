@@ -28,7 +28,8 @@ import numpy as np
 
 from . import _jit
 from .bdf import integrate_bdf
-from .kernel import rhs
+from .kernel import FREE, rhs
+from .layout import N_AUX
 
 #: Longest wait for the child (s); after it the child is stopped and this process compiles.
 WAIT_S = 600.0
@@ -109,9 +110,10 @@ def wait_rhs(stop=None) -> None:
 
 
 def compile_bdf() -> None:
-    """The child's work: one BDF call with the types of a default run, stopped before its
-    first step. The property tables are the ideal gas's with a placeholder for the
-    transport properties: the same array types as the real tables, without CoolProp."""
+    """The child's work: one call of the right-hand side, then one BDF call stopped before its
+    first step, with the argument types of a default run. The property tables are the ideal
+    gas's with a placeholder for the transport properties: the same array types as the real
+    tables, without CoolProp."""
     from . import fluid, solver
     from .parameters import Parameters
 
@@ -119,7 +121,12 @@ def compile_bdf() -> None:
     tab = fluid.FluidTables(grid, props, transport, "ideal", entropy)
     fluid.tables = lambda kind="real": tab
     s = solver.Setup(Parameters())
+    y0 = solver._initial_state(s)
+    # the right-hand side first, on its own (the integrator's typing would reach it only
+    # part-way): the other process waits for it (wait_rhs)
+    rhs(0.0, y0, s.P.copy(), tab.grid, tab.props, tab.transport, np.empty(y0.size), np.empty(N_AUX), np.empty(fluid.NQ),
+        np.empty(fluid.NQ), FREE.copy())  # fmt: skip
     try:
-        solver.run_revolution(s, solver._initial_state(s), method="bdf", stop=np.ones(1, dtype=np.int64))
+        solver.run_revolution(s, y0, method="bdf", stop=np.ones(1, dtype=np.int64))
     except solver.RunStopped:
         pass
