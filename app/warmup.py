@@ -33,7 +33,7 @@ log = logging.getLogger(__name__)
 
 #: Expected duration of a first start (s) when no earlier one was recorded: a cold default
 #: ``rvmodel.simulate`` measured on an idle 2-core machine (docs/first-start.md), rounded up.
-EXPECTED_S = 30.0
+EXPECTED_S = 20.0
 #: CPU niceness of the compiling process: the server's own threads come first.
 CHILD_NICENESS = 5
 #: Longest wait for the compiling process (s); after it the server compiles itself.

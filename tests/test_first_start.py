@@ -299,3 +299,18 @@ def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp
 
     warm = rvmodel.simulate().summary  # this process: the whole model compiled (or loaded) here
     assert out["peak"] == warm["peak_output_torque_Nm"] and out["rhs"] == warm["rhs_evaluations"]
+
+
+def test_waiting_for_the_second_compile_honours_stop(monkeypatch):
+    from rvmodel import _aside
+
+    class Running:  # a second process that never ends
+        def poll(self):
+            return None
+
+    monkeypatch.setattr(_aside, "_child", Running())
+    stop = np.ones(1, dtype=np.int64)
+    assert _aside.wait(stop) is False  # returns at once, the process left to fill the cache
+    assert _aside.wait_rhs(stop) is None
+    monkeypatch.setattr(_aside, "_child", None)
+    assert _aside.wait(stop) is True  # nothing to wait for
