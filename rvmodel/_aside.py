@@ -38,7 +38,13 @@ _lock = threading.Lock()
 _child: subprocess.Popen | None = None
 _started = False
 
-_CHILD = "from rvmodel._aside import compile_bdf; compile_bdf()"
+_CHILD = """
+import sys
+if {here!r} not in sys.path:
+    sys.path.insert(0, {here!r})
+from rvmodel._aside import compile_bdf
+compile_bdf()
+"""
 
 
 def _cached() -> bool:
@@ -63,8 +69,11 @@ def start() -> None:
         if _cached():
             return
         env = dict(os.environ, RVMODEL_CACHE=os.path.dirname(_jit.CACHE_DIR))
+        # this rvmodel, however this process found it (another would fill another cache folder)
+        here = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        code = _CHILD.format(here=here)
         try:
-            _child = subprocess.Popen([sys.executable, "-c", _CHILD], env=env, stdin=subprocess.DEVNULL,
+            _child = subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.DEVNULL,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
         except OSError:
             _child = None
