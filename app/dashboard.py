@@ -764,7 +764,9 @@ class Dashboard(pn.viewable.Viewer):
             design=OfflineFast,
             title="Revolving vane air expander — torque dashboard (rvmodel)",
             sidebar=[self.controls],
-            main=[warmup.status_panel(), self.tabs],
+            # the banner in the same card as the tabs: the template draws each main item as a card,
+            # and a hidden banner of its own would leave an empty one on top
+            main=[pn.Column(warmup.status_panel(), self.tabs, sizing_mode="stretch_width")],
             sidebar_width=340,
             accent="#1f77b4",
             header_background="#1f4e79",
