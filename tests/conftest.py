@@ -131,6 +131,17 @@ def queued_tasks(executor) -> int:
     return sum(not (f.done() or f.running()) for f in futures)
 
 
+def wait_for(doc, cond, timeout: float) -> bool:
+    """Run a FakeDoc's queued callbacks until ``cond()`` holds; False after ``timeout`` s (a hang guard)."""
+    deadline = time.time() + timeout
+    while time.time() < deadline:
+        doc.run()
+        if cond():
+            return True
+        time.sleep(0.01)
+    return False
+
+
 # --- the dashboard without a server ---------------------------------------------------------------
 class FakeDoc:
     """Stands in for a session's document: runs next-tick callbacks when asked."""

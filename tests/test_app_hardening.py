@@ -21,7 +21,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from conftest import FakeDoc  # noqa: E402
+from conftest import FakeDoc, wait_for  # noqa: E402
 from test_cancel import SLOW  # noqa: E402
 
 import rvmodel  # noqa: E402
@@ -39,13 +39,7 @@ HANG_S = 120.0
 
 
 def wait(doc, cond, timeout=HANG_S):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        doc.run()
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
+    return wait_for(doc, cond, timeout)
 
 
 def upload(dash, data: bytes, name: str):

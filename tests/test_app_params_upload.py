@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from conftest import FakeDoc  # noqa: E402
+from conftest import FakeDoc, wait_for  # noqa: E402
 
 import rvmodel  # noqa: E402
 from app import state as app_state  # noqa: E402
@@ -36,13 +36,7 @@ BAD = {
 
 
 def wait(doc, cond, timeout=60.0):
-    deadline = time.time() + timeout
-    while time.time() < deadline:
-        doc.run()
-        if cond():
-            return True
-        time.sleep(0.01)
-    return False
+    return wait_for(doc, cond, timeout)
 
 
 @pytest.fixture
