@@ -31,7 +31,7 @@ from concurrent.futures import Future, ThreadPoolExecutor
 from functools import partial
 
 import rvmodel
-from rvmodel import measured
+from rvmodel.io import measured
 
 from . import warmup
 

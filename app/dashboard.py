@@ -14,8 +14,8 @@ from functools import partial
 import panel as pn
 from bokeh.models import CustomJS, PrintfTickFormatter, Range1d
 
-from rvmodel import paramfile
-from rvmodel.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
+from rvmodel.io import paramfile
+from rvmodel.io.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LINES
 
 from . import warmup
 from .compute import SessionRunner, cached_simulate

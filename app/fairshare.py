@@ -1,7 +1,7 @@
 """Fair shares of the server's study pool: sessions take turns, a session's points can be stopped.
 
 The pool itself is the standard library's :class:`concurrent.futures.ProcessPoolExecutor`
-(:func:`rvmodel.sweeps.process_pool`). On top of it, :class:`FairPool` admits tasks so
+(:func:`rvmodel.studies.sweeps.process_pool`). On top of it, :class:`FairPool` admits tasks so
 that the sessions of a class share it: the pool never holds more tasks than it has
 workers (``slots``), and when a slot frees it goes to the session with the fewest tasks in
 the pool, the one served longest ago among equals (round robin). So a study of 400 points
@@ -10,7 +10,7 @@ as soon as one point of the first ends (≈ 0.1–1 s), and two studies then sha
 half and half. A lone study gets every worker.
 
 Each slot has a cancel flag in memory shared with the workers
-(:func:`rvmodel.sweeps.cancel_flag_array`); a task runs as
+(:func:`rvmodel.studies.sweeps.cancel_flag_array`); a task runs as
 ``sweeps.in_cancel_slot(slot, fn, ...)``, so its points' cancel tokens read that flag and
 :meth:`SessionExecutor.shutdown` (the session's study is cancelled or its browser has gone)
 stops a running point within one integrator step, not at the end of its time budget.
@@ -29,7 +29,7 @@ import threading
 from collections import deque
 from concurrent.futures import BrokenExecutor, Executor, Future
 
-from rvmodel import sweeps
+from rvmodel.studies import sweeps
 
 log = logging.getLogger(__name__)
 

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import param
 
 import rvmodel
-from rvmodel import measured
+from rvmodel.io import measured
 from rvmodel.parameters import MAIN
 
 log = logging.getLogger(__name__)
@@ -209,9 +209,9 @@ def knocking_note(res) -> str:
 
 def parse_params(data: bytes | str, filename: str) -> rvmodel.Parameters | str:
     """A parameter file's set over the page's defaults, or the one-line message why it is not
-    loaded. Thread-safe and bounded (rvmodel.paramfile): the dashboard runs it off the event
+    loaded. Thread-safe and bounded (rvmodel.io.paramfile): the dashboard runs it off the event
     loop. Never raises: any failure is a message, so it always replaces the previous one."""
-    from rvmodel import paramfile
+    from rvmodel.io import paramfile
 
     try:
         return paramfile.loads(data, DEFAULTS, filename)
@@ -251,7 +251,7 @@ class DashboardState(param.Parameterized):
     # --- outputs (set by the state itself, read by the views) -------------------------
     result = param.Parameter(None, doc="Last good rvmodel.Result.")
     pinned = param.Parameter(None, doc="A pinned rvmodel.Result overlaid on the plots, or None.")
-    trace = param.Parameter(None, doc="Uploaded measured trace (DataFrame of rvmodel.measured.load_trace).")
+    trace = param.Parameter(None, doc="Uploaded measured trace (DataFrame of rvmodel.io.measured.load_trace).")
     trace_name = param.String("")
     upload_message = param.String("", doc="Result of the last upload, shown in the page.")
     upload_ok = param.Boolean(True)
@@ -382,7 +382,7 @@ class DashboardState(param.Parameterized):
 
     def parameter_file(self) -> str:
         """The shown run's full parameter set in rvmodel's parameter-file format (TOML)."""
-        from rvmodel import paramfile
+        from rvmodel.io import paramfile
 
         if self.result is None:
             return ""
@@ -415,7 +415,7 @@ class DashboardState(param.Parameterized):
         self.param.update(upload_ok=False, upload_message=f"{filename} was not loaded: {exc}")
 
     def show_trace(self, df, filename: str) -> None:
-        """Overlay a parsed trace (rvmodel.measured.load_trace's frame)."""
+        """Overlay a parsed trace (rvmodel.io.measured.load_trace's frame)."""
         cols = ", ".join(df.columns)
         self.param.update(
             trace=df,
@@ -425,7 +425,7 @@ class DashboardState(param.Parameterized):
         )
 
     def load_params(self, data: bytes | str, filename: str = "parameters.toml") -> bool:
-        """Load a parameter file (``rvmodel calibrate --out``; rvmodel.paramfile format).
+        """Load a parameter file (``rvmodel calibrate --out``; rvmodel.io.paramfile format).
 
         Its values become the controls' values and the base of the fields the page has no
         control for; one model run follows. A bad file changes nothing and sets

@@ -37,7 +37,7 @@ import pandas as pd
 import param
 
 import rvmodel
-from rvmodel import sweeps
+from rvmodel.studies import sweeps
 
 from .fairshare import FairPool
 

@@ -16,8 +16,8 @@ import json
 import panel as pn
 from bokeh.models import CustomJS
 
-from rvmodel import paramfile
-from rvmodel.measured import MAX_TRACE_BYTES
+from rvmodel.io import paramfile
+from rvmodel.io.measured import MAX_TRACE_BYTES
 
 TAG = "rvmodel-upload-guard"
 #: (the ``accept`` extension of a file input, its largest file in bytes)

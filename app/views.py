@@ -31,7 +31,7 @@ from bokeh.palettes import Category10_10, Viridis256
 from bokeh.plotting import figure
 
 from rvmodel.parameters import P_ATM_BAR
-from rvmodel.section import section_of
+from rvmodel.physics.section import section_of
 
 from .safe import plain, plain_html
 from .state import TABLE3_NOTE, DashboardState, measurement_note, run_label
@@ -867,7 +867,7 @@ class SectionView(PlotView):
         return section_of(self.state.result.params, self.state.crank_angle_deg)
 
     def _update_angle(self, *events):
-        """Draw rvmodel.section's outlines (mm); only the columns that changed are sent."""
+        """Draw rvmodel.physics.section's outlines (mm); only the columns that changed are sent."""
         res = self.state.result
         if res is None:
             return

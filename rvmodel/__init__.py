@@ -9,7 +9,7 @@ from .cancel import CancelToken, RunCancelled, RunTimeout
 from .parameters import P_ATM_BAR, Parameters
 from .result import Result
 from .solver import ConvergenceError, simulate
-from .sweeps import sweep
+from .studies.sweeps import sweep
 
 __all__ = [
     "Parameters",

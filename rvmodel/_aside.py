@@ -24,12 +24,9 @@ import sys
 import threading
 import time
 
-import numpy as np
-
 from . import _jit
-from .bdf import integrate_bdf
-from .kernel import FREE, rhs
-from .layout import N_AUX
+from .numerics.bdf import integrate_bdf
+from .numerics.kernel import rhs
 
 #: Longest wait for the child (s); after it the child is stopped and this process compiles.
 WAIT_S = 600.0
@@ -42,10 +39,9 @@ _CHILD = """
 import sys
 if {here!r} not in sys.path:
     sys.path.insert(0, {here!r})
-from rvmodel._aside import compile_bdf
+from rvmodel._aside_child import compile_bdf
 compile_bdf()
 """
-
 
 def _cached() -> bool:
     """True if the BDF integrator is compiled here or has an index in the disk cache (or
@@ -56,7 +52,6 @@ def _cached() -> bool:
         return os.path.exists(integrate_bdf._cache._cache_file._index_path)
     except AttributeError:
         return True
-
 
 def start() -> None:
     """Start the child that compiles the BDF integrator into the cache (once a process, and
@@ -78,7 +73,6 @@ def start() -> None:
         except OSError:
             _child = None
 
-
 def wait(stop=None) -> bool:
     """Wait for the child (if one runs); False if ``stop`` was set meanwhile."""
     global _child
@@ -98,7 +92,6 @@ def wait(stop=None) -> bool:
         _child = None
     return True
 
-
 def wait_rhs(stop=None) -> None:
     """Before the Rosenbrock integrator compiles here: wait (while the child runs, at most
     WAIT_S) until the child has put the right-hand side, which it compiles first, in the
@@ -116,26 +109,3 @@ def wait_rhs(stop=None) -> None:
         if stop is not None and stop[0] != 0:
             return
         time.sleep(0.02)
-
-
-def compile_bdf() -> None:
-    """The child's work: one call of the right-hand side, then one BDF call stopped before its
-    first step, with the argument types of a default run. The property tables are the ideal
-    gas's with a placeholder for the transport properties: the same array types as the real
-    tables, without CoolProp."""
-    from . import fluid, solver
-    from .parameters import Parameters
-
-    grid, props, transport, entropy = fluid._build_ideal(np.ones((3, fluid.N_T)))
-    tab = fluid.FluidTables(grid, props, transport, "ideal", entropy)
-    fluid.tables = lambda kind="real": tab
-    s = solver.Setup(Parameters())
-    y0 = solver._initial_state(s)
-    # the right-hand side first, on its own (the integrator's typing would reach it only
-    # part-way): the other process waits for it (wait_rhs)
-    rhs(0.0, y0, s.P.copy(), tab.grid, tab.props, tab.transport, np.empty(y0.size), np.empty(N_AUX), np.empty(fluid.NQ),
-        np.empty(fluid.NQ), FREE.copy())  # fmt: skip
-    try:
-        solver.run_revolution(s, y0, method="bdf", stop=np.ones(1, dtype=np.int64))
-    except solver.RunStopped:
-        pass

@@ -7,9 +7,12 @@ benchmark, docs/benchmark.md). Set ``NUMBA_DISABLE_JIT=1`` to run the same code 
 (slow, for debugging).
 
 numba's disk cache checks only the source file of each function, not the files of the
-jitted functions it calls, so an edit of (say) ``flows.py`` would leave ``kernel.rhs``
-running the old ``nozzle_flow`` from the cache. The cache therefore lives in a folder named
-by a hash of all of rvmodel's sources: any edit starts a fresh cache. The folder is under
+jitted functions it calls, so an edit of (say) ``physics/flows.py`` would leave
+``numerics.kernel.rhs`` running the old ``nozzle_flow`` from the cache. The cache therefore
+lives in a folder named by a hash of the compiled code's sources (``COMPILED_SOURCES``: this
+file and the ``physics`` and ``numerics`` subpackages, the only places with jitted code):
+any edit there starts a fresh cache, while an edit of the solver, the studies or the CLI
+keeps it. The folder is under
 ``RVMODEL_CACHE``, else ``NUMBA_CACHE_DIR``, else ``~/.cache/rvmodel``; it is used only if
 no other user could have written it (numba's index files are pickles: see "trust" below
 and docs/first-start.md), else a private temporary folder is.
@@ -36,10 +39,23 @@ def _base_dir() -> str:
     )
 
 
+#: The folders (relative to the package) whose modules hold jitted code, besides this file.
+COMPILED_SOURCES = ("physics", "numerics")
+
+
+def _compiled_files() -> list[Path]:
+    here = Path(__file__).parent
+    files = [Path(__file__)]
+    for sub in COMPILED_SOURCES:
+        files += sorted((here / sub).glob("*.py"))
+    return files
+
+
 def _source_hash() -> str:
     h = hashlib.sha1(numba.__version__.encode())
-    for f in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(f.name.encode())
+    here = Path(__file__).parent
+    for f in _compiled_files():
+        h.update(f.relative_to(here).as_posix().encode())
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 

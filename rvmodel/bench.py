@@ -23,7 +23,7 @@ Prints
   machine) and, unless ``--no-empty-cache``, with empty caches (``NUMBA_CACHE_DIR`` and
   ``RVMODEL_CACHE`` pointed at a new temporary folder: compilation plus the property tables);
 - warm with a 20 µm slot clearance (vane knocking) at 120 rpm, 2 bar(g);
-- validate: the wall time of :func:`rvmodel.validation.validate`, warm: the rigid model's six
+- validate: the wall time of :func:`rvmodel.studies.validation.validate`, warm: the rigid model's six
   Table-3 cases in one thread and in one per core, and the whole ``rvmodel validate`` (rigid
   and clearance model, one thread per core);
 - with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
@@ -55,7 +55,7 @@ print(json.dumps({"import_s": t1 - t0, "first_simulate_s": t2 - t1}))
 _ONE_REV = """
 import json, time
 import rvmodel
-from rvmodel.layout import PARAM
+from rvmodel.numerics.layout import PARAM
 from rvmodel.solver import run_revolution
 run = rvmodel.simulate(rvmodel.Parameters()).run  # compiles (or loads) and warms up
 t = time.perf_counter()
@@ -151,9 +151,9 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, method: str | N
     from scipy.integrate import solve_ivp
 
     import rvmodel
-    from rvmodel import fluid
-    from rvmodel.kernel import FREE, rhs
-    from rvmodel.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
+    from rvmodel.numerics.kernel import FREE, rhs
+    from rvmodel.numerics.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
+    from rvmodel.physics import fluid
     from rvmodel.solver import run_revolution
 
     run = rvmodel.simulate(rvmodel.Parameters(**changes)).run
@@ -182,7 +182,7 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, method: str | N
 
 
 def validate_time(repeats: int = 3, rigid_only: bool = False, workers: int = 1) -> list[float]:
-    from .validation import MODEL_COLUMNS, validate
+    from .studies.validation import MODEL_COLUMNS, validate
 
     columns = MODEL_COLUMNS[:1] if rigid_only else MODEL_COLUMNS
     validate(columns=columns, workers=workers)

@@ -34,8 +34,8 @@ import re
 import sys
 
 from .cancel import RunTimeout
+from .io.safe_write import probe_writable, write_files_atomic
 from .parameters import Parameters
-from .result import probe_writable, write_files_atomic
 
 __all__ = ["main", "build_parser", "parse_set"]
 
@@ -195,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _calibrate_default():
-    from .calibrate import DEFAULT_FIT
+    from .studies.calibrate import DEFAULT_FIT
 
     return DEFAULT_FIT
 
@@ -211,7 +211,7 @@ def _add_params_option(sub):
 def _base_parameters(args) -> Parameters:
     if not getattr(args, "params", None):
         return Parameters()
-    from .paramfile import read
+    from .io.paramfile import read
 
     return read(args.params)  # ParameterFileError (a ValueError): one line naming file, line, field
 
@@ -288,7 +288,7 @@ def _check_folder(path: str, option: str) -> None:
 
 
 def _write_all(outputs: list[tuple[str, str]]):
-    """Write every (path, text) all-or-nothing (rvmodel.result.write_files_atomic)."""
+    """Write every (path, text) all-or-nothing (rvmodel.io.safe_write.write_files_atomic)."""
     if len({os.path.realpath(p) if p != "-" else p for p, _ in outputs}) != len(outputs):
         raise CliError("the same output file is given twice")
     try:
@@ -345,7 +345,7 @@ def _cmd_simulate(args) -> int:
 
 
 def _cmd_validate(args) -> int:
-    from .validation import validate
+    from .studies.validation import validate
 
     if args.json is not None:
         _check_writable(args.json)
@@ -375,7 +375,7 @@ def _cmd_validate(args) -> int:
     n_paper = int((shown["paper_error_pct"].abs() <= 10.0).sum())
     print(f"paper_error_pct: {n_paper} of {len(df)} within ±10 %")
     if args.loo:
-        from .validation import leave_one_out_rms_pct
+        from .studies.validation import leave_one_out_rms_pct
 
         rms = leave_one_out_rms_pct(_parameters(args), workers=os.cpu_count() or 1)
         print(f"leave-one-out RMS error (calibration refitted on five cases, predicting the sixth): {rms:.1f} %")
@@ -394,8 +394,8 @@ def _cmd_params(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
-    from . import calibrate as cal
-    from . import paramfile
+    from .io import paramfile
+    from .studies import calibrate as cal
 
     if args.workers is not None and args.workers < 1:
         raise CliError("--workers must be at least 1")
@@ -513,7 +513,7 @@ def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
     """
     import numpy as np
 
-    from .sweeps import MAX_POINTS
+    from .studies.sweeps import MAX_POINTS
 
     if "=" not in item:
         raise CliError(f"{item!r}: expected FIELD=START:STOP:N or FIELD=V1,V2,... (e.g. speed_rpm=120:360:5)")
@@ -560,7 +560,7 @@ def _sweep_client(address: str | None, timeout_s: float = DASK_TIMEOUT_S):
     """A Client of the scheduler at ``address``, or CliError (one line) within ``timeout_s``."""
     if not address:
         return None
-    from . import sweeps
+    from .studies import sweeps
 
     try:
         sweeps.probe_scheduler(address, timeout_s)
@@ -576,7 +576,7 @@ def _sweep_client(address: str | None, timeout_s: float = DASK_TIMEOUT_S):
 def _cmd_sweep(args) -> int:
     import time
 
-    from . import sweeps as sw
+    from .studies import sweeps as sw
 
     if args.max_points is not None and args.max_points < 1:
         raise CliError("--max-points must be at least 1")
@@ -655,7 +655,7 @@ def _cmd_sweep(args) -> int:
 
 
 def _cmd_paper(args) -> int:
-    from .paper import write_paper
+    from .studies.paper import write_paper
 
     _check_folder(args.out, "--out")
     client = _sweep_client(args.dask, args.dask_timeout)

@@ -708,8 +708,8 @@ def _volume_dip_cm3(p) -> float:
     Python functions (no compilation here: every Parameters() runs this, a dashboard page
     as it opens among them; _jit.plain).
     """
-    from . import geometry
     from ._jit import plain
+    from .physics import geometry
 
     theta = np.linspace(0.0, np.pi / 2.0, 2001)
     rr, rc = p.rotor_radius_mm * 1e-3, p.cylinder_radius_mm * 1e-3

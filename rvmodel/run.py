@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .layout import AUX_TABLE, PARAM_TABLE, STATE_TABLE, unpack
+from .numerics.layout import AUX_TABLE, PARAM_TABLE, STATE_TABLE, unpack
 
 
 @dataclass(frozen=True)

@@ -17,14 +17,11 @@ import time
 
 import numpy as np
 
-from . import _aside, fluid
-from . import integrator as I
-from .bdf import integrate_bdf
+from . import _aside
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
-from .contact import damping_ratio
-from .flows import tangency_seal_length
-from .geometry import TWO_PI, chamber_volumes, kinematic_ratio
-from .layout import (
+from .numerics import rosenbrock as I
+from .numerics.bdf import integrate_bdf
+from .numerics.layout import (
     AUX,
     COUNT,
     EXTREME,
@@ -45,12 +42,16 @@ from .layout import (
     pack,
 )  # fmt: skip
 from .parameters import P_ATM_BAR, Parameters
+from .physics import fluid
+from .physics.contact import damping_ratio
+from .physics.flows import tangency_seal_length
+from .physics.geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .result import PhysicsError, Result
 from .run import Run
 
 #: Output rows per revolution (1° steps, 0..360° inclusive).
 N_OUT = 360
-#: The integration method: the variable-order BDF (rvmodel.bdf), chosen on the measurements
+#: The integration method: the variable-order BDF (rvmodel.numerics.bdf), chosen on the measurements
 #: in docs/numerics.md (NR-2): a default revolution takes 4 508 right-hand sides
 #: against Rodas4's 9 232 (about half the time), within the same bounds of the LSODA reference
 #: (tests/test_bdf.py). Its revolutions repeat only to 1-5e-5 in the cycle's marks (Rodas4's
@@ -60,7 +61,7 @@ N_OUT = 360
 #: benchmark; "rodas5p" for comparisons.
 DEFAULT_METHOD = "bdf"
 METHODS = ("rodas4", "bdf", "rodas5p", "ros2")
-#: Hold the flows' directions over each step (integrator, "Flow reversals"); False only to
+#: Hold the flows' directions over each step (rosenbrock, "Flow reversals"); False only to
 #: compare (the benchmark's "free flows" line).
 HOLD_FLOWS = True
 
@@ -225,7 +226,7 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     ``omega_zero``: the motor's zero-torque speed for this revolution (rad/s; default the set
     speed); ``rtol`` and ``method`` default to the parameters' and DEFAULT_METHOD; ``stop``:
     an int64 array (1,) checked once per step, non-zero stops the integration (RunStopped);
-    ``hold_flows``: hold the flows' directions over each step (integrator, "Flow reversals";
+    ``hold_flows``: hold the flows' directions over each step (rosenbrock, "Flow reversals";
     default HOLD_FLOWS).
     """
     P = s.P.copy()

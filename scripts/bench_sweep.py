@@ -30,8 +30,8 @@ def main() -> None:
     from distributed import Client, LocalCluster
 
     import rvmodel
-    from rvmodel.paper import write_paper
-    from rvmodel.sweeps import process_pool
+    from rvmodel.studies.paper import write_paper
+    from rvmodel.studies.sweeps import process_pool
 
     n_speed = 10
     n_p = math.ceil(args.points / n_speed)

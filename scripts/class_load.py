@@ -50,7 +50,7 @@ import time
 import traceback
 from pathlib import Path
 
-from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+from rvmodel.io.safe_write import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -87,7 +87,7 @@ if __name__ == "__main__":
         old = OUT.read_text() if OUT.exists() else ""
         strip = lambda t: [line for line in t.splitlines() if not line.startswith("#")]  # noqa: E731
         sys.exit(0 if strip(old) == strip(new) else 1)
-    from rvmodel.result import write_atomic  # the project's one safe-write path
+    from rvmodel.io.safe_write import write_atomic  # the project's one safe-write path
 
     write_atomic(OUT, new)
     print(f"wrote {OUT} ({new.count('==')} packages)")

@@ -24,7 +24,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+from rvmodel.io.safe_write import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "docs" / "data"

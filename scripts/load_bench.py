@@ -34,7 +34,7 @@ import threading
 import time
 from pathlib import Path
 
-from rvmodel.result import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
+from rvmodel.io.safe_write import write_atomic  # the one safe-write path (symlinks, FIFOs, modes kept)
 
 ROOT = Path(__file__).resolve().parents[1]
 SLOW_FIELDS = {"rotor_inertia_kgm2": 1e-9, "cylinder_inertia_kgm2": 1e-9}

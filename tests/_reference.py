@@ -7,10 +7,10 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import rvmodel
-from rvmodel import fluid, geometry
-from rvmodel import kernel as K
-from rvmodel.layout import N_AUX, N_DYN_RIGID, N_STATE, STATE
+from rvmodel.numerics import kernel as K
+from rvmodel.numerics.layout import N_AUX, N_DYN_RIGID, N_STATE, STATE
 from rvmodel.parameters import P_ATM_BAR
+from rvmodel.physics import fluid, geometry
 
 
 def ideal_cycle_work(p: rvmodel.Parameters, cutoff_deg: float | None = None):

@@ -13,9 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:  # `app` is a directory of the repository, not an installed package
     sys.path.insert(0, str(ROOT))
 
-import rvmodel  # noqa: E402
 from conftest import FakeDoc  # noqa: E402
 
+import rvmodel  # noqa: E402
 from app.compute import SessionRunner, cached_simulate  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
 from app.state import FAST_RUN_S, PRESETS, DashboardState  # noqa: E402

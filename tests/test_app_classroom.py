@@ -22,7 +22,7 @@ import rvmodel  # noqa: E402
 from app import state as app_state  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
 from app.lessons import LESSONS  # noqa: E402
-from rvmodel import measured, paramfile  # noqa: E402
+from rvmodel.io import measured, paramfile  # noqa: E402
 
 
 @pytest.fixture

@@ -1,5 +1,5 @@
 """The dashboard is declared, not written out: widgets from rvmodel's parameter declarations,
-plots from tables of series with one overlay helper, the drawing from rvmodel.section."""
+plots from tables of series with one overlay helper, the drawing from rvmodel.physics.section."""
 
 from __future__ import annotations
 
@@ -173,11 +173,11 @@ def test_only_changed_columns_are_sent(dash):
     dash.controls.widgets["inlet_pressure_bar_g"].value = 3.0
 
 
-# --- the drawing from rvmodel.section ----------------------------------------------------------
+# --- the drawing from rvmodel.physics.section ----------------------------------------------------------
 def test_drawing_equals_rvmodel_section(dash):
     import numpy as np
 
-    from rvmodel.section import section_of
+    from rvmodel.physics.section import section_of
 
     for angle in (0, 37, 90, 200, 359):
         dash.player.value = angle

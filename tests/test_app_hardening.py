@@ -8,8 +8,6 @@ would run for minutes if nothing stopped it.
 
 from __future__ import annotations
 
-import csv
-import io
 import sys
 import threading
 import time
@@ -99,7 +97,7 @@ def test_oversized_upload_is_refused_with_a_message(dash):
 
 
 def test_served_upload_is_parsed_on_a_worker_thread(dash, monkeypatch):
-    from rvmodel import measured
+    from rvmodel.io import measured
 
     threads = []
     real = measured.load_trace

@@ -23,7 +23,7 @@ import rvmodel  # noqa: E402
 from app import state as app_state  # noqa: E402
 from app.compute import SessionRunner  # noqa: E402
 from app.dashboard import Dashboard  # noqa: E402
-from rvmodel import paramfile  # noqa: E402
+from rvmodel.io import paramfile  # noqa: E402
 
 BAD = {
     "range": (b"speed_rpm = 120\nmotor_a1 = 4\n", ":2:"),

@@ -1,4 +1,4 @@
-"""The variable-order BDF integrator (rvmodel.bdf): its pieces, and against the LSODA reference."""
+"""The variable-order BDF integrator (rvmodel.numerics.bdf): its pieces, and against the LSODA reference."""
 
 import math
 
@@ -7,8 +7,8 @@ import pytest
 from _reference import reference_revolution
 
 import rvmodel
-from rvmodel import bdf
-from rvmodel import layout as L
+from rvmodel.numerics import bdf
+from rvmodel.numerics import layout as L
 from rvmodel.solver import run_revolution
 
 

@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rvmodel import _jit, fluid
+from rvmodel import _jit
+from rvmodel.physics import fluid
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""Calibration (rvmodel.calibrate, `rvmodel calibrate`): recovery of known parameters from data the
+"""Calibration (rvmodel.studies.calibrate, `rvmodel calibrate`): recovery of known parameters from data the
 model made itself, within the reported uncertainty; leave-one-out; priors and bounds; --params."""
 
 from __future__ import annotations
@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 
 import rvmodel
-from rvmodel import Parameters, calibrate, cli, paramfile
-from rvmodel.calibrate import Data, Prior, parse_prior
+from rvmodel import Parameters, cli
+from rvmodel.io import paramfile
+from rvmodel.studies import calibrate
+from rvmodel.studies.calibrate import Data, Prior, parse_prior
 
 # a cheap operating point family for synthetic data (the Table-3 speeds and pressures)
 CASES = [

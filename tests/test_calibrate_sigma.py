@@ -1,4 +1,4 @@
-"""The calibration's reported 1-σ (rvmodel.calibrate) on a problem whose answer is known.
+"""The calibration's reported 1-σ (rvmodel.studies.calibrate) on a problem whose answer is known.
 
 The model is replaced by a linear one, peak_i = c_i + g_i · (x − x_true) for the fitted
 parameters x (inlet cut-off in degrees, motor slope a₁ in N m/(rad/s)), so that weighted least
@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rvmodel import calibrate as cal
+from rvmodel.studies import calibrate as cal
 
 NAMES = ("inlet_cutoff_deg", "motor_a1")
 TRUE = {"inlet_cutoff_deg": 170.0, "motor_a1": -0.3}

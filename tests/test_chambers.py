@@ -2,8 +2,8 @@
 
 import pytest
 
-from rvmodel.chambers import temperature_rate
-from rvmodel.fluid import CV_IDEAL, KAPPA_AIR, R_AIR
+from rvmodel.physics.chambers import temperature_rate
+from rvmodel.physics.fluid import CV_IDEAL, KAPPA_AIR, R_AIR
 
 
 def test_closed_ideal_gas_compression():

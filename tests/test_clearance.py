@@ -4,9 +4,10 @@ import numpy as np
 import pytest
 
 import rvmodel
-from rvmodel import contact, fluid, solver
-from rvmodel.geometry import kinematic_ratio, vane_length
-from rvmodel.layout import AUX, N_MOTOR, PARAM, STATE
+from rvmodel import solver
+from rvmodel.numerics.layout import AUX, N_MOTOR, PARAM, STATE
+from rvmodel.physics import contact, fluid
+from rvmodel.physics.geometry import kinematic_ratio, vane_length
 
 BASE = rvmodel.Parameters(inlet_pressure_bar_g=2.0, speed_rpm=120.0)
 

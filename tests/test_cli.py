@@ -16,7 +16,7 @@ import pytest
 
 import rvmodel
 from rvmodel import cli, solver
-from rvmodel.measured import load_table3
+from rvmodel.io.measured import load_table3
 
 SUMMARY_KEYS = {
     "peak_output_torque_Nm",

@@ -19,8 +19,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from rvmodel import cli, measured, sweeps
-from rvmodel.measured import MeasuredDataError
+from rvmodel import cli
+from rvmodel.io import measured
+from rvmodel.io.measured import MeasuredDataError
+from rvmodel.studies import sweeps
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -282,7 +284,7 @@ def test_per_angle_naming_a_file(tmp_path, capsys, no_points_run):
                                           ("nope", "unknown parameter 'nope'")])  # fmt: skip
 def test_calibrate_fit_names(fit, message, capsys, monkeypatch):
     """Seen failing on the old code: --fit '' and a repeated name were accepted (a calibration ran)."""
-    from rvmodel import calibrate
+    from rvmodel.studies import calibrate
 
     monkeypatch.setattr(calibrate, "calibrate", lambda *a, **k: pytest.fail("a calibration ran"))
     code, _, err = _run(["calibrate", "--fit", fit], capsys)
@@ -402,8 +404,9 @@ def test_long_values_are_not_repeated_in_full(tmp_path, capsys):
 
 
 def test_calibration_runs_have_a_time_limit(monkeypatch):
-    from rvmodel import Parameters, calibrate
+    from rvmodel import Parameters
     from rvmodel.cancel import RunTimeout
+    from rvmodel.studies import calibrate
 
     seen = {}
 

@@ -39,7 +39,7 @@ def test_healthcheck_and_liveness_endpoint():
 
 
 def test_websocket_limit_above_the_upload_limit():
-    from rvmodel.measured import MAX_TRACE_BYTES
+    from rvmodel.io.measured import MAX_TRACE_BYTES
 
     m = re.search(r"--websocket-max-message-size[ =](\d+)", TEXT)
     assert m and int(m.group(1)) > 4 / 3 * MAX_TRACE_BYTES * 2  # base64, with room to spare

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from rvmodel.contact import contact_force, effective_mass
-from rvmodel.dynamics import clearance_dynamics, rigid_acceleration, rigid_dynamics
+from rvmodel.physics.contact import contact_force, effective_mass
+from rvmodel.physics.dynamics import clearance_dynamics, rigid_acceleration, rigid_dynamics
 
 
 def test_rigid_acceleration_hand_computed():

@@ -1,4 +1,4 @@
-"""The integrators' error control (rvmodel.bdf, rvmodel.integrator) on a problem with a known solution.
+"""The integrators' error control (rvmodel.numerics.bdf, rvmodel.numerics.rosenbrock) on a problem with a known solution.
 
 The ideal gas in the closed pocket (inlet shut at 163°, adiabatic, leak-free, constant speed)
 expands isentropically until the discharge opens: T V^(κ−1) and p V^κ stay at their value
@@ -25,8 +25,8 @@ import numpy as np
 import pytest
 
 import rvmodel
-from rvmodel import fluid
-from rvmodel import layout as L
+from rvmodel.numerics import layout as L
+from rvmodel.physics import fluid
 from rvmodel.solver import run_revolution
 
 CLOSED = dict(gas="ideal", heat_transfer=False, leakage_model="none", load="constant_speed", inlet_cutoff_deg=163.0)

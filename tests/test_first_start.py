@@ -170,8 +170,8 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
 def test_plain_forms_equal_the_compiled_ones_and_compile_nothing():
     from numba.core import event
 
-    from rvmodel import geometry
     from rvmodel._jit import plain
+    from rvmodel.physics import geometry
 
     theta = np.linspace(0.0, 2 * np.pi, 181)
     args = (theta, 0.029, 0.035)
@@ -274,7 +274,7 @@ class L(event.Listener):
     def on_end(self, ev): pass
 event.register("numba:compile", L())
 import rvmodel
-from rvmodel import bdf, kernel
+from rvmodel.numerics import bdf, kernel
 r = rvmodel.simulate()
 print(json.dumps({"compiled": seen, "peak": r.summary["peak_output_torque_Nm"], "rhs": r.summary["rhs_evaluations"],
                   "bdf_hits": sum(bdf.integrate_bdf.stats.cache_hits.values()),
@@ -291,9 +291,9 @@ def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     # this process compiled the Rosenbrock integrator of the warm-up, not the BDF one nor
     # the right-hand side: both came from the cache the second process filled
-    assert "rvmodel.integrator.integrate" in out["compiled"]
-    assert "rvmodel.bdf.integrate_bdf" not in out["compiled"]
-    assert "rvmodel.kernel.rhs" not in out["compiled"]
+    assert "rvmodel.numerics.rosenbrock.integrate" in out["compiled"]
+    assert "rvmodel.numerics.bdf.integrate_bdf" not in out["compiled"]
+    assert "rvmodel.numerics.kernel.rhs" not in out["compiled"]
     assert out["bdf_hits"] == 1 and out["rhs_hits"] >= 1
     assert len(out["compiled"]) <= 25  # 52 when one process compiled all
     import rvmodel

@@ -8,9 +8,9 @@ integrator holds each direction over a step so that its stages see one smooth fu
 import numpy as np
 import pytest
 
-from rvmodel import fluid
-from rvmodel import layout as L
-from rvmodel.kernel import FREE, rhs
+from rvmodel.numerics import layout as L
+from rvmodel.numerics.kernel import FREE, rhs
+from rvmodel.physics import fluid
 from rvmodel.solver import run_revolution
 
 

@@ -1,12 +1,12 @@
-"""Port nozzles and leakage channels (rvmodel.flows) against closed forms (docs/model.md §4, §9)."""
+"""Port nozzles and leakage channels (rvmodel.physics.flows) against closed forms (docs/model.md §4, §9)."""
 
 import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from rvmodel import flows
-from rvmodel.fluid import KAPPA_AIR as KAPPA
-from rvmodel.fluid import R_AIR
+from rvmodel.physics import flows
+from rvmodel.physics.fluid import KAPPA_AIR as KAPPA
+from rvmodel.physics.fluid import R_AIR
 
 A = 20e-6  # m²
 T_U = 300.0

@@ -1,10 +1,10 @@
-"""Air properties (rvmodel.fluid): tables against direct CoolProp AbstractState calls (docs/model.md §3)."""
+"""Air properties (rvmodel.physics.fluid): tables against direct CoolProp AbstractState calls (docs/model.md §3)."""
 
 import CoolProp.CoolProp as CP
 import numpy as np
 import pytest
 
-from rvmodel import fluid
+from rvmodel.physics import fluid
 
 RNG = np.random.default_rng(20200858)
 N_SAMPLES = 400

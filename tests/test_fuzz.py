@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 from conftest import assert_linear
 
-from rvmodel import measured
-from rvmodel.measured import MeasuredDataError, load_trace
+from rvmodel.io import measured
+from rvmodel.io.measured import MeasuredDataError, load_trace
 
 CORPUS = Path(__file__).parent / "data" / "fuzz"
 with open(CORPUS / "expected.csv", newline="") as f:

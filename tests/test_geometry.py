@@ -1,4 +1,4 @@
-"""Geometry and kinematics (rvmodel.geometry) against closed forms, finite differences and quadrature.
+"""Geometry and kinematics (rvmodel.physics.geometry) against closed forms, finite differences and quadrature.
 
 Prototype of the paper's Table 2; docs/model.md §1.
 """
@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from rvmodel import geometry as G
+from rvmodel.physics import geometry as G
 
 RR, RC, L, TV, V0 = 29e-3, 35e-3, 25e-3, 4e-3, 0.1e-6
 EPS = RC - RR

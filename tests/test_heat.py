@@ -2,7 +2,7 @@
 
 import pytest
 
-from rvmodel.heat import heat_flow
+from rvmodel.physics.heat import heat_flow
 
 
 def test_heat_flow_hand_computed():

@@ -8,13 +8,13 @@ import sys
 import numpy as np
 import pytest
 
-from rvmodel.layout import STATE
+from rvmodel.numerics.layout import STATE
 from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 
 _ONE_REV = """
 import json, sys
-from rvmodel.layout import STATE
+from rvmodel.numerics.layout import STATE
 from rvmodel.parameters import Parameters
 from rvmodel.solver import Setup, _initial_state, run_revolution
 s = Setup(Parameters())

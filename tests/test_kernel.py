@@ -1,4 +1,4 @@
-"""The kernel's outputs (rvmodel.kernel.rhs, as recorded in a run's aux rows) against their definitions.
+"""The kernel's outputs (rvmodel.numerics.kernel.rhs, as recorded in a run's aux rows) against their definitions.
 
 The torque transducer sits between the expander's shaft and the brake motor (paper §3); beyond
 it the motor rotor (inertia J_m) is accelerated with the shaft. The transducer therefore reads
@@ -15,7 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rvmodel import layout as L
+from rvmodel.numerics import layout as L
 
 RPM = 60.0 / (2.0 * np.pi)
 

@@ -1,4 +1,4 @@
-"""The declared layout of the compiled vectors (rvmodel.layout) and the public run record (res.run)."""
+"""The declared layout of the compiled vectors (rvmodel.numerics.layout) and the public run record (res.run)."""
 
 import threading
 
@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import rvmodel
-from rvmodel import layout as L
 from rvmodel import solver
+from rvmodel.numerics import layout as L
 from rvmodel.solver import RunStopped, Setup
 
 

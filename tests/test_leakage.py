@@ -1,4 +1,4 @@
-"""Internal leakage (rvmodel.flows.internal_leakage) against hand-computed flows, and per revolution.
+"""Internal leakage (rvmodel.physics.flows.internal_leakage) against hand-computed flows, and per revolution.
 
 The leakage paths of paper §2.2: the rotor–cylinder tangency gap (gap δ_r, width l, the
 equivalent seal length L_t of flows.tangency_seal_length) and the two vane end-face gaps
@@ -9,7 +9,7 @@ equivalent seal length L_t of flows.tangency_seal_length) and the two vane end-f
 - ``nozzle``: one isentropic nozzle through the gap areas, C_d (δ_r l + 2 δ_e (R_rc − R_r)).
 
 The expected values are written out here in plain numpy from those formulas (not through
-rvmodel.flows), so that a scaled or dropped path fails. The per-revolution figure is the
+rvmodel.physics.flows), so that a scaled or dropped path fails. The per-revolution figure is the
 summary's leakage_per_rev_g against the same formulas applied to the run's own chamber
 states and integrated over the revolution's time.
 """
@@ -19,10 +19,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rvmodel import flows, fluid
-from rvmodel import layout as L
-from rvmodel.fluid import KAPPA_AIR as K
-from rvmodel.fluid import R_AIR
+from rvmodel.numerics import layout as L
+from rvmodel.physics import flows, fluid
+from rvmodel.physics.fluid import KAPPA_AIR as K
+from rvmodel.physics.fluid import R_AIR
 
 # the prototype's leakage geometry (m): l = 25 mm, t = 4 mm, δ_r = δ_e = 20 µm, R_r = 29 mm, R_c = 35 mm
 LENGTH, T_VANE, GAP, R_R, R_C = 25e-3, 4e-3, 20e-6, 29e-3, 35e-3

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from rvmodel.loads import friction_torque, motor_torque
+from rvmodel.physics.loads import friction_torque, motor_torque
 
 
 def test_motor_torque_polynomial_hand_computed():

@@ -1,4 +1,4 @@
-"""Tests of rvmodel.measured: the paper's tables and the measured-trace loader."""
+"""Tests of rvmodel.io.measured: the paper's tables and the measured-trace loader."""
 
 import importlib.util
 from pathlib import Path
@@ -11,7 +11,7 @@ ROOT = Path(__file__).resolve().parents[1]
 MEASURED = ROOT / "measured"
 
 try:
-    from rvmodel import measured
+    from rvmodel.io import measured
 except ImportError:  # the package __init__ may import modules still being written
     _spec = importlib.util.spec_from_file_location("rvmodel_measured", ROOT / "rvmodel" / "measured.py")
     measured = importlib.util.module_from_spec(_spec)

@@ -14,10 +14,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rvmodel import paper
 from rvmodel.cli import main
-from rvmodel.measured import load_table3
-from rvmodel.result import write_atomic
+from rvmodel.io.measured import load_table3
+from rvmodel.io.safe_write import write_atomic
+from rvmodel.studies import paper
 
 ROOT = Path(__file__).resolve().parents[1]
 SCREENSHOT = "paper.png"  # in conftest.screenshot_dir
@@ -84,7 +84,7 @@ def test_panels_have_the_dashboards_columns_and_headers(out):
 
 
 def test_table3_matches_validate(out):
-    from rvmodel.validation import validate
+    from rvmodel.studies.validation import validate
 
     _, df = _read(out / "table3.csv")
     expected = validate()

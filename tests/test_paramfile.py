@@ -1,11 +1,12 @@
-"""Parameter files (rvmodel.paramfile): round trip of every field, and every bad file -> one line."""
+"""Parameter files (rvmodel.io.paramfile): round trip of every field, and every bad file -> one line."""
 
 from __future__ import annotations
 
 import pytest
 
-from rvmodel import Parameters, paramfile
-from rvmodel.paramfile import ParameterFileError
+from rvmodel import Parameters
+from rvmodel.io import paramfile
+from rvmodel.io.paramfile import ParameterFileError
 
 
 def test_round_trip_of_every_field(tmp_path):

@@ -13,8 +13,9 @@ import tracemalloc
 
 import pytest
 
-from rvmodel import Parameters, paramfile
-from rvmodel.paramfile import ParameterFileError
+from rvmodel import Parameters
+from rvmodel.io import paramfile
+from rvmodel.io.paramfile import ParameterFileError
 
 
 def _refused(text, match, tmp_path):

@@ -12,7 +12,7 @@ ramp width (−0.15 % at 2°, 240 rpm) and with speed, as throttling does, and a
 of a loss. The test tolerance is 0.3 %.
 
 Slow reference. The compiled default path (BDF, rtol 1e-5) against scipy LSODA (rtol 1e-8)
-on rvmodel.kernel.rhs from the same start state (res.run): measured pressure-trace RMS
+on rvmodel.numerics.kernel.rhs from the same start state (res.run): measured pressure-trace RMS
 0.9-1.4e-5 p_in, indicated work 0.3-0.7e-5, mass per revolution 0.7-3.5e-5 (the three
 REF_CASES; Rodas4, the default before: 0.6-1.3e-5, 0.8-1.1e-5, 0.6-1.1e-4); the bounds are
 those the ROS2 integrator met before (issue 8).
@@ -23,9 +23,10 @@ import pytest
 from _reference import fast_last_revolution, ideal_cycle_work, reference_revolution
 
 import rvmodel
-from rvmodel import Parameters, geometry
-from rvmodel import layout as L
+from rvmodel import Parameters
+from rvmodel.numerics import layout as L
 from rvmodel.parameters import P_ATM_BAR
+from rvmodel.physics import geometry
 
 IDEAL = dict(gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
              load="constant_speed", inlet_area_mm2=400.0, discharge_area_mm2=900.0, port_ramp_deg=1.0,

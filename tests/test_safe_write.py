@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from rvmodel.cli import main
-from rvmodel.result import write_atomic, write_files_atomic
+from rvmodel.io.safe_write import write_atomic, write_files_atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 root_only = pytest.mark.skipif(os.geteuid() != 0, reason="mknod of a device node needs root")

@@ -1,6 +1,6 @@
 """The first round's safe-write checks over every format rvmodel writes (issue 18, item 4).
 
-CSV, JSON, Parquet, TOML, HTML and PNG all go through rvmodel.result.write_files_atomic:
+CSV, JSON, Parquet, TOML, HTML and PNG all go through rvmodel.io.safe_write.write_files_atomic:
 a FIFO is written, not replaced; a symlink is followed and stays a link; an existing
 file keeps its mode, a new one gets the umask's; a full disk names the file and leaves the
 old one (and no temporary file); a device node stays a device. Only files under tmp_path.
@@ -17,8 +17,10 @@ import threading
 import pandas as pd
 import pytest
 
-from rvmodel import Parameters, cli, paper, paramfile, sweeps
-from rvmodel.result import write_atomic
+from rvmodel import Parameters, cli
+from rvmodel.io import paramfile
+from rvmodel.io.safe_write import write_atomic
+from rvmodel.studies import paper, sweeps
 
 root_only = pytest.mark.skipif(os.geteuid() != 0, reason="mknod of a device node needs root")
 PNG = b"\x89PNG\r\n\x1a\n" + b"\x00" * 64  # what page.screenshot() gives, as far as writing goes

@@ -1,10 +1,10 @@
-"""Cross-section coordinates (rvmodel.section) against the model's own geometry."""
+"""Cross-section coordinates (rvmodel.physics.section) against the model's own geometry."""
 
 import numpy as np
 import pytest
 
-from rvmodel import geometry
-from rvmodel.section import cross_section, polygon_area
+from rvmodel.physics import geometry
+from rvmodel.physics.section import cross_section, polygon_area
 
 # Prototype, paper Table 2 (SI).
 RR, RC, L, T, VANE = 29e-3, 35e-3, 25e-3, 4e-3, 16e-3
@@ -104,7 +104,7 @@ def test_angle_wraps_and_bad_geometry():
 
 def test_section_of_parameters_and_radii():
     import rvmodel
-    from rvmodel.section import section_of
+    from rvmodel.physics.section import section_of
 
     p = rvmodel.Parameters(slot_clearance_mm=0.05)
     s = section_of(p, 90.0)

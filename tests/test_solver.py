@@ -12,7 +12,8 @@ import pandas as pd
 import pytest
 
 import rvmodel
-from rvmodel import Parameters, fluid, geometry
+from rvmodel import Parameters
+from rvmodel.physics import fluid, geometry
 from rvmodel.result import FRAME_COLUMNS
 from rvmodel.solver import ConvergenceError
 
@@ -586,7 +587,7 @@ def test_clearance_warm_up_hands_over_from_the_rigid_vane(cold_runs):
     in its slot, turns the cylinder and the motor rotor at the rigid kinematics' speeds and
     twists the coupling to carry the rigid revolution's transducer torque at θ = 0."""
     from rvmodel import solver
-    from rvmodel.layout import AUX, PARAM, STATE
+    from rvmodel.numerics.layout import AUX, PARAM, STATE
 
     warm = cold_runs["clearance-20um"][0]
     assert warm.summary["warmup_revolutions"] == solver.WARMUP_MAX_CLEARANCE
@@ -638,7 +639,7 @@ def test_warm_start_from_another_state_layout_is_ignored(runs):
 
 
 def test_warm_start_scales_the_speeds_to_the_new_set_speed(runs):
-    from rvmodel.layout import PARAM, STATE
+    from rvmodel.numerics.layout import PARAM, STATE
     from rvmodel.solver import warm_start
 
     old = runs()
@@ -651,7 +652,7 @@ def test_warm_start_gives_the_newborn_pocket_this_runs_inlet_gas(runs, monkeypat
     """From a 2 bar(g) result, a 3 bar(g) run starts its first revolution with its new pocket at
     3 bar(g) (the hand-over rule), the rest of the state from the 2 bar(g) run."""
     from rvmodel import solver
-    from rvmodel.layout import STATE
+    from rvmodel.numerics.layout import STATE
 
     first = []
     real = solver.run_revolution

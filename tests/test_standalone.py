@@ -155,7 +155,7 @@ def test_recorded_validation_is_current():
 
     If this fails after a change of the model, re-record: python scripts/docs_data.py validation
     """
-    from rvmodel.validation import validate
+    from rvmodel.studies.validation import validate
 
     rows = json.loads((DOCS / "data" / "validate.json").read_text())
     now = validate(workers=2).to_dict(orient="records")
@@ -167,10 +167,10 @@ def test_recorded_validation_is_current():
 @pytest.mark.slow
 def test_validate_prints_the_leave_one_out_rms(monkeypatch, capsys):
     """`rvmodel validate --loo` prints the leave-one-out RMS (the refits themselves are calibrate's, tested there)."""
-    import rvmodel.validation
+    import rvmodel.studies.validation
     from rvmodel.cli import main
 
-    monkeypatch.setattr(rvmodel.validation, "leave_one_out_rms_pct", lambda params, workers=1: 10.47)
+    monkeypatch.setattr(rvmodel.studies.validation, "leave_one_out_rms_pct", lambda params, workers=1: 10.47)
     assert main(["validate", "--loo"]) == 0
     out = capsys.readouterr().out
     assert "leave-one-out RMS error (calibration refitted on five cases, predicting the sixth): 10.5 %" in out

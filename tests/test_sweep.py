@@ -17,12 +17,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-
 from conftest import queued_tasks
 
 import rvmodel
-from rvmodel import sweeps
 from rvmodel.cli import main
+from rvmodel.studies import sweeps
 
 # 2 x 2 points of the Table-3 range: the four tables must agree point by point
 GRID = {"inlet_pressure_bar_g": [2.0, 3.0], "speed_rpm": [120.0, 240.0]}
@@ -336,7 +335,7 @@ def test_console_script_sweep_with_progress(tmp_path):
 
 
 def test_cli_params_file_is_the_base(tmp_path, capsys):
-    pytest.importorskip("rvmodel.paramfile")
+    pytest.importorskip("rvmodel.io.paramfile")
     fit = tmp_path / "fit.toml"
     fit.write_text('# a parameter set\ninlet_cutoff_deg = 170.0\nvariant = "II"\n')
     out = tmp_path / "t.csv"

@@ -1,4 +1,4 @@
-"""rvmodel.validation: the six Table-3 cases with one parameter set, the paper's error sign."""
+"""rvmodel.studies.validation: the six Table-3 cases with one parameter set, the paper's error sign."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 import rvmodel
-from rvmodel import validation
-from rvmodel.measured import load_table3
-from rvmodel.validation import MODEL_COLUMNS, ModelColumn, case_parameters, error_pct, validate
+from rvmodel.io.measured import load_table3
+from rvmodel.studies import validation
+from rvmodel.studies.validation import MODEL_COLUMNS, ModelColumn, case_parameters, error_pct, validate
 
 
 class _Fake:
@@ -137,7 +137,7 @@ def test_calibrated_defaults_reach_the_readme_figures():
 def test_defaults_are_the_calibration_result():
     """`rvmodel calibrate` (the defaults' fit) from the defaults' fixed fields returns the defaults'
     fitted values (within a tenth of their 1-sigma), none of them on a bound."""
-    from rvmodel import calibrate
+    from rvmodel.studies import calibrate
 
     rep = calibrate.calibrate(loo=False)
     p = rvmodel.Parameters()

@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
+from .._jit import jit
 
 #: Approach speed (m/s) below which a contact onset is not counted as a knock (a vane
 #: settling onto a wall, not striking it).

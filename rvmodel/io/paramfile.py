@@ -34,7 +34,7 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from .parameters import Parameters
+from ..parameters import Parameters
 
 __all__ = ["ParameterFileError", "read", "loads", "write", "dumps"]
 
@@ -282,7 +282,7 @@ def dumps(params: Parameters, comments: dict[str, str] | None = None, header: It
 def write(path: str | os.PathLike, params: Parameters, comments: dict[str, str] | None = None,
           header: Iterable[str] = (), only: Iterable[str] | None = None) -> str:  # fmt: skip
     """Write :func:`dumps` to ``path`` (all or nothing); returns the text."""
-    from .result import write_atomic
+    from .safe_write import write_atomic
 
     text = dumps(params, comments, header, only)
     write_atomic(path, text)

@@ -18,6 +18,8 @@ from collections import namedtuple
 
 import numpy as np
 
+from ..physics.flows import LEAK as _FLOW_LEAK
+
 
 def slots(name: str, table):
     """Index namespace for ``table`` (rows whose first item is the slot name): a namedtuple
@@ -67,7 +69,7 @@ N_DYN = N_DYN_CLEARANCE
 N_POSITIVE = STATE.W + 1
 
 # --- choices --------------------------------------------------------------------------------
-LEAK = codes("LEAK", ["NONE", "FANNO", "NOZZLE"])  # as flows.internal_leakage's kind
+LEAK = _FLOW_LEAK  # flows.internal_leakage's kind, declared with it
 LOAD = codes("LOAD", ["MOTOR", "CONSTANT_SPEED"])
 VARIANT = codes("VARIANT", ["I", "II"])
 FRICTION = codes("FRICTION", ["ABS", "PAPER"])

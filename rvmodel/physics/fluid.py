@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ._jit import inline_jit, jit
+from .._jit import inline_jit, jit
 
 #: Specific gas constant of air, J/(kg K) (CoolProp: R/M with M = 28.9586 g/mol).
 R_AIR = 8.314462618 / 0.0289586
@@ -122,7 +122,7 @@ def _build_ideal(transport):
 
 
 def _cache_dir() -> Path | None:
-    from . import _jit
+    from .. import _jit
 
     return Path(_jit.CACHE_BASE) if _jit.CACHE_BASE else None
 
@@ -193,7 +193,7 @@ def tables(kind: str = "real") -> FluidTables:
         try:
             return _tables(*_load_table_file(path))
         except ValueError as exc:
-            from ._jit import notice
+            from .._jit import notice
 
             notice(f"property table {path} is damaged ({exc}); rebuilding it")
     grid, props, transport, entropy = _build_real()

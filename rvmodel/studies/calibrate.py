@@ -1,6 +1,6 @@
 """Calibration: fit a few parameters the paper does not give to measured data, with uncertainty.
 
-``rvmodel calibrate`` (also ``python -m rvmodel.calibrate``)::
+``rvmodel calibrate``::
 
     rvmodel calibrate                                   # the defaults' fit: Table 3, DEFAULT_FIT
     rvmodel calibrate --fit inlet_cutoff_deg,motor_a1 --prior motor_a1=-0.18±0.08
@@ -55,12 +55,12 @@ import numpy as np
 import pandas as pd
 from scipy.optimize import least_squares
 
-from .measured import load_table3, load_trace
-from .parameters import Parameters
-from .solver import ConvergenceError, simulate
+from ..io.measured import load_table3, load_trace
+from ..parameters import Parameters
+from ..solver import ConvergenceError, simulate
 
 __all__ = ["DEFAULT_FIT", "Data", "Prior", "CalibrationReport", "table3_data", "trace_data", "calibrate",
-           "parse_prior", "main"]  # fmt: skip
+           "parse_prior"]  # fmt: skip
 
 #: The parameters fitted for the package defaults: the inlet cut-off (no value in the paper,
 #: the largest sensitivity) and the motor slope (a catalogue class gives only its order).
@@ -532,14 +532,3 @@ def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray, workers: int =
                 prob.progress.update(runs)
     table = pd.DataFrame(rows)
     return table, float(np.sqrt(np.nanmean(table["error_pct"] ** 2)))
-
-
-def main(argv=None) -> int:
-    """``python -m rvmodel.calibrate [options]``: the same as ``rvmodel calibrate``."""
-    from .cli import main as cli_main
-
-    return cli_main(["calibrate", *(argv if argv is not None else __import__("sys").argv[1:])])
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

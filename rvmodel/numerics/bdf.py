@@ -16,7 +16,7 @@ converge.
 
 Why here: a BDF method has stage order = order, so it keeps its order on the stiff chamber
 equations, where a Rosenbrock method drops to about order 2-3 (measured: Rodas4's local
-error there grows as h³, integrator.py); and a step costs one to six Newton right-hand sides
+error there grows as h³, rosenbrock.py); and a step costs one to six Newton right-hand sides
 plus one free one at its end, with a Jacobian every few steps (nd right-hand sides: the
 Newton iteration needs no ∂f/∂θ, which a Rosenbrock step does), instead of Rodas4's 12. A
 default revolution: 656 steps, 184 Jacobians (most after an iteration that did not converge
@@ -26,9 +26,9 @@ The default integrator (solver.DEFAULT_METHOD).
 Why many of its Newton iterations fail at an open port, and what was tried against that
 (damping, Jacobian ages, lower highest orders, LSODE's other rules): docs/numerics.md, NR-7.
 
-As in integrator.integrate: the Newton iteration runs over the ``nd`` leading states; the
+As in rosenbrock.integrate: the Newton iteration runs over the ``nd`` leading states; the
 trailing ones (time and the books) are integrals, corrected explicitly; every step holds the
-flows' directions of its start (integrator, "Flow reversals"); a step ends at each corner of
+flows' directions of its start (rosenbrock, "Flow reversals"); a step ends at each corner of
 the port schedules (``breaks``), and the history goes on across it (restarting at order 1
 there was measured: no fewer steps); the output rows come from the Nordsieck polynomial,
 their outputs from one free right-hand side there.
@@ -38,8 +38,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import inline_jit, jit
-from .integrator import (
+from .._jit import inline_jit, jit
+from .kernel import FREE, contact_state, rhs
+from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN_RIGID, N_STATE, STATUS
+from .rosenbrock import (
     H_MIN,
     N_INSIDE,
     _begin,
@@ -55,8 +57,6 @@ from .integrator import (
     _workspace,
     _write_output,
 )
-from .kernel import FREE, contact_state, rhs
-from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN_RIGID, N_STATE, STATUS
 
 #: The error test's tolerance is this times ``rtol``: BDF's local error estimate at a given
 #: rtol leaves a larger global error here than Rodas4's (measured against LSODA at 1e-8, at
@@ -82,7 +82,7 @@ RESTART_AFTER = 3
 SAFETY_DOWN, SAFETY_SAME, SAFETY_UP = 1.3, 1.2, 1.4
 #: A step ratio below this at an order/step decision keeps h (not worth a new matrix).
 MIN_CHANGE = 1.1
-#: A step in contact is sampled inside (integrator.N_INSIDE right-hand sides, for the force
+#: A step in contact is sampled inside (rosenbrock.N_INSIDE right-hand sides, for the force
 #: and torque extremes) only where the penetration δ at its middle is off the chord of δ at
 #: its ends by more than this fraction of δ (dimensionless): only there can a force peak
 #: lie between the ends by about as much; elsewhere the step ends resolve the force. BDF's
@@ -109,7 +109,7 @@ EL = _coefficients()
 
 @inline_jit
 def _copy_rows(src, dst, rows, n):
-    """dst[:rows, :n] = src[:rows, :n] (a loop: see integrator._workspace)."""
+    """dst[:rows, :n] = src[:rows, :n] (a loop: see rosenbrock._workspace)."""
     for j in range(rows):
         for i in range(n):
             dst[j, i] = src[j, i]
@@ -282,7 +282,7 @@ def _trace_row(trace, n_try, theta, h, err):
 @jit
 def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, hold, stop,
                   out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
-    """As integrator.integrate (same arguments and outputs; ``method`` is ignored), by BDF.
+    """As rosenbrock.integrate (same arguments and outputs; ``method`` is ignored), by BDF.
 
     In ``trace`` an error of inf marks a step whose Newton iteration did not converge (or
     left the physical range); the worst-state column is -1 throughout.

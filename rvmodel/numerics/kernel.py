@@ -3,19 +3,19 @@
 The state vector holds the two chambers, the rotor speed, the time and running integrals
 used for the mass and energy books. Parameters travel as one float array ``P`` so that the
 compiled code takes plain arrays; the solver builds it from :class:`rvmodel.Parameters` in
-SI units. The slots of all three vectors (y, P, aux) are declared in :mod:`rvmodel.layout`.
+SI units. The slots of all three vectors (y, P, aux) are declared in :mod:`rvmodel.numerics.layout`.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from . import fluid
-from ._jit import jit
-from .chambers import temperature_rate
-from .dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
-from .flows import internal_leakage, nozzle_flow, ramp
-from .geometry import (
+from .._jit import jit
+from ..physics import fluid
+from ..physics.chambers import temperature_rate
+from ..physics.dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
+from ..physics.flows import internal_leakage, nozzle_flow, ramp
+from ..physics.geometry import (
     TWO_PI,
     _chamber_volumes,
     _chamber_wall_areas,
@@ -25,11 +25,11 @@ from .geometry import (
     _vane_length_derivative,
     trig,
 )
-from .heat import heat_flow
+from ..physics.heat import heat_flow
+from ..physics.loads import friction_torque, motor_torque
 from .layout import AUX, FLOW, FRICTION, LEAK, LOAD, LOCK, N_MOTOR, PARAM, STATE, SWITCH, VARIANT
-from .loads import friction_torque, motor_torque
 
-# Every slot of y (state), P (parameters) and aux (outputs) is declared in rvmodel.layout.
+# Every slot of y (state), P (parameters) and aux (outputs) is declared in rvmodel.numerics.layout.
 
 #: The lock that holds nothing: every flow carries its upstream's enthalpy (layout.FLOW.FREE).
 FREE = np.zeros(LOCK.N, dtype=np.int64)

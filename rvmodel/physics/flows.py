@@ -5,11 +5,17 @@ All flows in kg/s, pressures in Pa, temperatures in K, areas in m², angles in r
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
-from ._jit import inline_jit, jit
+from .._jit import inline_jit, jit
 from .fluid import KAPPA_AIR, R_AIR
-from .layout import LEAK
+
+#: The internal leakage models, as integer codes (``LEAK.FANNO == 1``): a namedtuple, which
+#: numba freezes to constants. ``rvmodel.numerics.layout`` re-exports it for the parameter
+#: vector.
+LEAK = namedtuple("LEAK", ["NONE", "FANNO", "NOZZLE"])(0, 1, 2)
 
 #: Pressure ratio above which the nozzle law is replaced by a linear law in Δp (docs/model.md §9).
 R_LINEAR = 0.9999

@@ -29,9 +29,9 @@ from dataclasses import dataclass
 
 import pandas as pd
 
-from .measured import load_table3
-from .parameters import Parameters
-from .solver import simulate
+from ..io.measured import load_table3
+from ..parameters import Parameters
+from ..solver import simulate
 
 __all__ = ["ModelColumn", "MODEL_COLUMNS", "TABLE_COLUMNS", "case_parameters", "error_pct", "validate"]
 

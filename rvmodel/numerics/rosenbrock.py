@@ -19,7 +19,7 @@ Methods (one step loop, the method is a tableau; docs/numerics.md, NR-3, for the
   reused for a few steps); cubic Hermite dense output. The integrator before Rodas4, and
   the loose warm-up's (solver.WARMUP_METHOD).
 
-(``rvmodel.bdf``, the variable-order BDF built from this module's pieces, is the default
+(``rvmodel.numerics.bdf``, the variable-order BDF built from this module's pieces, is the default
 integrator: docs/numerics.md, NR-2.)
 
 All are written in the transformed form of Hairer & Wanner (§IV.7, Eq. 7.25):
@@ -56,9 +56,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import fluid
-from ._jit import inline_jit, jit
-from .contact import KNOCK_SPEED_MIN
+from .._jit import inline_jit, jit
+from ..physics import fluid
+from ..physics.contact import KNOCK_SPEED_MIN
 from .kernel import FREE, contact_state, rhs
 from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, PARAM, STATUS
 

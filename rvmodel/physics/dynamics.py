@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import inline_jit, jit
+from .._jit import inline_jit, jit
 from .contact import contact_force, effective_mass
 from .loads import motor_torque
 

@@ -3,7 +3,7 @@
 ``rvmodel paper --out DIR`` (or :func:`write_paper`) writes into DIR:
 
 - ``table3.csv``: the peak output torques of Table 3, measured, the paper's model and this
-  model (rigid vane and with the validation slot clearance), :func:`rvmodel.validation.validate`;
+  model (rigid vane and with the validation slot clearance), :func:`rvmodel.studies.validation.validate`;
 - one CSV per figure panel (``fig06a.csv`` ... ``fig12b.csv``), with the columns of the
   dashboard's CSV export of the matching plot and ``#`` header lines naming the figure, the
   panel, the operating point and every parameter;
@@ -35,8 +35,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from .measured import load_table3
-from .parameters import Parameters
+from ..io.measured import load_table3
+from ..parameters import Parameters
 
 __all__ = ["PANELS", "Panel", "Run", "paper_panels", "write_paper", "OUTPUT_TORQUE", "COMPONENTS", "SPEEDS"]
 
@@ -414,8 +414,8 @@ def write_paper(out: str | os.PathLike, base: Parameters | None = None, client=N
 
 def write_folder(out: str | os.PathLike, outputs: list[tuple[str, str | bytes]]) -> list[Path]:
     """Write every (file name, text or bytes) into the folder ``out`` (made if missing) through
-    the one safe-write path, all or nothing (:func:`rvmodel.result.write_files_atomic`)."""
-    from .result import write_files_atomic
+    the one safe-write path, all or nothing (:func:`rvmodel.io.safe_write.write_files_atomic`)."""
+    from ..io.safe_write import write_files_atomic
 
     folder = Path(out)
     for name, _ in outputs:

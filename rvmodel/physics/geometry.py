@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ._jit import jit
+from .._jit import jit
 
 TWO_PI = 2.0 * np.pi
 
@@ -24,7 +24,7 @@ TWO_PI = 2.0 * np.pi
 def trig(theta, r_rotor, r_cyl):
     """ε = R_c − R_r, sin θ, cos θ and D = √(R_c² − ε² sin²θ) = R_c cos γ (m).
 
-    The terms all of the kinematics below share: :func:`rvmodel.kernel.rhs` computes them
+    The terms all of the kinematics below share: :func:`rvmodel.numerics.kernel.rhs` computes them
     once per call (a sin/cos pair costs ~10 ns and rhs needs them for six functions).
     """
     eps = r_cyl - r_rotor

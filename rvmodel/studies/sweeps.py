@@ -53,7 +53,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .parameters import Parameters
+from ..parameters import Parameters
 
 __all__ = [
     "sweep",
@@ -221,8 +221,8 @@ def run_batch(
     ``timeout_s``: each point's time budget (s; None: none). A module-level function so
     that process pools and Dask workers import it by name.
     """
-    from .cancel import CancelToken, RunCancelled, RunTimeout
-    from .solver import simulate
+    from ..cancel import CancelToken, RunCancelled, RunTimeout
+    from ..solver import simulate
 
     out = []
     for index, changes in batch:
@@ -648,7 +648,7 @@ def _per_angle_name(index: int) -> str:
 
 
 def _write_text(path: Path, text: str) -> None:
-    from .result import write_atomic
+    from ..io.safe_write import write_atomic
 
     write_atomic(path, text)
 
@@ -695,10 +695,10 @@ def to_csv_text(table: pd.DataFrame) -> str:
 def write_table(table: pd.DataFrame, path: str | os.PathLike) -> None:
     """Write a sweep table: Parquet if ``path`` ends in ``.parquet`` (needs pyarrow), else CSV.
 
-    Written through :func:`rvmodel.result.write_files_atomic` (never half-written; a
+    Written through :func:`rvmodel.io.safe_write.write_files_atomic` (never half-written; a
     symlink, FIFO or device stays what it is and an existing file keeps its mode).
     """
-    from .result import write_atomic
+    from ..io.safe_write import write_atomic
 
     path = os.fspath(path)
     if path.endswith(".parquet"):

@@ -33,8 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._jit import plain
 from . import geometry
-from ._jit import plain
 from .geometry import TWO_PI
 
 # The drawing uses the geometry's plain-Python forms (_jit.plain; equal to round-off): the

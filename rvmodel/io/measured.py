@@ -55,7 +55,7 @@ _REQUIRED = TRACE_COLUMNS[:2]
 
 # Resolved from this file, not via importlib.resources, so that the module also works when
 # loaded on its own; setuptools installs package data as plain files beside the module.
-_TABLE3_PATH = Path(__file__).with_name("data") / "table3_peak_torque.csv"
+_TABLE3_PATH = Path(__file__).resolve().parent.parent / "data" / "table3_peak_torque.csv"
 _TABLE3_COLUMNS = ["speed_rpm", "inlet_bar_g", "measured_peak_Nm", "paper_peak_Nm", "paper_error_pct"]
 _META = re.compile(r"#\s*([A-Za-z_][\w.\-]*)\s*:\s*(.*?)\s*$")
 
