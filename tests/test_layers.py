@@ -146,3 +146,13 @@ def test_public_api_names_stay(public):
     import rvmodel
 
     assert hasattr(rvmodel, public)
+
+
+def test_the_docs_picture_of_the_layers_is_current():
+    """docs/layers.svg is drawn from these layers and imports by scripts/layers.py."""
+    import subprocess
+    import sys
+
+    script = PKG.parent / "scripts" / "layers.py"
+    run = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stdout + run.stderr
