@@ -56,10 +56,11 @@ _ONE_REV = """
 import json, time
 import rvmodel
 from rvmodel.numerics.layout import PARAM
-from rvmodel.solver import run_revolution
+from rvmodel.solver import Setup, run_revolution
 run = rvmodel.simulate(rvmodel.Parameters()).run  # compiles (or loads) and warms up
+s = Setup(run.parameters)
 t = time.perf_counter()
-run_revolution(run.setup, run.y0, run.P[PARAM.W0])
+run_revolution(s, run.y0, run.P[PARAM.W0])
 print(json.dumps({"revolution_s": time.perf_counter() - t}))
 """
 
@@ -74,45 +75,49 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[object, float
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
+def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None):
+    """The steady-state policy of a benchmark line (rvmodel.solver.SteadyPolicy).
+
+    ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver:
+    ``warmup_max`` and ``warmup_max_clearance`` 0); ``hold=False``: without holding the
+    flows' directions over each step (the solver before, ``hold_flows=False``, with the two
+    warm-up revolutions it had then); ``warmup_rtol``: the warm-up's tolerance instead of the
+    solver's, one warm-up revolution, with a clearance on the clearance model (1e-3: the
+    solver before the loose warm-up).
+    """
+    from dataclasses import replace
+
+    from rvmodel.solver import DEFAULT_POLICY
+
+    changes: dict = dict(hold_flows=hold)
+    if not warmup:
+        changes.update(warmup_max=0, warmup_max_clearance=0)
+    elif not hold:
+        changes.update(warmup_max=2, warmup_max_clearance=2)
+    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
+        changes.update(warmup_rtol=warmup_rtol, warmup_on_rigid_vane=False)
+        if hold and warmup:
+            changes.update(warmup_max=1, warmup_max_clearance=1)
+    return replace(DEFAULT_POLICY, **changes)
+
+
 def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
               warmup_rtol: float | None = None, **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
-    ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver
-    the warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
-    without holding the flows' directions over each step (the solver before,
-    ``solver.HOLD_FLOWS = False``, with the two warm-up revolutions it had then);
-    ``warmup_rtol``: the warm-up's tolerance instead of the solver's, one warm-up
-    revolution, with a clearance on the clearance model (1e-3: the solver before the loose
-    warm-up). Returns (times, summary of the
-    last call).
+    ``warmup``, ``hold``, ``warmup_rtol``: the solver's policy (:func:`bench_policy`).
+    Returns (times, summary of the last call).
     """
     import rvmodel
-    from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    names = ("WARMUP_MAX", "WARMUP_MAX_CLEARANCE", "HOLD_FLOWS", "WARMUP_RTOL", "WARMUP_ON_RIGID_VANE")
-    saved = {n: getattr(solver, n) for n in names}
-    if not warmup:
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
-    elif not hold:
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 2
-    solver.HOLD_FLOWS = hold
-    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
-        solver.WARMUP_RTOL = warmup_rtol
-        solver.WARMUP_ON_RIGID_VANE = False
-        if hold and warmup:
-            solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 1
-    try:
-        rvmodel.simulate(p, method=method, start=start)
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            res = rvmodel.simulate(p, method=method, start=start)
-            times.append(time.perf_counter() - t)
-    finally:
-        for n, v in saved.items():
-            setattr(solver, n, v)
+    policy = bench_policy(warmup, hold, warmup_rtol)
+    rvmodel.simulate(p, method=method, start=start, policy=policy)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        res = rvmodel.simulate(p, method=method, start=start, policy=policy)
+        times.append(time.perf_counter() - t)
     return times, res.summary
 
 
@@ -154,11 +159,11 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, method: str | N
     from rvmodel.numerics.kernel import FREE, rhs
     from rvmodel.numerics.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
     from rvmodel.physics import fluid
-    from rvmodel.solver import run_revolution
+    from rvmodel.solver import Setup, run_revolution
 
     run = rvmodel.simulate(rvmodel.Parameters(**changes)).run
-    s, y0, P = run.setup, run.y0, run.P
-    tab = s.tab
+    s, y0, P = Setup(run.parameters), run.y0, run.P
+    tab = run.tables
     dy, aux = np.empty(N_STATE), np.empty(N_AUX)
     st_s, st_d = np.empty(fluid.NQ), np.empty(fluid.NQ)
 

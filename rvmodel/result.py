@@ -163,9 +163,10 @@ def assemble_summary(*parts: dict) -> dict:
 
 
 def summary_table_markdown() -> str:
-    """The summary's table for docs/api.md (name, unit, meaning), made from SUMMARY_FIELDS."""
-    rows = ["| name | unit | type | meaning |", "|---|---|---|---|"]
-    rows += [f"| `{f.name}` | {f.unit} | {f.type.__name__} | {f.meaning} |" for f in SUMMARY_FIELDS]
+    """The summary's table for docs/api.md (name, unit, type, meaning, source), made from SUMMARY_FIELDS."""
+    rows = ["| name | unit | type | meaning | source |", "|---|---|---|---|---|"]
+    rows += [f"| `{f.name}` | {f.unit} | {f.type.__name__} | {f.meaning.replace('|', chr(92) + '|')} | {f.source} |"
+             for f in SUMMARY_FIELDS]  # (a "|" in a meaning escaped for the table)
     return "\n".join(rows) + "\n"
 
 

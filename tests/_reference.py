@@ -11,6 +11,7 @@ from rvmodel.numerics import kernel as K
 from rvmodel.numerics.layout import N_AUX, N_DYN_RIGID, N_STATE, STATE
 from rvmodel.parameters import P_ATM_BAR
 from rvmodel.physics import fluid, geometry
+from rvmodel.solver import Setup
 
 
 def ideal_cycle_work(p: rvmodel.Parameters, cutoff_deg: float | None = None):
@@ -44,13 +45,14 @@ def ideal_cycle_work(p: rvmodel.Parameters, cutoff_deg: float | None = None):
 def fast_last_revolution(p: rvmodel.Parameters):
     """Run simulate(p) and return its last revolution from the public record ``res.run``.
 
-    Returns (result, setup, y0, P, out_y, out_aux): the state at the start of the last
+    Returns (result, setup, y0, P, out_y, out_aux): the solver's set-up rebuilt from the
+    revolution's parameters (``Setup(run.parameters)``), the state at the start of the last
     revolution, the parameter vector it was integrated with (including the motor's
     zero-torque speed the controller chose) and its 1° rows.
     """
     res = rvmodel.simulate(p)
     run = res.run
-    return res, run.setup, run.y0.copy(), run.P.copy(), run.y, run.aux
+    return res, Setup(run.parameters), run.y0.copy(), run.P.copy(), run.y, run.aux
 
 
 def reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, n_out=360, scale=None):

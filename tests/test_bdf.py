@@ -9,7 +9,7 @@ from _reference import reference_revolution
 import rvmodel
 from rvmodel.numerics import bdf
 from rvmodel.numerics import layout as L
-from rvmodel.solver import run_revolution
+from rvmodel.solver import Setup, run_revolution
 
 
 def test_coefficients_are_the_bdf_formulas():
@@ -53,7 +53,7 @@ def test_bdf_revolution_against_lsoda(case):
     """From the periodic start state, one BDF revolution meets the bounds Rodas4 meets
     (tests/test_reference.py); measured 3e-6-1.4e-5 p_in, 5e-6-2e-5 and 1e-5-5e-5."""
     run = rvmodel.simulate(rvmodel.Parameters(**CASES[case]), method="rodas4").run
-    s, y0, P = run.setup, run.y0, run.P
+    s, y0, P = Setup(run.parameters), run.y0, run.P
     r = run_revolution(s, y0, P[L.PARAM.W0], method="bdf")
     _, Y, AUX, _ = reference_revolution(s, y0, P, method="LSODA", rtol=1e-8, scale=np.abs(r.y).max(axis=0))
     p_in = P[L.PARAM.PIN]

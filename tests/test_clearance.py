@@ -1,5 +1,7 @@
 """Vane knocking: the vane–slot clearance as a second degree of freedom (docs/model.md §7)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -141,7 +143,7 @@ def test_energy_conserved_without_losses(variant):
     s.P[PARAM.AIN] = 0.0  # sealed chambers
     s.P[PARAM.AD] = 0.0
     s.P[PARAM.A1 : PARAM.A1 + N_MOTOR] = 0.0  # no load
-    y0 = solver._initial_state(s)
+    y0 = solver.initial_state(s)
     y0[STATE.WC] = y0[STATE.W] * kinematic_ratio(0.0, s.r_r, s.r_c)
     y0[STATE.WM] = y0[STATE.WC] if variant == "II" else y0[STATE.W]
     rev = solver.run_revolution(s, y0)
@@ -194,7 +196,7 @@ def test_constant_speed_drive_with_clearance():
     assert r2.summary["peak_output_torque_Nm"] >= r2.frame.output_torque_Nm.max()
 
 
-def test_not_repeating_knocking_is_reported_not_hidden(monkeypatch):
+def test_not_repeating_knocking_is_reported_not_hidden():
     """A clearance run whose knock pattern has not settled within max_revolutions, while its
     books have, says so (periodic False and the spread of the peak) instead of raising or
     passing one revolution off as the answer; one whose books have not settled raises."""
@@ -202,8 +204,9 @@ def test_not_repeating_knocking_is_reported_not_hidden(monkeypatch):
         rvmodel.simulate(BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9))
     assert np.isfinite(info.value.residual)
     # the reporting path, forced: stop after 2 revolutions and accept any books
-    monkeypatch.setattr(solver, "NOT_PERIODIC_BOOKS_FACTOR", 1e12)
-    r = rvmodel.simulate(BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9))
+    accept_any_books = dataclasses.replace(solver.DEFAULT_POLICY, not_periodic_books_factor=1e12)
+    p = BASE.replace(slot_clearance_mm=0.02, max_revolutions=2, steady_tol=1e-9)
+    r = rvmodel.simulate(p, policy=accept_any_books)
     assert r.summary["periodic"] is False
     assert r.summary["revolutions"] == 2
     assert r.summary["peak_output_torque_spread_Nm"] > 0

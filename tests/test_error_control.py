@@ -1,4 +1,4 @@
-"""The integrators' error control (rvmodel.numerics.bdf, rvmodel.numerics.rosenbrock) on a problem with a known solution.
+"""The integrators' error control (rvmodel.numerics.bdf and .rosenbrock) on a problem with a known solution.
 
 The ideal gas in the closed pocket (inlet shut at 163°, adiabatic, leak-free, constant speed)
 expands isentropically until the discharge opens: T V^(κ−1) and p V^κ stay at their value
@@ -27,7 +27,7 @@ import pytest
 import rvmodel
 from rvmodel.numerics import layout as L
 from rvmodel.physics import fluid
-from rvmodel.solver import run_revolution
+from rvmodel.solver import Setup, run_revolution
 
 CLOSED = dict(gas="ideal", heat_transfer=False, leakage_model="none", load="constant_speed", inlet_cutoff_deg=163.0)
 RTOLS = (2.5e-6, 5e-6, 1e-5, 2e-5)
@@ -43,7 +43,7 @@ def periodic():
 
 def _drift(run, method, rtol):
     """Largest relative change of T V^(κ−1) and of p V^κ of the suction pocket over 164-355°."""
-    r = run_revolution(run.setup, run.y0, run.P[L.PARAM.W0], method=method, rtol=rtol)
+    r = run_revolution(Setup(run.parameters), run.y0, run.P[L.PARAM.W0], method=method, rtol=rtol)
     deg = np.linspace(0.0, 360.0, r.y.shape[0])
     closed = (deg >= 164.0) & (deg <= 355.0)
     v = r.aux[closed, L.AUX.VS]
@@ -69,7 +69,7 @@ def test_closed_pocket_stays_isentropic_to_the_tolerance(periodic, method):
 
 
 def test_bdf_pressure_over_the_revolution_to_the_tolerance(periodic):
-    s, y0, w0 = periodic.setup, periodic.y0, periodic.P[L.PARAM.W0]
+    s, y0, w0 = Setup(periodic.parameters), periodic.y0, periodic.P[L.PARAM.W0]
     ref = run_revolution(s, y0, w0, method="rodas4", rtol=1e-10)
     deg = np.linspace(0.0, 360.0, ref.y.shape[0])
     closed = (deg >= 164.0) & (deg <= 355.0)

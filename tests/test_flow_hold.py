@@ -11,7 +11,7 @@ import pytest
 from rvmodel.numerics import layout as L
 from rvmodel.numerics.kernel import FREE, rhs
 from rvmodel.physics import fluid
-from rvmodel.solver import run_revolution
+from rvmodel.solver import Setup, run_revolution
 
 
 @pytest.fixture
@@ -21,10 +21,10 @@ def prototype(simulated):
 
 
 def _eval(run, theta, y, lock):
-    s = run.setup
+    tab = run.tables
     dy, aux = np.empty(L.N_STATE), np.empty(L.N_AUX)
     st_s, st_d = np.empty(fluid.NQ), np.empty(fluid.NQ)
-    rhs(theta, y, run.P, s.tab.grid, s.tab.props, s.tab.transport, dy, aux, st_s, st_d, lock)
+    rhs(theta, y, run.P, tab.grid, tab.props, tab.transport, dy, aux, st_s, st_d, lock)
     return dy, aux, st_d
 
 
@@ -81,7 +81,7 @@ def test_holding_flows_is_the_same_solution_with_fewer_steps(prototype):
     sides (measured: 9 300 against 15 300, the free one's step control rejecting steps at
     every stage that crosses a reversal). BDF's cost does not change (4 700 either way)."""
     run = prototype
-    s, y0, w0 = run.setup, run.y0, run.P[L.PARAM.W0]
+    s, y0, w0 = Setup(run.parameters), run.y0, run.P[L.PARAM.W0]
     held = run_revolution(s, y0, w0, method="rodas4", hold_flows=True)
     free = run_revolution(s, y0, w0, method="rodas4", hold_flows=False)
     for i in (L.STATE.W_GAS, L.STATE.M_IN, L.STATE.M_OUT, L.STATE.H_IN, L.STATE.H_OUT, L.STATE.W_LOAD):

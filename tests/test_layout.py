@@ -62,7 +62,8 @@ def test_run_record_is_the_last_revolution(base):
     assert s["indicated_work_J"] == st["W_GAS"][-1]
     # the controller's zero-torque speed of the last revolution, not a mutated setup slot
     assert s["motor_zero_torque_speed_rpm"] == pytest.approx(run.params()["W0"] * 60 / (2 * np.pi))
-    assert run.setup.P[L.PARAM.W0] == pytest.approx(run.setup.omega_set)
+    s0 = Setup(run.parameters)
+    assert s0.P[L.PARAM.W0] == pytest.approx(s0.omega_set)
     assert run.counts["steps"] > 0 and run.counts["rhs"] > run.counts["steps"]
     assert len(run.trace) == run.counts["steps"] + run.counts["rejected"]
     assert (run.trace[:, 2] <= 1.0).sum() == run.counts["steps"]  # accepted steps have error ≤ 1

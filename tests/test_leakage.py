@@ -23,6 +23,7 @@ from rvmodel.numerics import layout as L
 from rvmodel.physics import flows, fluid
 from rvmodel.physics.fluid import KAPPA_AIR as K
 from rvmodel.physics.fluid import R_AIR
+from rvmodel.solver import Setup
 
 # the prototype's leakage geometry (m): l = 25 mm, t = 4 mm, δ_r = δ_e = 20 µm, R_r = 29 mm, R_c = 35 mm
 LENGTH, T_VANE, GAP, R_R, R_C = 25e-3, 4e-3, 20e-6, 29e-3, 35e-3
@@ -144,7 +145,7 @@ def test_fanno_leakage_turbulent_by_hand():
 def _leak_of_the_run(res):
     """The hand-computed leakage ṁ (kg/s) at each output row of a run, from its chamber states."""
     run, p = res.run, res.params
-    s = run.setup
+    s = Setup(run.parameters)
     theta = np.radians(res.frame.crank_angle_deg.to_numpy())
     eps = s.r_c - s.r_r
     vane_out = np.sqrt(s.r_c**2 - (eps * np.sin(theta)) ** 2) - eps * np.cos(theta) - s.r_r  # Eq. 11

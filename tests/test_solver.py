@@ -4,8 +4,11 @@ Each invariant is checked twice where possible: against the solver's own books (
 independently from the per-angle frame columns.
 """
 
+import dataclasses
 import io
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -448,7 +451,7 @@ def test_result_check_refuses_nan_and_open_books(base, where):
     (a NaN in a column or a summary figure, books open by more than 1 %)."""
     import copy
 
-    from rvmodel.result import PhysicsError
+    from rvmodel.result import BooksNotClosed, PhysicsError
 
     bad = copy.copy(base)
     bad.frame, bad.summary = base.frame.copy(), dict(base.summary)
@@ -461,8 +464,114 @@ def test_result_check_refuses_nan_and_open_books(base, where):
     else:
         bad.summary["energy_balance_error"] = -0.011
     base.check()  # the real one passes
-    with pytest.raises(PhysicsError, match="non-finite|is inf|books do not close"):
+    refusal = BooksNotClosed if "books" in where else PhysicsError
+    with pytest.raises(refusal, match="non-finite|is inf|do not close") as info:
         bad.check()
+    if "books" in where:  # typed: which books, by how much
+        assert info.value.books == where.split()[0] and abs(info.value.error) == pytest.approx(0.011)
+
+
+# --- the declared summary (rvmodel.result.SUMMARY_FIELDS) ---------------------------------------
+
+
+def test_the_summary_is_the_declared_one(base, runs):
+    """Every result's summary has exactly the declared names, in the declared order and types;
+    the CSV header lists them in that order (with and without a clearance)."""
+    from rvmodel.result import SUMMARY_FIELDS, SUMMARY_NAMES
+
+    for res in (base, runs(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)):
+        assert tuple(res.summary) == SUMMARY_NAMES
+        for f in SUMMARY_FIELDS:
+            assert isinstance(res.summary[f.name], f.type), f.name
+        header = [line.split(" = ")[0] for line in res.header_lines() if line.startswith("# summary.")]
+        assert tuple(header) == tuple(f"# summary.{n}" for n in SUMMARY_NAMES)
+    assert len(set(SUMMARY_NAMES)) == len(SUMMARY_NAMES)
+    sources = ("books", "knocks", "controller", "accuracy")
+    assert all(f.unit and f.meaning and f.source in sources for f in SUMMARY_FIELDS)
+
+
+@pytest.mark.parametrize("plant", ["missing", "extra", "wrong type", "bool for int"])
+def test_a_result_off_its_declaration_is_refused_on_construction(base, plant):
+    from rvmodel.result import Result, SummaryError
+
+    summary = dict(base.summary)
+    if plant == "missing":
+        del summary["shaft_power_W"]
+    elif plant == "extra":
+        summary["torque_ripple_Nm"] = 0.1
+    elif plant == "wrong type":
+        summary["revolutions"] = 3.0
+    else:
+        summary["steps"] = True
+    with pytest.raises(SummaryError, match="SUMMARY_FIELDS") as info:
+        Result(base.params, base.frame, summary, base.run)
+    assert {"missing": "shaft_power_W", "extra": "torque_ripple_Nm", "wrong type": "revolutions",
+            "bool for int": "steps"}[plant] in str(info.value)  # fmt: skip
+    Result(base.params, base.frame, dict(base.summary), base.run)  # the real one is accepted
+    with pytest.raises(SummaryError, match="undeclared"):
+        base.amended(torque_ripple_Nm=0.1)
+
+
+def test_docs_summary_table_is_the_declaration():
+    """docs/api.md's summary table is the one SUMMARY_FIELDS makes (regenerate it with
+    ``python -c "from rvmodel.result import summary_table_markdown as t; print(t())"``)."""
+    from rvmodel.result import summary_table_markdown
+
+    text = (Path(__file__).resolve().parent.parent / "docs" / "api.md").read_text(encoding="utf-8")
+    m = re.search(r"<!-- summary-table: begin.*?-->\n(.*?)<!-- summary-table: end -->", text, re.S)
+    assert m, "docs/api.md lost its summary-table markers"
+    assert m.group(1) == summary_table_markdown()
+
+
+# --- the steady-state controller: pinned counts, the policy --------------------------------------
+
+#: Right-hand sides, steps and revolutions of two points (main at 3ad008d, BDF, the default
+#: policy; bench cases of docs/benchmark.md). A change to the integrators or the controller
+#: that moves them must say so: re-measure and re-pin, with the reason, in the same commit.
+PINNED = {
+    "default": (dict(), dict(warmup_revolutions=1, revolutions=3, rhs_evaluations=15057, steps=2125)),
+    "clearance-20um": (dict(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0),
+                       dict(warmup_revolutions=2, revolutions=3, rhs_evaluations=42811, steps=6935)),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("case", list(PINNED))
+def test_pinned_revolutions_and_rhs_counts(runs, case):
+    changes, pinned = PINNED[case]
+    s = runs(**changes).summary
+    assert {k: s[k] for k in pinned} == pinned
+
+
+def test_the_policy_is_passed_in_not_patched(runs):
+    """simulate(p, policy=...) changes the controller for that call only: without a warm-up
+    the default point takes more accurate revolutions; the next default call is as before."""
+    from rvmodel import solver
+
+    base = runs().summary
+    plain = rvmodel.simulate(Parameters(), policy=dataclasses.replace(solver.DEFAULT_POLICY, warmup_max=0))
+    assert plain.summary["warmup_revolutions"] == 0 and plain.summary["revolutions"] > base["revolutions"]
+    again = rvmodel.simulate(Parameters())
+    assert {k: again.summary[k] for k in ("revolutions", "rhs_evaluations")} == {
+        k: base[k] for k in ("revolutions", "rhs_evaluations")}  # fmt: skip
+
+
+@pytest.mark.parametrize("bad", [dict(warmup_method="euler"), dict(warmup_max=-1), dict(q_floor=0.0),
+                                 dict(rtol_tighten=1.0), dict(noise_stall=1.5)])  # fmt: skip
+def test_a_policy_out_of_range_is_refused(bad):
+    from rvmodel import solver
+
+    with pytest.raises(ValueError, match="SteadyPolicy|warmup_method"):
+        dataclasses.replace(solver.DEFAULT_POLICY, **bad)
+    with pytest.raises(TypeError, match="policy must be"):
+        rvmodel.simulate(Parameters(), policy=dict(warmup_max=0))
+
+
+def test_the_typed_refusals_are_the_old_ones_too():
+    from rvmodel import solver
+    from rvmodel.result import BooksNotClosed, PhysicsError
+
+    assert issubclass(BooksNotClosed, PhysicsError) and issubclass(solver.NoiseLimited, rvmodel.ConvergenceError)
+    assert solver.NoiseLimited("x").noise_limited and not rvmodel.ConvergenceError("x").noise_limited
 
 
 def test_to_csv_round_trip(base, tmp_path):
@@ -488,13 +597,13 @@ def test_to_csv_round_trip(base, tmp_path):
 def test_books_that_do_not_close_are_retried_with_a_tighter_rtol():
     """A coarse rtol whose energy books do not close is run again tighter, not refused; the summary says so."""
     from rvmodel import solver
-    from rvmodel.result import PhysicsError
+    from rvmodel.result import BooksNotClosed
 
     p = Parameters(rtol=1e-2)
     # the single-tolerance run is refused (Rodas4 and BDF at rtol 1e-2: their revolutions do not
-    # repeat to steady_tol, BDF's to 2.2e-2; ROS2 repeated but its books did not close) ...
-    with pytest.raises((PhysicsError, solver.ConvergenceError),
-                       match="books do not close|no periodic|only to the integration noise"):  # fmt: skip
+    # repeat to steady_tol, BDF's to 2.2e-2; ROS2 repeated but its books did not close) with
+    # one of the two refusals simulate answers by tightening ...
+    with pytest.raises((BooksNotClosed, solver.NoiseLimited)):
         solver.simulate_at_rtol(p)
     r = rvmodel.simulate(p)  # ... the public one tightens and retries
     assert r.summary["accuracy_retries"] >= 1 and r.summary["rtol_used"] < 1e-2
@@ -509,8 +618,9 @@ def test_a_run_stuck_at_its_integration_noise_stops_early_and_is_retried_tighter
     from rvmodel import solver
 
     p = Parameters(steady_tol=1e-6)
-    with pytest.raises(solver.ConvergenceError, match="only to the integration noise") as info:
+    with pytest.raises(solver.NoiseLimited, match="only to the integration noise") as info:
         solver.simulate_at_rtol(p)
+    assert isinstance(info.value, solver.ConvergenceError)  # old callers' except still catches it
     assert info.value.noise_limited and info.value.revolutions < p.max_revolutions
     r = rvmodel.simulate(p)
     assert r.summary["accuracy_retries"] == 1 and r.summary["rtol_used"] == pytest.approx(1e-6)
@@ -555,13 +665,9 @@ def cold_runs(runs):
     from rvmodel import solver
 
     out = {}
+    no_warm_up = dataclasses.replace(solver.DEFAULT_POLICY, warmup_max=0, warmup_max_clearance=0)
     for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
-        saved = solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
-        try:
-            plain = rvmodel.simulate(Parameters(**kw))
-        finally:
-            solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE = saved
+        plain = rvmodel.simulate(Parameters(**kw), policy=no_warm_up)
         # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
         tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
         out[name] = (runs(**kw), plain, tight)
@@ -589,20 +695,20 @@ def test_clearance_warm_up_hands_over_from_the_rigid_vane(cold_runs):
     from rvmodel import solver
     from rvmodel.numerics.layout import AUX, PARAM, STATE
 
-    warm = cold_runs["clearance-20um"][0]
-    assert warm.summary["warmup_revolutions"] == solver.WARMUP_MAX_CLEARANCE
+    warm, policy = cold_runs["clearance-20um"][0], solver.DEFAULT_POLICY
+    assert warm.summary["warmup_revolutions"] == policy.warmup_max_clearance
     s = solver.Setup(warm.params)
     rigid = solver.Setup(warm.params.replace(slot_clearance_mm=0.0))
-    run = solver.run_revolution(rigid, solver._initial_state(rigid), rigid.omega_set, rtol=solver.WARMUP_RTOL,
-                                method=solver.WARMUP_METHOD)  # fmt: skip
-    y = solver._clearance_start(s, run.y[-1], run)
+    run = solver.run_revolution(rigid, solver.initial_state(rigid), rigid.omega_set, rtol=policy.warmup_rtol,
+                                method=policy.warmup_method)  # fmt: skip
+    y = solver.clearance_start(s, run.y[-1], run)
     assert y[STATE.PHI] == 0.0 and y[STATE.WC] == pytest.approx(s.k0 * y[STATE.W], rel=1e-15)
     assert y[STATE.WM] == y[STATE.W]  # Type-I: the motor turns with the rotor
     assert s.coupled and s.P[PARAM.KT] * y[STATE.PSI] == pytest.approx(run.aux[-1, AUX.LOAD], rel=1e-12)
     np.testing.assert_array_equal(y[: STATE.W + 1], run.y[-1][: STATE.W + 1])  # the gas and the rotor as they are
     # without a rigid revolution (the first warm-up revolution failed): the cold start
-    np.testing.assert_array_equal(solver._clearance_start(s, solver._initial_state(rigid), None),
-                                  solver._initial_state(s))  # fmt: skip
+    np.testing.assert_array_equal(solver.clearance_start(s, solver.initial_state(rigid), None),
+                                  solver.initial_state(s))  # fmt: skip
 
 
 def test_no_warm_up_at_constant_speed(runs):
@@ -664,7 +770,7 @@ def test_warm_start_gives_the_newborn_pocket_this_runs_inlet_gas(runs, monkeypat
     old = runs(inlet_pressure_bar_g=2.0)
     monkeypatch.setattr(solver, "run_revolution", spy)
     rvmodel.simulate(Parameters(), start=old)
-    cold = solver._initial_state(solver.Setup(Parameters()))
+    cold = solver.initial_state(solver.Setup(Parameters()))
     for i in (STATE.MS, STATE.TS):
         assert first[0][i] == pytest.approx(cold[i], rel=1e-12)
     assert first[0][STATE.MD] == pytest.approx(old.run.y0[STATE.MD], rel=1e-12)
