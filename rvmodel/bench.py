@@ -211,12 +211,23 @@ def main(argv=None) -> int:
 
     load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure)")
+    _print_cold(args.no_empty_cache)
+    _print_warm(repeats, args.processes)
+    _print_started_and_lsoda(repeats)
+    _print_validate()
+    if args.nojit:
+        _print_nojit()
+    return 0
+
+
+def _print_cold(no_empty_cache: bool):
+    """The cold lines: the first simulate in a fresh process, numba's cache warm and (unless told not) empty."""
     cold, wall = _subprocess(_COLD)
     print(
         f"cold, numba cache warm : first simulate {cold['first_simulate_s'] * 1e3:8.0f} ms "
         f"(import rvmodel {cold['import_s'] * 1e3:.0f} ms; whole process {wall * 1e3:.0f} ms)"
     )
-    if not args.no_empty_cache:
+    if not no_empty_cache:
         with tempfile.TemporaryDirectory(prefix="rvmodel-bench-") as tmp:
             env = {
                 "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
@@ -227,6 +238,10 @@ def main(argv=None) -> int:
             f"cold, empty caches     : first simulate {cold0['first_simulate_s'] * 1e3:8.0f} ms "
             f"(import rvmodel {cold0['import_s'] * 1e3:.0f} ms; whole process {wall0 * 1e3:.0f} ms)"
         )
+
+
+def _print_warm(repeats: int, processes: int):
+    """The warm lines: each method and policy at the default point and the 20 µm clearance point."""
     from .solver import DEFAULT_METHOD
 
     methods = [DEFAULT_METHOD] + [m for m in ("rodas4", "bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
@@ -242,7 +257,7 @@ def main(argv=None) -> int:
         for m, warmup, hold, w_rtol in runs + [(x, True, True, None) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
-            times, medians, summary = warm_time_fresh(repeats, args.processes, method=m, warmup=warmup, hold=hold,
+            times, medians, summary = warm_time_fresh(repeats, processes, method=m, warmup=warmup, hold=hold,
                                                       warmup_rtol=w_rtol, **changes)  # fmt: skip
             tag = (f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
                    f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
@@ -251,7 +266,13 @@ def main(argv=None) -> int:
                 f"{len(medians)} x {repeats} (per process {min(medians) * 1e3:.1f}-{max(medians) * 1e3:.1f}; "
                 f"min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
             )
+
+
+def _print_started_and_lsoda(repeats: int):
+    """A warm start from the 250 rpm result; scipy's LSODA against the compiled integrators."""
     import rvmodel
+
+    from .solver import DEFAULT_METHOD
 
     near = rvmodel.simulate(rvmodel.Parameters(speed_rpm=250.0))
     times, summary = warm_time(repeats, start=near)
@@ -267,6 +288,10 @@ def main(argv=None) -> int:
             f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
             f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
         )
+
+
+def _print_validate():
+    """rvmodel validate's wall time, in one thread and in one per core."""
     cores = os.cpu_count() or 1
     for workers in sorted({1, cores}):
         vt = validate_time(rigid_only=True, workers=workers)
@@ -279,14 +304,16 @@ def main(argv=None) -> int:
         f"validate, rigid + clearance model (12 runs, `rvmodel validate`, {cores} threads): median "
         f"{statistics.median(vt) * 1e3:.0f} ms"
     )
-    if args.nojit:
-        jit, _ = _subprocess(_ONE_REV)
-        nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})
-        print(
-            f"one revolution: compiled {jit['revolution_s'] * 1e3:.1f} ms, NUMBA_DISABLE_JIT=1 "
-            f"{nojit['revolution_s']:.2f} s: speed-up {nojit['revolution_s'] / jit['revolution_s']:.0f}x"
-        )
-    return 0
+
+
+def _print_nojit():
+    """One revolution compiled against NUMBA_DISABLE_JIT=1."""
+    jit, _ = _subprocess(_ONE_REV)
+    nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})
+    print(
+        f"one revolution: compiled {jit['revolution_s'] * 1e3:.1f} ms, NUMBA_DISABLE_JIT=1 "
+        f"{nojit['revolution_s']:.2f} s: speed-up {nojit['revolution_s'] / jit['revolution_s']:.0f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -165,8 +165,10 @@ def assemble_summary(*parts: dict) -> dict:
 def summary_table_markdown() -> str:
     """The summary's table for docs/api.md (name, unit, type, meaning, source), made from SUMMARY_FIELDS."""
     rows = ["| name | unit | type | meaning | source |", "|---|---|---|---|---|"]
-    rows += [f"| `{f.name}` | {f.unit} | {f.type.__name__} | {f.meaning.replace('|', chr(92) + '|')} | {f.source} |"
-             for f in SUMMARY_FIELDS]  # (a "|" in a meaning escaped for the table)
+    rows += [
+        f"| `{f.name}` | {f.unit} | {f.type.__name__} | {f.meaning.replace('|', chr(92) + '|')} | {f.source} |"
+        for f in SUMMARY_FIELDS
+    ]  # (a "|" in a meaning escaped for the table)
     return "\n".join(rows) + "\n"
 
 
@@ -303,8 +305,7 @@ def _frame(run):
         "contact_force_N": out_aux[:, AUX.FC],
         # the motor's torque −M_m; output_torque_Nm is the transducer's, −M_m + J_m ω̇_shaft
         "motor_torque_Nm": out_aux[:, AUX.MOTOR],
-        "vane_slot_offset_um": slot_displacement(theta, out_y[:, STATE.PHI], out_y[:, STATE.WC], w, r_r, r_c)[0]
-        * 1e6,
+        "vane_slot_offset_um": slot_displacement(theta, out_y[:, STATE.PHI], out_y[:, STATE.WC], w, r_r, r_c)[0] * 1e6,
         "kinematic_ratio": k,
         # flows as the rate of the integrated mass between output angles: the
         # instantaneous port flow of a chamber held at a few Pa from a reservoir carries
@@ -318,6 +319,27 @@ def _frame(run):
     # one float block: built (and checked) in a tenth of the time of 25 separate columns
     frame = pd.DataFrame(np.column_stack(list(columns.values())), columns=list(columns))
     return frame, out
+
+
+def _first_law_error(rev) -> float:
+    """The first law of the two chambers over the revolution, ΔU + W − (H_in − H_out) − Q, over max(|W|, |Q|)."""
+    from .physics import fluid
+
+    out_y, out_aux = rev.y, rev.aux
+    start, end = out_y[0], out_y[-1]
+
+    def u(m, rho, T):
+        return m * fluid.state(rev.tables, rho, T)[fluid.IU]
+
+    v_s0, v_d0 = out_aux[0, AUX.VS], out_aux[0, AUX.VD]
+    v_s1, v_d1 = out_aux[-1, AUX.VS], out_aux[-1, AUX.VD]
+    u0 = u(start[STATE.MS], start[STATE.MS] / v_s0, start[STATE.TS]) + u(
+        start[STATE.MD], start[STATE.MD] / v_d0, start[STATE.TD]
+    )
+    u1 = u(end[STATE.MS], end[STATE.MS] / v_s1, end[STATE.TS]) + u(end[STATE.MD], end[STATE.MD] / v_d1, end[STATE.TD])
+    h_net = end[STATE.H_IN] - end[STATE.H_OUT]
+    w_ind, q = end[STATE.W_GAS], end[STATE.Q]
+    return (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
 
 
 def _books(rev, output_torque):
@@ -340,20 +362,9 @@ def _books(rev, output_torque):
     m_in = end[STATE.M_IN] + m_born
     m_out = end[STATE.M_OUT] + end[STATE.MD]  # the residual in the closing discharge dead volume goes out too
 
-    # first law of the two chambers over the revolution: ΔU + W = H_in − H_out + Q
-    def u(m, rho, T):
-        return m * fluid.state(tab, rho, T)[fluid.IU]
-
-    v_s0, v_d0 = out_aux[0, AUX.VS], out_aux[0, AUX.VD]
-    v_s1, v_d1 = out_aux[-1, AUX.VS], out_aux[-1, AUX.VD]
-    u0 = u(start[STATE.MS], start[STATE.MS] / v_s0, start[STATE.TS]) + u(
-        start[STATE.MD], start[STATE.MD] / v_d0, start[STATE.TD]
-    )
-    u1 = u(end[STATE.MS], end[STATE.MS] / v_s1, end[STATE.TS]) + u(end[STATE.MD], end[STATE.MD] / v_d1, end[STATE.TD])
-    h_net = end[STATE.H_IN] - end[STATE.H_OUT]
     w_ind = end[STATE.W_GAS]
     q = end[STATE.Q]
-    energy_err = (u1 - u0 + w_ind - h_net - q) / max(abs(w_ind), abs(q), 1e-12)
+    energy_err = _first_law_error(rev)
     w_shaft = end[STATE.W_LOAD]
     # J/kg, the ideal work per kg from the inlet state to the outlet pressure
     dh_is = fluid.isentropic_enthalpy_drop(tab, *(float(rev.P[i]) for i in (PARAM.PIN, PARAM.TIN, PARAM.POUT)))

@@ -70,8 +70,12 @@ class Run:
 
     def __post_init__(self, setup):
         if setup is not None:
-            for name, value in (("parameters", setup.params), ("tables", setup.tab),
-                                ("rotor_inertia_kgm2", setup.i_rotor), ("cylinder_inertia_kgm2", setup.i_cyl)):
+            for name, value in (
+                ("parameters", setup.params),
+                ("tables", setup.tab),
+                ("rotor_inertia_kgm2", setup.i_rotor),
+                ("cylinder_inertia_kgm2", setup.i_cyl),
+            ):
                 object.__setattr__(self, name, value)  # (frozen: set once, here)
 
     @property
