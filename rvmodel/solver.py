@@ -740,7 +740,11 @@ def _simulate(params: Parameters | None = None, *, method: str | None = None, st
 
 
 def _after_tightening(exc: PhysicsError, rtol: float, retry: int) -> PhysicsError:
-    """``exc`` (its type kept), its message saying the rtol it was refused at after a retry."""
+    """``exc`` (its type kept), its message saying the rtol it was refused at after a retry.
+
+    The solver before raised a new, plain PhysicsError with that message; the exception itself
+    is kept so that a caller can still tell a BooksNotClosed from another PhysicsError.
+    """
     if retry:
         exc.args = (f"{exc} (after tightening rtol to {rtol:g})",)
     return exc

@@ -566,6 +566,15 @@ def test_a_policy_out_of_range_is_refused(bad):
         rvmodel.simulate(Parameters(), policy=dict(warmup_max=0))
 
 
+def test_without_retries_simulate_refuses_with_the_typed_error():
+    """rtol_retries 0: the coarse point of the retry test is refused by type, not turned into another error."""
+    from rvmodel import solver
+    from rvmodel.result import BooksNotClosed
+
+    with pytest.raises((BooksNotClosed, solver.NoiseLimited)):
+        rvmodel.simulate(Parameters(rtol=1e-2), policy=dataclasses.replace(solver.DEFAULT_POLICY, rtol_retries=0))
+
+
 def test_the_typed_refusals_are_the_old_ones_too():
     from rvmodel import solver
     from rvmodel.result import BooksNotClosed, PhysicsError
