@@ -240,15 +240,18 @@ def test_clearance_slider(dash):
     assert dash.controls.clearance_note.object == "Clearance 0: rigid vane."
 
 
-def test_not_periodic_knocking_is_said(monkeypatch):
+def test_not_periodic_knocking_is_said():
     """A run whose knocking does not repeat says so next to the clearance slider."""
+    import dataclasses
+
     import rvmodel
     from app.state import knocking_note
+    from rvmodel.solver import DEFAULT_POLICY
 
     # a knock pattern that has not settled (forced: stop after 2 revolutions, accept any books)
-    monkeypatch.setattr(rvmodel.solver, "NOT_PERIODIC_BOOKS_FACTOR", 1e12)
+    policy = dataclasses.replace(DEFAULT_POLICY, not_periodic_books_factor=1e12)
     res = rvmodel.simulate(
-        rvmodel.Parameters(slot_clearance_mm=0.02, speed_rpm=120, max_revolutions=2, steady_tol=1e-9)
+        rvmodel.Parameters(slot_clearance_mm=0.02, speed_rpm=120, max_revolutions=2, steady_tol=1e-9), policy=policy
     )
     assert res.summary["periodic"] is False
     assert "does not repeat" in knocking_note(res)
