@@ -12,6 +12,7 @@ import io
 from functools import partial
 
 import panel as pn
+import param
 from bokeh.models import CustomJS, PrintfTickFormatter, Range1d
 
 from rvmodel.io import paramfile
@@ -19,7 +20,6 @@ from rvmodel.io.measured import MAX_TRACE_BYTES, MAX_TRACE_COLUMNS, MAX_TRACE_LI
 
 from . import warmup
 from .compute import SessionRunner, cached_simulate
-from .docs_links import link_docs
 from .lessons import BY_TITLE
 from .safe import plain, plain_html
 from .state import (
@@ -31,7 +31,6 @@ from .state import (
     MAIN_FIELDS,
     PRESETS,
     DashboardState,
-    describe,
     parse_params,
     run_label,
 )
@@ -118,64 +117,110 @@ OfflineFast.__name__ = OfflineFast.__qualname__ = "Fast"
 
 
 class Slider(pn.widgets.FloatSlider):
-    """A FloatSlider whose browser events are handled at once.
+    """A FloatSlider whose browser events are handled at once, and whose release commits
+    where the slider is now.
 
     Panel waits 20 ms (``_debounce``, which subclasses may set) before it processes a
     widget's first change from the browser, to batch further changes. For these sliders
     the wait only delays every run by 20 ms: the runner already merges the requests of a
     drag (one run in flight per session, the newest pending one next).
+
+    Quick key presses can deliver the release (``value_throttled``) of an earlier press
+    after the newer value; Panel's link would then set the state to the older value and
+    push it back to the slider. The release is taken at the slider's current value instead
+    (the last value wins).
     """
 
     _debounce = 0
+
+    def _process_events(self, events: dict) -> None:
+        if "value_throttled" in events:
+            events = {**events, "value_throttled": events.get("value", self.value)}
+        super()._process_events(events)
 
 
 class Controls(pn.viewable.Viewer):
     """Sliders, presets, the advanced section, pin, upload and the whole-run download.
 
-    Sliders commit to the state on release (``value_throttled``), and while being dragged
-    when the last model run was fast (``state.fast``); presets and other code that set the
-    state move the sliders.
+    The parameter widgets are Panel's, made from the state's parameters (``from_param``),
+    which rvmodel's declarations generate (:data:`app.state.ModelFields`): label with unit,
+    range, step and help text come from there, and Panel links each widget to the state both
+    ways. Sliders commit to the state on release (``value_throttled``), and while being
+    dragged when the last model run was fast (``state.fast``); presets and other code that
+    set the state move the widgets.
     """
 
     def __init__(self, state: DashboardState, **params):
         super().__init__(**params)
         self.state = state
-        self.widgets: dict[str, pn.widgets.Widget] = {}
-        for name in MAIN_FIELDS:  # sliders for numbers, a switch for the variant
-            prm = state.param[name]
-            if prm.__class__.__name__ == "Selector":
-                w = pn.widgets.RadioButtonGroup(
-                    label=prm.label,
-                    options={k: v for k, v in VARIANT_OPTIONS.items() if v in prm.objects},
-                    value=getattr(state, name),
-                    color="primary",
-                    variant="outline",
-                    sizing_mode="stretch_width",
-                    description=prm.doc,
-                )
-                self._link(w, name, throttled=False)
-                continue
-            w = Slider(
-                label=prm.label,
-                start=prm.bounds[0],
-                end=prm.bounds[1],
-                step=prm.step,
-                value=getattr(state, name),
-                format=CONTROLS[name].format,
-                sizing_mode="stretch_width",
-            )
-            self._link(w, name)
+        #: the main controls and the advanced section's fields, {field: widget}
+        self.widgets = {name: self._main_widget(name) for name in MAIN_FIELDS}
+        self.advanced_widgets = {name: self._advanced_widget(name) for name in ADVANCED_NAMES}
         self.clearance_note = pn.pane.Markdown("", styles={"color": "#a15c00", "font-size": "85%"}, margin=(0, 10))
+        self._build_choosers()
+        self._build_advanced()
+        self._build_compare()
+        self._build_upload()
+        self._build_export()
+        self._build_status()
+        state.param.watch(self._show_computing, "computing")
+        state.param.watch(self._show_error, ["error"])
+        state.param.watch(self._show_note, ["note", "slot_clearance_mm"])
+        state.param.watch(self._show_pin, ["pinned"])
+        state.param.watch(self._show_upload, ["upload_message", "upload_ok", "trace"])
+        self._show_computing()
+        self._show_note()
+        self._show_error()
+
+    # --- the parameter widgets, from the state's declared parameters ----------------------
+    def _main_widget(self, name: str) -> pn.widgets.Widget:
+        """A slider for a number, a switch for the variant (the one main choice)."""
+        prm = self.state.param[name]
+        if isinstance(prm, param.Selector):
+            options = {k: v for k, v in VARIANT_OPTIONS.items() if v in prm.objects}
+            return pn.widgets.RadioButtonGroup.from_param(
+                prm, options=options, color="primary", variant="outline", sizing_mode="stretch_width"
+            )
+        w = Slider.from_param(prm, throttled=True, format=CONTROLS[name].format, sizing_mode="stretch_width")
+        w.param.watch(partial(self._on_drag, name), "value")
+        return w
+
+    def _on_drag(self, name: str, event) -> None:
+        """While a slider is dragged (no release yet) the state follows if the model is fast."""
+        if self.state.fast:
+            setattr(self.state, name, event.new)
+
+    def _advanced_widget(self, name: str) -> pn.widgets.Widget:
+        """A checkbox, a list of choices or a number field (the soft range as its hint, not a limit)."""
+        prm = self.state.param[name]
+        if isinstance(prm, param.Boolean):
+            return pn.widgets.Checkbox.from_param(prm)
+        if isinstance(prm, param.Selector):
+            return pn.widgets.Select.from_param(prm, options=list(prm.objects), sizing_mode="stretch_width")
+        lo, hi = prm.softbounds
+        # start/end None: Panel would take the soft range as the field's limits; rvmodel decides
+        return pn.widgets.FloatInput.from_param(
+            prm,
+            start=None,
+            end=None,
+            placeholder=f"{lo:g} … {hi:g}",
+            format=PrintfTickFormatter(format=ADVANCED_FORMAT),
+            sizing_mode="stretch_width",
+        )
+
+    # --- the rest of the sidebar -----------------------------------------------------------
+    def _build_choosers(self) -> None:
+        """The preset box (active preset or "custom"), the lessons and the reset button."""
         self.preset = pn.widgets.Select(
             label="Preset (paper's cases)",
             options=[CUSTOM, *PRESETS],
-            value=state.active_preset(),
+            value=self.state.active_preset(),
             sizing_mode="stretch_width",
             description="The paper's operating point the controls are at; 'custom' once a control moves off it.",
         )
         self._showing_preset = False
         self.preset.param.watch(self._on_preset, "value")
-        state.param.watch(self._show_preset, [*MAIN_FIELDS, *ADVANCED_NAMES])
+        self.state.param.watch(self._show_preset, [*MAIN_FIELDS, *ADVANCED_NAMES])
         self.lesson = pn.widgets.Select(
             label="Lessons (guided)",
             options=[LESSON_PROMPT, *BY_TITLE],
@@ -187,14 +232,10 @@ class Controls(pn.viewable.Viewer):
             label="Reset", color="light", width=80, description="Everything back to the defaults"
         )
         self.reset_button.on_click(lambda e: self.reset())
-        state.param.watch(self._show_lesson, "lesson")
+        self.state.param.watch(self._show_lesson, "lesson")
 
-        self.advanced_widgets: dict[str, pn.widgets.Widget] = {}
-        groups: dict[str, list] = {}
-        for group, names in ADVANCED_GROUPS.items():
-            for name in names:
-                w = self.advanced_widgets[name] = self._advanced_widget(name, describe(name))
-                groups.setdefault(group, []).append(w)
+    def _build_advanced(self) -> None:
+        """The collapsed card: the parameter file upload, then the advanced fields by group."""
         self.params_upload = pn.widgets.FileInput(
             accept=".toml,text/plain", multiple=False, sizing_mode="stretch_width", label="Load parameter file",
             description="A parameter set from `rvmodel calibrate --out FIT.toml` (name = value lines).",
@@ -204,27 +245,33 @@ class Controls(pn.viewable.Viewer):
         self._params_seq = 0
         # plain text (never markup): the message quotes the file's name and content
         self.params_text = pn.pane.Str("", name="params_message", styles={"font-size": "85%"}, margin=(0, 10))
-        state.param.watch(self._show_params, ["params_message", "params_ok"])
+        self.state.param.watch(self._show_params, ["params_message", "params_ok"])
         self.advanced = pn.Card(
             pn.pane.Markdown("**Parameter file**", margin=(6, 10, 0, 10)),
             self.params_upload,
             self.params_text,
             *[
                 item
-                for group, ws in groups.items()
-                for item in (pn.pane.Markdown(f"**{group}**", margin=(6, 10, 0, 10)), *ws)
+                for group, names in ADVANCED_GROUPS.items()
+                for item in (
+                    pn.pane.Markdown(f"**{group}**", margin=(6, 10, 0, 10)),
+                    *(self.advanced_widgets[n] for n in names),
+                )
             ],
             title="Advanced: parameters the paper does not give",
             collapsed=True,
             sizing_mode="stretch_width",
         )
 
+    def _build_compare(self) -> None:
+        state = self.state
         self.pin_button = pn.widgets.Button(label="Pin this run", color="primary", sizing_mode="stretch_width")
         self.unpin_button = pn.widgets.Button(label="Unpin", color="light", sizing_mode="stretch_width", disabled=True)
         self.pin_button.on_click(lambda e: state.pin())
         self.unpin_button.on_click(lambda e: state.unpin())
         self.pinned_text = pn.pane.Markdown("", styles={"font-size": "85%", "color": "#666"}, margin=(0, 10))
 
+    def _build_upload(self) -> None:
         self.upload = pn.widgets.FileInput(
             accept=".csv,text/csv", multiple=False, sizing_mode="stretch_width", label="Measured trace (CSV)"
         )
@@ -243,8 +290,9 @@ class Controls(pn.viewable.Viewer):
         self.clear_trace = pn.widgets.Button(
             label="Remove trace", color="light", disabled=True, sizing_mode="stretch_width"
         )
-        self.clear_trace.on_click(lambda e: state.clear_trace())
+        self.clear_trace.on_click(lambda e: self.state.clear_trace())
 
+    def _build_export(self) -> None:
         self.params_download = pn.widgets.FileDownload(
             callback=self._params_file,
             filename="parameters.toml",
@@ -262,6 +310,9 @@ class Controls(pn.viewable.Viewer):
             color="primary",
             sizing_mode="stretch_width",
         )
+
+    def _build_status(self) -> None:
+        """The busy indicator, its words and the model's error."""
         #: called with True/False when the busy indicator shows/hides (the page's stale marking)
         self.busy_hooks: list = []
         self.spinner = pn.indicators.LoadingSpinner(
@@ -279,87 +330,6 @@ class Controls(pn.viewable.Viewer):
             margin=(0, 10),
             name="model_error",
         )
-
-        state.param.watch(self._show_computing, "computing")
-        state.param.watch(self._show_error, ["error"])
-        state.param.watch(self._show_note, ["note", "slot_clearance_mm"])
-        state.param.watch(self._show_pin, ["pinned"])
-        state.param.watch(self._show_upload, ["upload_message", "upload_ok", "trace"])
-        self._show_computing()
-        self._show_note()
-        self._show_error()
-
-    # --- linking ------------------------------------------------------------------------
-    def _link(self, widget, name: str, throttled: bool = True) -> None:
-        state = self.state
-        self.widgets[name] = widget
-
-        from_widget = [False]
-
-        def set_state(value):
-            if value is None:  # a cleared number field: put the value back and say so
-                old = getattr(state, name)
-                widget.value = old
-                state.fail(ValueError(f"{widget.label or name} needs a value; it is back at {old:g}"))
-                return
-            from_widget[0] = True
-            try:
-                setattr(state, name, value)
-            finally:
-                from_widget[0] = False
-
-        def commit(event):
-            # the widget's own current value: a release event that arrives after a newer
-            # value (quick key presses) must not take the state back (the last value wins)
-            set_state(widget.value if throttled else event.new)
-
-        def drag(event):
-            if state.fast:
-                set_state(event.new)
-
-        if throttled:
-            widget.param.watch(commit, "value_throttled")
-            widget.param.watch(drag, "value")
-        else:
-            widget.param.watch(commit, "value")
-
-        def follow(event):
-            # only changes made elsewhere (presets, code) move the widget: echoing the
-            # widget's own value back would move a slider the user has moved on since
-            if not from_widget[0] and widget.value != event.new:
-                widget.value = event.new
-
-        state.param.watch(follow, name)
-
-    def _advanced_widget(self, name: str, d: dict):
-        prm = self.state.param[name]
-        desc = f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. "
-        desc += f"Source: {link_docs(d['provenance'])}."  # docs citations link to the docs the app serves
-        if isinstance(getattr(self.state, name), bool):
-            w = pn.widgets.Checkbox(label=prm.label, value=getattr(self.state, name))
-        elif prm.__class__.__name__ == "Selector":
-            w = pn.widgets.Select(
-                label=prm.label,
-                options=list(prm.objects),
-                value=getattr(self.state, name),
-                description=desc,
-                sizing_mode="stretch_width",
-            )
-        else:
-            lo, hi = prm.softbounds or (None, None)
-            w = pn.widgets.FloatInput(
-                label=prm.label,
-                value=getattr(self.state, name),
-                step=prm.step,
-                description=desc,
-                sizing_mode="stretch_width",
-                placeholder=f"{lo:g} … {hi:g}" if lo is not None else "",
-                format=PrintfTickFormatter(format=ADVANCED_FORMAT),
-            )
-        self._link(w, name, throttled=False)
-        # _link registered it among the main widgets; keep the two sets apart
-        self.widgets.pop(name)
-        return w
 
     # --- callbacks ---------------------------------------------------------------------
     def _on_preset(self, event) -> None:
@@ -380,15 +350,9 @@ class Controls(pn.viewable.Viewer):
             self.lesson.value = want
 
     def reset(self) -> None:
-        """Defaults everywhere: the controls, the advanced fields, no pin, no lesson."""
+        """Defaults everywhere: the controls, the advanced fields, no pin, no lesson (the
+        widgets follow the state through their links)."""
         self.state.reset()
-        self.reset_advanced()
-
-    def reset_advanced(self) -> None:
-        """The advanced fields' widgets show the state's values (after a reset or a lesson)."""
-        for name, w in self.advanced_widgets.items():
-            if w.value != getattr(self.state, name):
-                w.value = getattr(self.state, name)
 
     def _on_upload(self, event) -> None:
         data = event.new
@@ -455,9 +419,7 @@ class Controls(pn.viewable.Viewer):
             self._apply_params(future.result(), name)  # parse_params never raises
 
     def _apply_params(self, parsed, name) -> None:
-        if self.state.apply_params(parsed, name):
-            for field_name, w in self.advanced_widgets.items():
-                w.value = getattr(self.state, field_name)
+        self.state.apply_params(parsed, name)  # the widgets follow the state through their links
 
     def _show_params(self, *events) -> None:
         self.params_text.object = self.state.params_message
@@ -668,7 +630,6 @@ class Dashboard(pn.viewable.Viewer):
         self.lesson_text.object = lesson.text
         self.lesson_card.visible = True
         s.param.update(**s.lesson_values(lesson.settings))
-        self.controls.reset_advanced()
         self.player.direction = 1 if lesson.play else 0
         if lesson.pin is not None:
             self._pin_run(title, DEFAULTS.replace(**s.lesson_values(lesson.pin)))

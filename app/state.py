@@ -18,6 +18,8 @@ import rvmodel
 from rvmodel.io import measured
 from rvmodel.parameters import MAIN
 
+from .docs_links import link_docs
+
 log = logging.getLogger(__name__)
 
 DEFAULTS = rvmodel.Parameters()
@@ -75,28 +77,41 @@ def label(name: str) -> str:
     return f"{text}, {unit}" if unit else text
 
 
+def help_text(name: str) -> str:
+    """The help text of a field's control: the declared hint (main controls), else rvmodel's
+    doc, unit, allowed range and source (its docs citations as links to the served docs)."""
+    c, d = CONTROLS[name], describe(name)
+    if c.group == MAIN and c.hint:
+        return c.hint
+    return (
+        f"{d['doc']} Unit: {d['unit']}. Allowed by rvmodel: {d['allowed']}. "
+        f"Source: {link_docs(d['provenance'])}."
+    )
+
+
 def _param(name: str) -> param.Parameter:
     """The state's parameter for a model field, generated from its rvmodel declaration.
 
     Main controls get the offered range as hard bounds (the sliders' ends); an advanced
     field gets it as soft bounds only: rvmodel's validation decides what is allowed there
-    and its message is shown when it refuses a value.
+    and its message is shown when it refuses a value. An advanced number may be None for
+    a moment: a cleared number field, which the state puts back (:meth:`DashboardState._on_model_change`).
     """
-    c, d = CONTROLS[name], describe(name)
+    c = CONTROLS[name]
     default = getattr(DEFAULTS, name)
-    main = c.group == MAIN
-    doc = (
-        c.hint
-        if main and c.hint
-        else f"{d['doc']} Unit: {d['unit']}. Allowed: {d['allowed']}. Source: {d['provenance']}."
-    )
+    common = dict(doc=help_text(name), label=label(name))
     if isinstance(default, bool):
-        return param.Boolean(default, doc=doc, label=label(name))
+        return param.Boolean(default, **common)
     if isinstance(default, str):
-        return param.Selector(default=default, objects=list(d["choices"]), doc=doc, label=label(name))
-    if main:
-        return param.Number(float(default), bounds=c.soft, step=c.step, doc=doc, label=label(name))
-    return param.Number(float(default), softbounds=c.soft, step=c.step, doc=doc, label=label(name))
+        return param.Selector(default=default, objects=list(describe(name)["choices"]), **common)
+    if c.group == MAIN:
+        return param.Number(float(default), bounds=c.soft, step=c.step, **common)
+    return param.Number(float(default), softbounds=c.soft, step=c.step, allow_None=True, **common)
+
+
+#: The model fields the page offers, as param parameters generated from rvmodel's declarations
+#: (param's own class factory: the state below inherits them).
+ModelFields = param.parameterized_class("ModelFields", {name: _param(name) for name in MODEL_FIELDS})
 
 
 #: Presets: the paper's six Table-3 operating points (Fig. 6a-f) and its design cases.
@@ -232,7 +247,7 @@ def run_label(p: rvmodel.Parameters) -> str:
     return text
 
 
-class DashboardState(param.Parameterized):
+class DashboardState(ModelFields):
     """Operating point, last good result, pinned run and uploaded trace of one session.
 
     Changing any model parameter calls :meth:`request_update`: synchronously by default
@@ -242,8 +257,7 @@ class DashboardState(param.Parameterized):
     :attr:`error_count`; :attr:`result` keeps the last good run.
     """
 
-    # --- the model parameters the page offers: generated from rvmodel's declarations ----
-    locals().update({_n: _param(_n) for _n in MODEL_FIELDS})
+    # --- the model parameters the page offers: inherited from ModelFields ---------------
 
     # --- view state -------------------------------------------------------------------
     crank_angle_deg = param.Integer(90, bounds=(0, 359), label="Crank angle, deg")
@@ -271,6 +285,7 @@ class DashboardState(param.Parameterized):
         self.base = DEFAULTS
         self.runner: Callable[[DashboardState], None] | None = None
         self._runtimes: deque[float] = deque(maxlen=3)
+        self._putting_back = False
         self.param.watch(self._on_model_change, list(MODEL_FIELDS))
 
     # --- model parameters ---------------------------------------------------------------
@@ -348,7 +363,22 @@ class DashboardState(param.Parameterized):
             self.runner(self)
 
     def _on_model_change(self, *events) -> None:
+        cleared = [e for e in events if e.new is None]
+        if cleared:
+            self._put_back(cleared)
+        if self._putting_back or len(cleared) == len(events):
+            return
         self.request_update()
+
+    def _put_back(self, cleared) -> None:
+        """A cleared number field (None) goes back to its value, with a message; no run for it."""
+        self._putting_back = True
+        try:
+            self.param.update({e.name: e.old for e in cleared})
+        finally:
+            self._putting_back = False
+        e = cleared[0]
+        self.fail(ValueError(f"{self.param[e.name].label} needs a value; it is back at {e.old:g}"))
 
     # --- presets, reset, lessons, pin, upload -------------------------------------------
     def apply_preset(self, name: str) -> None:
