@@ -44,7 +44,11 @@ CHILD_TIMEOUT_S = 900.0
 #: integrator into the cache (rvmodel._aside), which the child then loads: its last compile
 #: ends about three quarters into the first start. The other two are seen only where the
 #: child compiles everything itself.
-MILESTONES = {"rvmodel.numerics.kernel.rhs": 0.25, "rvmodel.numerics.rosenbrock.integrate": 0.75, "rvmodel.numerics.bdf.integrate_bdf": 0.93}
+MILESTONES = {
+    "rvmodel.numerics.kernel.rhs": 0.25,
+    "rvmodel.numerics.rosenbrock.integrate": 0.75,
+    "rvmodel.numerics.bdf.integrate_bdf": 0.93,
+}
 #: File, beside the compiled code, saying that a child filled this cache (and how long it took).
 MARKER = "first-start.json"
 

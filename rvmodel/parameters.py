@@ -725,17 +725,23 @@ def _check_field(f, value):
     """Validate one field; returns the value as the field's plain Python type."""
     m = f.metadata
     ftype = _field_python_type(f)
-    name = f.name
     if value is None and m["none_ok"]:
         return None
     if ftype is str:
         if value not in m["choices"]:
-            raise ValueError(f"{name} = {value!r} is not allowed (allowed: {_range_text(m, ftype)})")
+            raise ValueError(f"{f.name} = {value!r} is not allowed (allowed: {_range_text(m, ftype)})")
         return value
     if ftype is bool:
         if not isinstance(value, (bool, np.bool_)):
-            raise ValueError(f"{name} = {value!r} must be true or false")
+            raise ValueError(f"{f.name} = {value!r} must be true or false")
         return bool(value)
+    _check_number(f.name, value, m, ftype)
+    _check_range(f.name, value, m, ftype)
+    return int(value) if ftype is int else float(value)
+
+
+def _check_number(name: str, value, m, ftype) -> None:
+    """``value`` is a real number (not a bool), whole for an int field, and finite."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         raise ValueError(f"{name} = {value!r} must be a number (allowed: {_range_text(m, ftype)})")
     if ftype is int and int(value) != value:
@@ -749,9 +755,12 @@ def _check_field(f, value):
             value if not isinstance(value, int) or abs(value) < 10**30 else f"an integer of {len(str(value))} digits"
         )
         raise ValueError(f"{name} = {shown} is not a finite number (allowed: {_range_text(m, ftype)})")
+
+
+def _check_range(name: str, value, m, ftype) -> None:
+    """``value`` lies within the field's declared range (open or closed at each end)."""
     lo, hi = m["lo"], m["hi"]
     bad_lo = lo is not None and (value <= lo if m["lo_open"] else value < lo)
     bad_hi = hi is not None and (value >= hi if m["hi_open"] else value > hi)
     if bad_lo or bad_hi:
         raise ValueError(f"{name} = {value!r} is out of range (allowed: {_range_text(m, ftype)} {m['unit']})")
-    return int(value) if ftype is int else float(value)

@@ -201,17 +201,43 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
     rows are parsed, so a hostile file costs at most a fraction of a second.
     """
     text = _read_text(source)
-    if not text.strip():
-        raise MeasuredDataError("line 1: file is empty")
-    n_lines = _count_lines(text)
-    if n_lines > MAX_TRACE_LINES:
-        raise MeasuredDataError(f"file has {n_lines} lines, more than the {MAX_TRACE_LINES} allowed")
+    n_lines = _check_size(text)
     metadata: dict[str, str] = {}
     header: list[str] | None = None
     header_line = 0
     cols: dict[str, int] = {}
     rows: list[list[float]] = []
-    lineno = 0
+    for lineno, fields in _records(text, metadata):
+        if header is None:
+            header, header_line = fields, lineno
+            cols = _header_columns(header, lineno)
+        else:
+            rows.append(_row(fields, len(header), cols, lineno))
+    if header is None:
+        raise MeasuredDataError(f"line {n_lines}: no header row (only comments or blank lines)")
+    if len(rows) < 2:
+        raise MeasuredDataError(
+            f"line {n_lines}: {len(rows)} data row(s) after the header on line {header_line}; at least 2 are needed"
+        )
+    return _trace(rows, cols, metadata)
+
+
+def _check_size(text: str) -> int:
+    """The number of lines of a trace's text, checked against an empty file and the line limit."""
+    if not text.strip():
+        raise MeasuredDataError("line 1: file is empty")
+    n_lines = _count_lines(text)
+    if n_lines > MAX_TRACE_LINES:
+        raise MeasuredDataError(f"file has {n_lines} lines, more than the {MAX_TRACE_LINES} allowed")
+    return n_lines
+
+
+def _records(text: str, metadata: dict[str, str]):
+    """(line number, stripped CSV fields) of every line that is not blank or a comment.
+
+    The ``# key: value`` comment lines go into ``metadata``. A line over
+    :data:`MAX_LINE_CHARS` or one the CSV reader refuses raises, naming the line.
+    """
     for lineno, line in _lines(text):
         if len(line) > MAX_LINE_CHARS:
             raise MeasuredDataError(
@@ -228,53 +254,56 @@ def load_trace(source: str | bytes | os.PathLike) -> pd.DataFrame:
             parsed = list(csv.reader([stripped], strict=True))
         except csv.Error as exc:
             raise MeasuredDataError(f"line {lineno}: {exc}") from None
-        fields = [f.strip() for f in (parsed[0] if parsed else [])]
-        if header is None:
-            header, header_line = fields, lineno
-            if len(header) > MAX_TRACE_COLUMNS:
-                raise MeasuredDataError(
-                    f"line {lineno}: header has {len(header)} columns, more than the {MAX_TRACE_COLUMNS} allowed"
-                )
-            for name in _REQUIRED:
-                if name not in header:
-                    hint = " (fields must be separated by commas)" if len(header) == 1 else ""
-                    found = ", ".join(repr(h[:80] + ("…" if len(h) > 80 else "")) for h in header[:10])
-                    raise MeasuredDataError(
-                        f"line {lineno}: header has no column {name!r}{hint}; found {found}"
-                        + (f" and {len(header) - 10} more" if len(header) > 10 else "")
-                    )
-            seen: set[str] = set()
-            for h in header:  # linear: a set, not header.count()
-                if h in seen:
-                    raise MeasuredDataError(f"line {lineno}: header repeats column {h[:40]!r}")
-                seen.add(h)
-            cols = {name: header.index(name) for name in TRACE_COLUMNS if name in header}
-            continue
-        if len(fields) != len(header):
-            raise MeasuredDataError(
-                f"line {lineno}: expected {len(header)} fields as in the header, found {len(fields)}"
-            )
-        row = []
-        for name, i in cols.items():
-            text = fields[i]
-            try:
-                # ASCII and no "_": float() alone would take 1_0 and other scripts' digits (٣)
-                if not text.isascii() or "_" in text:
-                    raise ValueError
-                value = float(text)
-            except ValueError:
-                shown = text[:40] + ("…" if len(text) > 40 else "")
-                raise MeasuredDataError(f"line {lineno}: {name} {shown!r} is not a number") from None
-            if not math.isfinite(value):
-                raise MeasuredDataError(f"line {lineno}: {name} {fields[i]!r} is not finite")
-            row.append(value)
-        rows.append(row)
-    if header is None:
-        raise MeasuredDataError(f"line {lineno}: no header row (only comments or blank lines)")
-    if len(rows) < 2:
+        yield lineno, [f.strip() for f in (parsed[0] if parsed else [])]
+
+
+def _header_columns(header: list[str], lineno: int) -> dict[str, int]:
+    """{column: index} of the trace's columns in the header row; checks its size, the required
+    columns and that no column repeats."""
+    if len(header) > MAX_TRACE_COLUMNS:
         raise MeasuredDataError(
-            f"line {lineno}: {len(rows)} data row(s) after the header on line {header_line}; at least 2 are needed"
+            f"line {lineno}: header has {len(header)} columns, more than the {MAX_TRACE_COLUMNS} allowed"
         )
+    for name in _REQUIRED:
+        if name not in header:
+            hint = " (fields must be separated by commas)" if len(header) == 1 else ""
+            found = ", ".join(repr(h[:80] + ("…" if len(h) > 80 else "")) for h in header[:10])
+            raise MeasuredDataError(
+                f"line {lineno}: header has no column {name!r}{hint}; found {found}"
+                + (f" and {len(header) - 10} more" if len(header) > 10 else "")
+            )
+    seen: set[str] = set()
+    for h in header:  # linear: a set, not header.count()
+        if h in seen:
+            raise MeasuredDataError(f"line {lineno}: header repeats column {h[:40]!r}")
+        seen.add(h)
+    return {name: header.index(name) for name in TRACE_COLUMNS if name in header}
+
+
+def _row(fields: list[str], n_fields: int, cols: dict[str, int], lineno: int) -> list[float]:
+    """The trace's values of one data row, in the order of ``cols``."""
+    if len(fields) != n_fields:
+        raise MeasuredDataError(f"line {lineno}: expected {n_fields} fields as in the header, found {len(fields)}")
+    return [_number(fields[i], name, lineno) for name, i in cols.items()]
+
+
+def _number(text: str, name: str, lineno: int) -> float:
+    """A field as a finite float: plain ASCII decimal notation only."""
+    try:
+        # ASCII and no "_": float() alone would take 1_0 and other scripts' digits (٣)
+        if not text.isascii() or "_" in text:
+            raise ValueError
+        value = float(text)
+    except ValueError:
+        shown = text[:40] + ("…" if len(text) > 40 else "")
+        raise MeasuredDataError(f"line {lineno}: {name} {shown!r} is not a number") from None
+    if not math.isfinite(value):
+        raise MeasuredDataError(f"line {lineno}: {name} {text!r} is not finite")
+    return value
+
+
+def _trace(rows: list[list[float]], cols: dict[str, int], metadata: dict[str, str]) -> pd.DataFrame:
+    """The trace's frame: angles wrapped into [0, 360) and sorted (stable), metadata in attrs."""
     df = pd.DataFrame(rows, columns=list(cols), dtype=float)
     angle = df["crank_angle_deg"].to_numpy()
     wrapped = np.mod(angle, 360.0)

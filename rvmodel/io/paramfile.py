@@ -82,7 +82,7 @@ _STRINGS_AND_COMMENTS = re.compile(
 )
 _NOT_DOT = re.compile(r"[^.=,{}\[\]\n]+")
 _NOT_BRACKET = re.compile(r"[^\[\]{}\n]+")
-_LONG_NUMBER = re.compile(r"0[xX][0-9A-Fa-f_]{%d,}|[0-9_]{%d,}" % (MAX_DIGITS + 1, MAX_DIGITS + 1))
+_LONG_NUMBER = re.compile(rf"0[xX][0-9A-Fa-f_]{{{MAX_DIGITS + 1},}}|[0-9_]{{{MAX_DIGITS + 1},}}")
 _STATEMENT = re.compile(r"=|^[ \t]*\[", re.M)
 
 
@@ -105,7 +105,7 @@ def _check_bounds(text: str, source: str) -> None:
         return s.count("\n", 0, pos) + 1
 
     dots = _NOT_DOT.sub("", skeleton)
-    m = re.search(r"\.{%d,}" % MAX_KEY_PARTS, dots)
+    m = re.search(rf"\.{{{MAX_KEY_PARTS},}}", dots)
     if m is not None:
         raise _error(f"{source}:{line_at(dots, m.start())}",
                      f"a dotted key of more than {MAX_KEY_PARTS} parts (a.b.c...); "
@@ -184,6 +184,16 @@ def read(path: str | os.PathLike, base: Parameters | None = None) -> Parameters:
 def loads(text: str | bytes, base: Parameters | None = None, source: str = "<parameters>") -> Parameters:
     """As :func:`read`, from the file's text or bytes (an upload; ``source`` names it in messages)."""
     source = _shown(source, 200)
+    text = _decoded(text, source)
+    _check_bounds(text, source)
+    data = _toml(text, source)
+    lines = _key_lines(text)
+    changes = {key: _field_value(key, value, source, lines.get(key, 0)) for key, value in data.items()}
+    return _applied(Parameters() if base is None else base, changes, source, lines)
+
+
+def _decoded(text: str | bytes, source: str) -> str:
+    """The file's text: bytes decoded as UTF-8, the size checked, a byte-order mark dropped."""
     if isinstance(text, (bytes, bytearray, memoryview)):
         text = bytes(text)
         if len(text) > MAX_BYTES:
@@ -195,39 +205,46 @@ def loads(text: str | bytes, base: Parameters | None = None, source: str = "<par
             raise _error(f"{source}:{line}", f"not UTF-8 text (byte {exc.start})") from None
     elif len(text) > MAX_BYTES:
         raise _error(source, f"larger than {MAX_BYTES} characters; not a parameter file")
-    text = text.removeprefix("\ufeff")  # a byte-order mark (Windows Notepad)
-    _check_bounds(text, source)
+    return text.removeprefix("\ufeff")  # a byte-order mark (Windows Notepad)
+
+
+def _toml(text: str, source: str) -> dict:
+    """The TOML document of a bounded text (:func:`_check_bounds`), or a message with its line."""
     try:
-        data = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         m = re.search(r"line (\d+)", str(exc))
         where = f"{source}:{m.group(1)}" if m else source
         raise _error(where, f"not a valid parameter file (TOML): {exc}") from None
     except (RecursionError, MemoryError, OverflowError, ValueError) as exc:  # bounded above; a last guard
         raise _error(source, f"not a valid parameter file (TOML): {type(exc).__name__}: {_shown(exc)}") from None
-    base = Parameters() if base is None else base
-    lines = _key_lines(text)
-    changes = {}
-    for key, value in data.items():
-        line = lines.get(key, 0)
-        where = f"{source}:{line}" if line else source
-        shown_key = _shown(key)
-        if isinstance(value, dict):
-            raise _error(where, f"{shown_key}: tables are not allowed; write name = value lines")
+
+
+def _field_value(key: str, value, source: str, line: int):
+    """One ``key = value`` of the file as the value for field ``key`` (words parsed, whole
+    numbers of a float field as float); tables, arrays and unknown names refused."""
+    where = f"{source}:{line}" if line else source
+    shown_key = _shown(key)
+    if isinstance(value, dict):
+        raise _error(where, f"{shown_key}: tables are not allowed; write name = value lines")
+    try:
+        ftype = Parameters.field_type(key)
+    except ValueError:
+        raise _error(where, f"unknown parameter {shown_key!r} (see `rvmodel params` for the list)") from None
+    if isinstance(value, list):
+        raise _error(where, f"{key}: arrays are not allowed; write name = value lines")
+    if isinstance(value, str) and ftype is not str:
         try:
-            ftype = Parameters.field_type(key)
-        except ValueError:
-            raise _error(where, f"unknown parameter {shown_key!r} (see `rvmodel params` for the list)") from None
-        if isinstance(value, list):
-            raise _error(where, f"{key}: arrays are not allowed; write name = value lines")
-        if isinstance(value, str) and ftype is not str:
-            try:
-                value = Parameters.parse_value(key, value)
-            except ValueError as exc:
-                raise _error(where, f"{key} = {_shown(value)!r}: {exc}") from None
-        elif ftype is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)  # at most MAX_DIGITS digits: no OverflowError
-        changes[key] = value
+            return Parameters.parse_value(key, value)
+        except ValueError as exc:
+            raise _error(where, f"{key} = {_shown(value)!r}: {exc}") from None
+    if ftype is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)  # at most MAX_DIGITS digits: no OverflowError
+    return value
+
+
+def _applied(base: Parameters, changes: dict, source: str, lines: dict[str, int]) -> Parameters:
+    """``base`` with the file's ``changes``; a refusal names the line of the field refused."""
     try:
         return base.replace(**changes)
     except (ValueError, TypeError, OverflowError) as exc:

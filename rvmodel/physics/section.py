@@ -168,56 +168,10 @@ def cross_section(
     theta_c = float(cylinder_angle(theta, r_rotor, r_cyl))
 
     root = np.sqrt(r_rotor**2 - half_t**2)  # the vane's side faces meet the rotor circle here
-    tip = r_rotor + vane_len
-    vane = np.array(
-        [
-            o_r + root * u - half_t * nrm,
-            o_r + tip * u - half_t * nrm,
-            o_r + tip * u + half_t * nrm,
-            o_r + root * u + half_t * nrm,
-        ]
-    ).T
-
-    half_slot = half_t + 0.5 * slot_clearance
-    depth = vane_len + 0.05 * r_cyl
-    inner = rrc - 0.02 * r_cyl  # start just inside the bore so the mouth is drawn open
-    slot = np.array(
-        [
-            o_r + inner * u - half_slot * nrm,
-            o_r + (rrc + depth) * u - half_slot * nrm,
-            o_r + (rrc + depth) * u + half_slot * nrm,
-            o_r + inner * u + half_slot * nrm,
-        ]
-    ).T
-
-    def bore_arc(phi):  # points on the bore, parametrised by the rotor angle φ about O_r
-        r = vane_length(phi, r_rotor, r_cyl)
-        return o_r[:, None] + r * _u(phi)
-
-    def rotor_arc(phi):
-        return o_r[:, None] + r_rotor * _u(phi)
-
-    # Trailing face (offset −t/2) bounds the suction chamber, leading face (+t/2) the discharge one.
-    s_trail = _face_distance(theta, eps, r_cyl, -half_t)
-    s_lead = _face_distance(theta, eps, r_cyl, +half_t)
-    phi_b_trail = theta - np.arctan2(half_t, s_trail)
-    phi_r_trail = theta - np.arctan2(half_t, root)
-    phi_b_lead = theta + np.arctan2(half_t, s_lead)
-    phi_r_lead = theta + np.arctan2(half_t, root)
-
-    empty = np.zeros((2, 0))
-    if phi_b_trail > 0.0 and phi_r_trail > 0.0:
-        suction = np.hstack(
-            [bore_arc(np.linspace(0.0, phi_b_trail, n)), rotor_arc(np.linspace(phi_r_trail, 0.0, n)[:-1])]
-        )
-    else:
-        suction = empty
-    if phi_b_lead < TWO_PI and phi_r_lead < TWO_PI:
-        discharge = np.hstack(
-            [rotor_arc(np.linspace(phi_r_lead, TWO_PI, n)), bore_arc(np.linspace(TWO_PI, phi_b_lead, n)[1:])]
-        )
-    else:
-        discharge = empty
+    vane = _strip(o_r, u, nrm, root, r_rotor + vane_len, half_t)
+    # the slot starts just inside the bore so the mouth is drawn open
+    slot = _strip(o_r, u, nrm, rrc - 0.02 * r_cyl, rrc + vane_len + 0.05 * r_cyl, half_t + 0.5 * slot_clearance)
+    suction, discharge = _chambers(theta, r_rotor, r_cyl, half_t, root, n)
 
     return Section(
         theta=theta,
@@ -235,6 +189,51 @@ def cross_section(
         suction=suction,
         discharge=discharge,
     )
+
+
+def _strip(o_r, u, nrm, near, far, half_width):
+    """(2, 4) corners of a rectangle along u from ``near`` to ``far`` (m from O_r), ``half_width``
+    to each side: near trailing, far trailing, far leading, near leading."""
+    return np.array(
+        [
+            o_r + near * u - half_width * nrm,
+            o_r + far * u - half_width * nrm,
+            o_r + far * u + half_width * nrm,
+            o_r + near * u + half_width * nrm,
+        ]
+    ).T
+
+
+def _chambers(theta, r_rotor, r_cyl, half_t, root, n):
+    """The suction and discharge chamber polygons beside a vane of half-thickness ``half_t`` (m).
+
+    Each is an arc of the bore and an arc of the rotor between the tangency line and the
+    vane's face: the trailing face (offset −t/2) bounds the suction chamber, the leading
+    face (+t/2) the discharge one. Empty (2, 0) where the vane covers the chamber.
+    """
+    eps = r_cyl - r_rotor
+    o_r = np.array([0.0, eps])
+
+    def bore_arc(phi):  # points on the bore, parametrised by the rotor angle φ about O_r
+        return o_r[:, None] + vane_length(phi, r_rotor, r_cyl) * _u(phi)
+
+    def rotor_arc(phi):
+        return o_r[:, None] + r_rotor * _u(phi)
+
+    phi_b_trail = theta - np.arctan2(half_t, _face_distance(theta, eps, r_cyl, -half_t))
+    phi_r_trail = theta - np.arctan2(half_t, root)
+    phi_b_lead = theta + np.arctan2(half_t, _face_distance(theta, eps, r_cyl, +half_t))
+    phi_r_lead = theta + np.arctan2(half_t, root)
+    suction = discharge = np.zeros((2, 0))
+    if phi_b_trail > 0.0 and phi_r_trail > 0.0:
+        suction = np.hstack(
+            [bore_arc(np.linspace(0.0, phi_b_trail, n)), rotor_arc(np.linspace(phi_r_trail, 0.0, n)[:-1])]
+        )
+    if phi_b_lead < TWO_PI and phi_r_lead < TWO_PI:
+        discharge = np.hstack(
+            [rotor_arc(np.linspace(phi_r_lead, TWO_PI, n)), bore_arc(np.linspace(TWO_PI, phi_b_lead, n)[1:])]
+        )
+    return suction, discharge
 
 
 def section_of(p, crank_angle_deg: float, n: int = 181) -> Section:

@@ -189,31 +189,38 @@ def _panel_frame(panel: Panel, results) -> tuple[pd.DataFrame, list[str]]:
 
 
 def _panel_csv(panel: Panel, base: Parameters, frame: pd.DataFrame, errors: list[str], results) -> str:
+    """A panel's CSV: ``#`` lines (figure, runs, Table-3 case, errors, the other parameters), then the frame."""
     fig = f"Figure {panel.figure}{panel.panel}"
     lines = [f"# rvmodel paper: {fig}, {panel.title}", f"# figure = {panel.figure}", f"# panel = {panel.panel or '-'}"]
     lines.append(f"# title = {panel.title}")
-    if len(panel.runs) == 1:
-        p = base.replace(**panel.runs[0].params)
-        lines.append(f"# run = {_label(p.to_dict())}")
-    else:
-        for run in panel.runs:
-            lines.append(f"# run{run.suffix} = {_label(base.replace(**run.params).to_dict())}")
+    lines += _run_lines(panel, base)
     if panel.table3 is not None:
-        case = panel.table3
-        lines.append(f"# table3_case = {case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)")
-        lines.append(f"# table3_measured_peak_Nm = {case['measured_peak_Nm']}")
-        lines.append(f"# table3_paper_peak_Nm = {case['paper_peak_Nm']}")
-        res = results[panel.runs[0].changes]
-        if not isinstance(res, str):
-            lines.append(f"# model_peak_output_torque_Nm = {res.attrs['peak_output_torque_Nm']:.6g}")
-    for e in errors:
-        lines.append(f"# error = {e}")
+        lines += _table3_lines(panel.table3, results[panel.runs[0].changes])
+    lines += [f"# error = {e}" for e in errors]
     values = [base.replace(**run.params).to_dict() for run in panel.runs]
     varying = {k for k in values[0] if len({v[k] for v in values}) > 1}  # named in the `# run_...` lines
-    first = base.replace(**panel.runs[0].params)
-    lines += [f"# {k} = {v}" for k, v in first.to_dict().items() if k not in varying]
+    lines += [f"# {k} = {v}" for k, v in values[0].items() if k not in varying]
     body = frame.to_csv(index=False, float_format="%.6g", lineterminator="\n") if len(frame.columns) else ""
     return "\n".join(lines) + "\n" + body
+
+
+def _run_lines(panel: Panel, base: Parameters) -> list[str]:
+    """``# run = ...`` for a panel of one run, else ``# run_<suffix> = ...`` per run."""
+    if len(panel.runs) == 1:
+        return [f"# run = {_label(base.replace(**panel.runs[0].params).to_dict())}"]
+    return [f"# run{run.suffix} = {_label(base.replace(**run.params).to_dict())}" for run in panel.runs]
+
+
+def _table3_lines(case: dict, res) -> list[str]:
+    """The Table-3 case of a panel, and the model's peak (N m) when its run did not fail."""
+    lines = [
+        f"# table3_case = {case['speed_rpm']:g} rpm, {case['inlet_bar_g']:g} bar(g)",
+        f"# table3_measured_peak_Nm = {case['measured_peak_Nm']}",
+        f"# table3_paper_peak_Nm = {case['paper_peak_Nm']}",
+    ]
+    if not isinstance(res, str):
+        lines.append(f"# model_peak_output_torque_Nm = {res.attrs['peak_output_torque_Nm']:.6g}")
+    return lines
 
 
 def _readme(panels, table3_ok: bool, base: Parameters) -> str:
@@ -266,7 +273,8 @@ _LABELS = {
 
 
 def _figure(panel: Panel, frame: pd.DataFrame, errors: list[str]):
-    from bokeh.models import ColumnDataSource, Span
+    """The Bokeh figure of one panel: its runs' lines, Table 3's peaks, a failure note."""
+    from bokeh.models import Span
     from bokeh.plotting import figure
 
     title = f"Fig. {panel.figure}{panel.panel}: {panel.title.split(': ', 1)[-1]}"
@@ -275,18 +283,7 @@ def _figure(panel: Panel, frame: pd.DataFrame, errors: list[str]):
     f.xaxis.ticker = list(range(0, 361, 90))
     f.title.text_font_size = "10pt"
     if len(frame.columns):
-        src = ColumnDataSource(frame, name=f"{panel.name}_data")
-        k = 0
-        for run in panel.runs:
-            for c in panel.columns[1:]:
-                col = c + run.suffix
-                if col not in frame:
-                    continue
-                label = run.label if len(panel.runs) > 1 else _LABELS.get(c, c)
-                dashed = c == "output_torque_Nm" and len(panel.columns) > 2
-                f.line("crank_angle_deg", col, source=src, line_width=2, color="black" if dashed else _COLORS[k % 8],
-                       line_dash="dashed" if dashed else "solid", legend_label=label)  # fmt: skip
-                k += 1
+        _draw_runs(f, panel, frame)
     if panel.table3 is not None:
         case = panel.table3
         for y, color, dash, label in (
@@ -307,6 +304,24 @@ def _figure(panel: Panel, frame: pd.DataFrame, errors: list[str]):
         f.legend.padding = 3
         f.legend.click_policy = "hide"
     return f
+
+
+def _draw_runs(f, panel: Panel, frame: pd.DataFrame) -> None:
+    """One line per run and column of ``frame``; the output torque dashed black among components."""
+    from bokeh.models import ColumnDataSource
+
+    src = ColumnDataSource(frame, name=f"{panel.name}_data")
+    k = 0
+    for run in panel.runs:
+        for c in panel.columns[1:]:
+            col = c + run.suffix
+            if col not in frame:
+                continue
+            label = run.label if len(panel.runs) > 1 else _LABELS.get(c, c)
+            dashed = c == "output_torque_Nm" and len(panel.columns) > 2
+            f.line("crank_angle_deg", col, source=src, line_width=2, color="black" if dashed else _COLORS[k % 8],
+                   line_dash="dashed" if dashed else "solid", legend_label=label)  # fmt: skip
+            k += 1
 
 
 def _cell(column: str, v) -> str:

@@ -132,23 +132,33 @@ def validate(
     columns = MODEL_COLUMNS if columns is None else list(columns)
     table = load_table3()
     out = table[list(TABLE_COLUMNS)].copy()
+    peaks = _peaks(_case_runs(params, columns, table), timeout_s, workers)
+    n = len(table)
+    for k, col in enumerate(columns):
+        out[col.peak_column] = peaks[k * n : (k + 1) * n]
+        out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
+    return out.reset_index(drop=True)
+
+
+def _case_runs(params: Parameters, columns: Sequence[ModelColumn], table: pd.DataFrame) -> list[Parameters]:
+    """The parameter sets to run: for each model column, the six cases in the table's order."""
     runs = []
     for col in columns:
         for speed, inlet in zip(table["speed_rpm"], table["inlet_bar_g"], strict=True):
             p = case_parameters(params, speed, inlet)
             runs.append(col.transform(p) if col.transform is not None else p)
+    return runs
+
+
+def _peaks(runs: list[Parameters], timeout_s: float | None, workers: int) -> list[float]:
+    """The peak output torque (N m) of each run, in order, on ``workers`` threads."""
 
     def peak(p):
         return (simulate(p, timeout_s=timeout_s) if timeout_s else simulate(p)).summary["peak_output_torque_Nm"]
 
     # threads: the compiled integrator releases the GIL
     with ThreadPoolExecutor(workers) if workers > 1 else contextlib.nullcontext() as pool:
-        peaks = list((pool.map if pool is not None else map)(peak, runs))
-    n = len(table)
-    for k, col in enumerate(columns):
-        out[col.peak_column] = peaks[k * n : (k + 1) * n]
-        out[col.error_column] = error_pct(out["measured_peak_Nm"], out[col.peak_column])
-    return out.reset_index(drop=True)
+        return list((pool.map if pool is not None else map)(peak, runs))
 
 
 def leave_one_out_rms_pct(params: Parameters | None = None, workers: int = 1) -> float:
