@@ -170,7 +170,7 @@ def cross_section(
     root = np.sqrt(r_rotor**2 - half_t**2)  # the vane's side faces meet the rotor circle here
     vane = _strip(o_r, u, nrm, root, r_rotor + vane_len, half_t)
     # the slot starts just inside the bore so the mouth is drawn open
-    slot = _strip(o_r, u, nrm, rrc - 0.02 * r_cyl, rrc + vane_len + 0.05 * r_cyl, half_t + 0.5 * slot_clearance)
+    slot = _strip(o_r, u, nrm, rrc - 0.02 * r_cyl, rrc + (vane_len + 0.05 * r_cyl), half_t + 0.5 * slot_clearance)
     suction, discharge = _chambers(theta, r_rotor, r_cyl, half_t, root, n)
 
     return Section(
