@@ -528,6 +528,28 @@ class Dashboard(pn.viewable.Viewer):
         if self.state.result is None and warmup.ready():  # else serve() asks for it off the loop
             self.state.update()
         s = self.state
+        self._build_views()
+        self._build_player()
+        s.param.watch(self._notify, "error_count")
+        self._build_lesson_card()
+        self.stale = pn.pane.Markdown("", name="stale_banner", visible=False, margin=(0, 10),
+                                      styles={"font-weight": "600", "color": "#b35900"})  # fmt: skip
+        self._stale_shown = False
+        self.controls.busy_hooks.append(self._set_stale)  # shown and hidden with the busy indicator
+        self.studies = StudiesView(s, on_open=self.open_point)
+        self.tabs = pn.Tabs(
+            ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
+            # an explicit least width: the Studies controls (380 px) would otherwise set the least
+            # width of the whole tab set and make a phone scroll sideways on the single-run tab too
+            ("Studies", pn.Column(self.studies.panel(), sizing_mode="stretch_width", min_width=280,
+                                  styles={"overflow-x": "auto"})),  # fmt: skip
+            dynamic=False,
+            sizing_mode="stretch_width",
+        )
+
+    def _build_views(self) -> None:
+        """The plots on one crank-angle range, the cross-section, the summary and the controls."""
+        s = self.state
         self.x_range = Range1d(0, 360, bounds=(0, 360))
         self.torque = TorquePlot(s, self.x_range)
         self.components = ComponentsPlot(s, self.x_range)
@@ -538,6 +560,10 @@ class Dashboard(pn.viewable.Viewer):
         self.section = SectionView(s)
         self.summary = SummaryView(s)
         self.controls = Controls(s)
+
+    def _build_player(self) -> None:
+        """The player that turns the crank angle (the cross-section and the plots' cursor)."""
+        s = self.state
         self.player = pn.widgets.Player(
             label="Crank angle, deg",
             start=0,
@@ -552,8 +578,9 @@ class Dashboard(pn.viewable.Viewer):
             value_align="start",
         )
         self.player.param.watch(lambda e: setattr(s, "crank_angle_deg", int(e.new) % 360), "value")
-        s.param.watch(self._notify, "error_count")
-        # the lesson shown beside the plots, and the stale marking of the plots during a run
+
+    def _build_lesson_card(self) -> None:
+        """The open lesson's title and text beside the plots, and its close button."""
         self.lesson_title = pn.pane.Markdown("", name="lesson_title", margin=(0, 10))
         self.lesson_text = pn.pane.Markdown("", name="lesson_text", margin=(0, 10), styles={"font-size": "105%"})
         self.close_lesson = pn.widgets.Button(label="Close lesson", color="light", width=120)
@@ -569,21 +596,7 @@ class Dashboard(pn.viewable.Viewer):
             name="lesson_card",
         )
         self.controls.lesson.param.watch(self._on_lesson_select, "value")
-        s.param.watch(self._on_lesson_closed, "lesson")
-        self.stale = pn.pane.Markdown("", name="stale_banner", visible=False, margin=(0, 10),
-                                      styles={"font-weight": "600", "color": "#b35900"})  # fmt: skip
-        self._stale_shown = False
-        self.controls.busy_hooks.append(self._set_stale)  # shown and hidden with the busy indicator
-        self.studies = StudiesView(s, on_open=self.open_point)
-        self.tabs = pn.Tabs(
-            ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
-            # an explicit least width: the Studies controls (380 px) would otherwise set the least
-            # width of the whole tab set and make a phone scroll sideways on the single-run tab too
-            ("Studies", pn.Column(self.studies.panel(), sizing_mode="stretch_width", min_width=280,
-                                  styles={"overflow-x": "auto"})),  # fmt: skip
-            dynamic=False,
-            sizing_mode="stretch_width",
-        )
+        self.state.param.watch(self._on_lesson_closed, "lesson")
 
     def open_point(self, values: dict) -> None:
         """Show one operating point of a study in the single-run view (a click on a study plot)."""

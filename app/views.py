@@ -384,7 +384,23 @@ class CrankPlot(PlotView):
 
     def __init__(self, state, x_range: Range1d, **params):
         super().__init__(state, **params)
-        self.figure = f = figure(
+        self.figure = self._make_figure(x_range)
+        state.param.watch(self._move_cursor, "crank_angle_deg")
+        self.columns = self.COLS
+        self.source = ColumnDataSource(_empty(self.columns), name=self.SOURCE)
+        self._draw_series()
+        self.overlays = Overlays(self)
+        for name in ("pinned_source", "trace_source"):  # the overlays' sources, where the table asks for them
+            if getattr(self.overlays, name) is not None:
+                setattr(self, name, getattr(self.overlays, name))
+        self.add_extras()
+        self._finish_legend()
+        state.param.watch(self._update, ["result"])
+        self._update()
+
+    def _make_figure(self, x_range: Range1d):
+        """The figure on the shared crank-angle range, with the cursor line and the zero line."""
+        f = figure(
             title=self.title,
             height=self.height,
             sizing_mode="stretch_width",
@@ -399,18 +415,20 @@ class CrankPlot(PlotView):
         _browser_only_autorange(f)
         f.xaxis.ticker = list(range(0, 361, 45))
         self.cursor = Span(
-            location=state.crank_angle_deg,
+            location=self.state.crank_angle_deg,
             dimension="height",
             line_color="#444",
             line_dash="dotted",
             line_width=1.5,
         )
         f.add_layout(self.cursor)
-        state.param.watch(self._move_cursor, "crank_angle_deg")
-        self.columns = self.COLS
-        self.source = ColumnDataSource(_empty(self.columns), name=self.SOURCE)
         if self.ZERO_LINE:
             f.add_layout(Span(location=0, dimension="width", line_color="#999", line_width=1))
+        return f
+
+    def _draw_series(self) -> None:
+        """One line per entry of SERIES from the main source, and the hover tool on one of them."""
+        f = self.figure
         self.renderers = [
             f.line(
                 "crank_angle_deg",
@@ -431,14 +449,6 @@ class CrankPlot(PlotView):
                 + [(s.hover[0], f"@{s.column}{s.hover[1]}") for s in self.SERIES if s.hover],
             )
         )
-        self.overlays = Overlays(self)
-        for name in ("pinned_source", "trace_source"):  # the overlays' sources, where the table asks for them
-            if getattr(self.overlays, name) is not None:
-                setattr(self, name, getattr(self.overlays, name))
-        self.add_extras()
-        self._finish_legend()
-        state.param.watch(self._update, ["result"])
-        self._update()
 
     def _move_cursor(self, event):
         self.cursor.location = event.new
@@ -765,6 +775,15 @@ class SectionView(PlotView):
 
     def __init__(self, state, **params):
         super().__init__(state, **params)
+        self._make_sources()
+        self._draw()
+        self._add_scale_and_labels()
+        state.param.watch(self._update, ["result"])
+        state.param.watch(self._update_angle, ["crank_angle_deg"])
+        self._update()
+
+    def _make_sources(self) -> None:
+        """The figure and the named sources the drawing reads (body, chambers, parts, points)."""
         # Equal frame width and height with equal ranges: drawn to scale.
         self.figure = figure(
             title=self.title,
@@ -800,6 +819,9 @@ class SectionView(PlotView):
             name="section_parts",
         )
         self.points_source = ColumnDataSource(dict(x=[], y=[], label=[]), name="section_points")
+
+    def _draw(self) -> None:
+        """The cylinder body, the chambers shaded by pressure (with their hover), the parts, the points."""
         f = self.figure
         f.annulus(
             "x",
@@ -831,6 +853,10 @@ class SectionView(PlotView):
                 ],
             )
         )
+
+    def _add_scale_and_labels(self) -> None:
+        """The pressure colour bar below, and the angle and pressure labels in the frame."""
+        f = self.figure
         f.add_layout(
             ColorBar(
                 color_mapper=self.mapper,
@@ -850,9 +876,6 @@ class SectionView(PlotView):
         self.pressure_label = Label(x=4, y=SECTION_FRAME_PX - 16, x_units="screen", y_units="screen", text="", **box)
         f.add_layout(self.angle_label)
         f.add_layout(self.pressure_label)
-        state.param.watch(self._update, ["result"])
-        state.param.watch(self._update_angle, ["crank_angle_deg"])
-        self._update()
 
     def _update(self, *events):
         res = self.state.result
