@@ -61,6 +61,37 @@ def test_every_declared_control_has_its_widget(dash):
             assert f"Unit: {unit}." in w.description and d["allowed"] in w.description, name
 
 
+def _other_value(prm, value):
+    """A value of the state's parameter ``prm`` other than ``value`` (within its offered range)."""
+    import param
+
+    if isinstance(prm, param.Boolean):
+        return not value
+    if isinstance(prm, param.Selector):
+        return next(o for o in prm.objects if o != value)
+    lo, hi = prm.bounds if prm.bounds is not None else prm.softbounds
+    return lo if value != lo else hi
+
+
+def test_widgets_and_state_follow_each_other():
+    """Every parameter widget is linked to the state both ways (Panel's from_param links):
+    the state moves the widget, and the widget, committed, moves the state."""
+    from app.dashboard import Controls
+
+    def refuse(p):  # no model run is needed here: a refused run leaves the links alone
+        raise ValueError("not run in this test")
+
+    state = app_state.DashboardState(simulate=refuse)
+    c = Controls(state)
+    for name, w in {**c.widgets, **c.advanced_widgets}.items():
+        default = getattr(app_state.DEFAULTS, name)
+        other = _other_value(state.param[name], default)
+        setattr(state, name, other)
+        assert w.value == other, name
+        w.value = default  # from Python this also sets value_throttled: a committed value
+        assert getattr(state, name) == default, name
+
+
 def test_state_parameters_follow_the_declarations():
     """The state holds exactly the declared fields: main ranges as bounds, advanced ones as soft bounds."""
     declared = rvmodel.Parameters.controls()
