@@ -161,11 +161,12 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                      help="change a field of the one parameter set, e.g. --set chamber_length_mm=25")  # fmt: skip
     val.add_argument("--loo", action="store_true",
-                     help="also print the leave-one-out RMS error of the default calibration (six refits, 10-30 s)")  # fmt: skip
+                     help="also print the leave-one-out RMS error of the default calibration "
+                          "(six refits, 10-30 s)")  # fmt: skip
 
-    cal = sub.add_parser("calibrate", help="fit parameters to Table 3 or a measured trace, with uncertainty")
-    cal.add_argument("--fit", metavar="NAME[,NAME...]",
-                     help="the fields to fit (default: " + ",".join(_calibrate_default()) + ")")  # fmt: skip
+    cal = sub.add_parser("calibrate", help="fit parameters to Table 3 or a measured trace, with uncertainty",
+                         formatter_class=_CalibrateHelp)  # fmt: skip
+    cal.add_argument("--fit", metavar="NAME[,NAME...]", help="the fields to fit (default: {default_fit})")
     cal.add_argument(
         "--prior",
         action="append",
@@ -198,6 +199,18 @@ def _calibrate_default():
     from .studies.calibrate import DEFAULT_FIT
 
     return DEFAULT_FIT
+
+
+class _CalibrateHelp(argparse.HelpFormatter):
+    """``rvmodel calibrate --help``: the default fit is filled in when the help is printed, not
+    when the parser is built (importing the calibration loads scipy and the model, ≈ 1 s, which
+    every other command, ``--help`` and ``params`` would otherwise pay)."""
+
+    def _get_help_string(self, action):
+        text = super()._get_help_string(action)
+        if text and "{default_fit}" in text:
+            text = text.replace("{default_fit}", ",".join(_calibrate_default()))
+        return text
 
 
 def _add_params_option(sub):
