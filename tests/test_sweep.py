@@ -353,3 +353,54 @@ def test_cli_params_file_is_the_base(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.startswith("rvmodel: error: ") and f"{bad}:2: rotor_radius_mm" in err and err.count("\n") == 1
     assert not (tmp_path / "n.csv").exists()
+
+
+# --- chunks of points per task, the kept pool ----------------------------------------------
+class _CountingExecutor:
+    """An Executor in front of a pool that counts the tasks submitted and their points."""
+
+    def __init__(self, inner):
+        self.inner, self._max_workers, self.batches = inner, inner._max_workers, []
+
+    def submit(self, fn, base, batch, *args):
+        self.batches.append(len(batch))
+        return self.inner.submit(fn, base, batch, *args)
+
+
+def test_automatic_chunks_are_few_and_balanced():
+    # about 4 tasks per worker, at most 32 points a task, at least 1
+    assert sweeps._auto_batch_size(200, 2) == 25
+    assert sweeps._auto_batch_size(10_000, 2) == sweeps.MAX_BATCH_POINTS == 32
+    assert sweeps._auto_batch_size(3, 4) == 1
+    assert sweeps._auto_batch_size(12, 2) == 2
+
+
+def test_chunked_pool_sweep_equals_the_serial_one(pool):
+    grid = {"inlet_pressure_bar_g": [2.0, 3.0, 4.0], "speed_rpm": [120.0, 240.0, 360.0, 480.0]}
+    serial = rvmodel.sweep(grid, workers=1)
+    counting = _CountingExecutor(pool)
+    calls = []
+    chunked = rvmodel.sweep(grid, executor=counting, on_progress=lambda s: calls.append(s.done))
+    pd.testing.assert_frame_equal(_comparable(chunked), _comparable(serial))
+    # 12 points on 2 workers: 6 tasks of 2 points, one progress call per finished task
+    assert counting.batches == [2] * 6
+    assert sorted(calls) == [2, 4, 6, 8, 10, 12]
+
+
+def test_the_default_pool_is_kept_for_the_next_sweep(local_table):
+    sweeps.close_shared_pool()
+    try:
+        first = rvmodel.sweep(GRID, workers=2)
+        kept = sweeps._SHARED["pool"]
+        pids = set(kept._processes)
+        second = rvmodel.sweep(GRID, workers=2)
+        assert sweeps._SHARED["pool"] is kept and set(kept._processes) == pids  # the same warm workers
+        for table in (first, second):
+            pd.testing.assert_frame_equal(_comparable(table), _comparable(local_table))
+        # a cancelled sweep closes it: the next one starts a fresh pool
+        cancel = threading.Event()
+        cancel.set()
+        rvmodel.sweep(GRID, workers=2, cancel=cancel)
+        assert "pool" not in sweeps._SHARED
+    finally:
+        sweeps.close_shared_pool()

@@ -19,8 +19,10 @@ Where the points run (the table is the same, point by point; only ``runtime_s`` 
 - ``workers=1``: one after the other in this process.
 - default: a process pool over all local cores (``os.cpu_count()``). Each worker process
   loads the compiled model and the property tables from the disk cache of
-  :mod:`rvmodel._jit` (``~/.cache/rvmodel``), so it does not recompile: its first point
-  takes ≈ 0.4 s instead of ≈ 0.05 s, not the ≈ 10-30 s of a compilation.
+  :mod:`rvmodel._jit` (``~/.cache/rvmodel``), so it does not recompile: its start takes
+  ≈ 1-2 s (imports and the cache), not the ≈ 10-30 s of a compilation. The pool is kept
+  for the next sweeps of the process (:func:`close_shared_pool` ends it), so only the
+  first pays that start; a sweep that is cancelled or fails closes it.
 - ``executor=``: any :class:`concurrent.futures.Executor` of the caller (kept open).
 - ``client=``: a :class:`distributed.Client` (or a scheduler address ``tcp://HOST:PORT``):
   the points go to a Dask cluster as tasks of ``batch_size`` points each and the rows come
@@ -38,6 +40,7 @@ over it stops and is recorded as an error (``RunTimeout: this case needs more th
 
 from __future__ import annotations
 
+import atexit
 import errno
 import itertools
 import math
@@ -61,6 +64,7 @@ __all__ = [
     "read_points",
     "run_batch",
     "SweepProgress",
+    "close_shared_pool",
     "STATUS_OK",
     "STATUS_ERROR",
     "STATUS_CANCELLED",
@@ -93,29 +97,44 @@ def grid_points(
     points are made.
     """
     if isinstance(grid, pd.DataFrame):
-        check_size(len(grid), max_points)
-        names = list(grid.columns)
-        points = [{k: _plain(v) for k, v in row.items()} for row in grid.to_dict(orient="records")]
+        names, points = _frame_points(grid, max_points)
     elif isinstance(grid, Mapping):
-        names = list(grid)
-        axes = []
-        for name in names:
-            values = grid[name]
-            values = [values] if isinstance(values, (str, bytes, int, float, bool)) else list(values)
-            if not values:
-                raise ValueError(f"{name}: no values to sweep")
-            axes.append([_plain(v) for v in values])
-        check_size(math.prod(len(a) for a in axes), max_points)  # before the points are made
-        points = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
+        names, points = _factorial_points(grid, max_points)
     else:
-        some = grid if max_points is None else itertools.islice(grid, max_points + 1)  # a generator too
-        points = [{k: _plain(v) for k, v in dict(p).items()} for p in some]
-        names = list(dict.fromkeys(k for p in points for k in p))
+        names, points = _listed_points(grid, max_points)
     for name in names:
         Parameters.field_type(name)  # ValueError: unknown parameter
     if max_points is not None:
         check_size(len(points), max_points)
     return names, points
+
+
+def _frame_points(grid: pd.DataFrame, max_points: int | None) -> tuple[list[str], list[dict]]:
+    """One point per row of a DataFrame."""
+    check_size(len(grid), max_points)
+    points = [{k: _plain(v) for k, v in row.items()} for row in grid.to_dict(orient="records")]
+    return list(grid.columns), points
+
+
+def _factorial_points(grid: Mapping[str, Iterable], max_points: int | None) -> tuple[list[str], list[dict]]:
+    """The full factorial of {field: values}, the last field varying fastest (size checked first)."""
+    names = list(grid)
+    axes = []
+    for name in names:
+        values = grid[name]
+        values = [values] if isinstance(values, (str, bytes, int, float, bool)) else list(values)
+        if not values:
+            raise ValueError(f"{name}: no values to sweep")
+        axes.append([_plain(v) for v in values])
+    check_size(math.prod(len(a) for a in axes), max_points)  # before the points are made
+    return names, [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
+
+
+def _listed_points(grid: Iterable[Mapping], max_points: int | None) -> tuple[list[str], list[dict]]:
+    """A list (or generator) of {field: value}: at most max_points + 1 taken, to count them."""
+    some = grid if max_points is None else itertools.islice(grid, max_points + 1)
+    points = [{k: _plain(v) for k, v in dict(p).items()} for p in some]
+    return list(dict.fromkeys(k for p in points for k in p)), points
 
 
 def check_size(n: int, max_points: int | None = MAX_POINTS) -> None:
@@ -351,12 +370,24 @@ def _batches(points: list[dict], size: int) -> list[list[tuple[int, dict]]]:
     return [numbered[i : i + size] for i in range(0, len(numbered), size)]
 
 
-def _auto_batch_size(n_points: int, n_workers: int) -> int:
-    """Points per task: about 8 tasks per worker (balance), at most 4 points (progress, cancel).
+#: Tasks per worker that :func:`_auto_batch_size` aims at: the last tasks to finish leave
+#: the other workers idle for at most about a quarter of one worker's share.
+TASKS_PER_WORKER = 4
+#: Most points in one automatic task: ≈ 0.3 s of warm points (≈ 10 ms each), so progress
+#: and a cancel (a running task finishes its batch) stay prompt.
+MAX_BATCH_POINTS = 32
 
-    A point takes ≈ 50 ms; a task costs ≈ 1 ms on a process pool and a few ms on Dask.
+
+def _auto_batch_size(n_points: int, n_workers: int) -> int:
+    """Points per task: about TASKS_PER_WORKER tasks per worker, at most MAX_BATCH_POINTS.
+
+    A warm point takes ≈ 10 ms; a task costs ≈ 1 ms on a process pool and 5-20 ms of CPU
+    (scheduler, worker, client) on Dask, on the same cores as the points. Before, the rule
+    was 8 tasks per worker of at most 4 points, when a point took ≈ 50 ms: a 200-point sweep
+    on 2 Dask workers spent ~40 % more CPU than the points needed (50 tasks); now 8 tasks.
     """
-    return max(1, min(4, math.ceil(n_points / (8 * max(1, n_workers)))))
+    per_task = math.ceil(n_points / (TASKS_PER_WORKER * max(1, n_workers)))
+    return max(1, min(MAX_BATCH_POINTS, per_task))
 
 
 def _run_local(base, batches, per_angle, cancel, timeout_s=None):
@@ -437,18 +468,11 @@ def probe_scheduler(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
     the Client.
     """
     import socket
-    import struct
     import time
 
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    if scheme != "tcp":
+    host_port = _tcp_host_port(address)
+    if host_port is None:
         return
-    host, colon, port_text = rest.rstrip("/").rpartition(":")
-    host = host.strip("[]")
-    if not colon or not host or not port_text.isascii() or not port_text.isdigit() or not 0 < int(port_text) < 65536:
-        raise ValueError(f"not an address tcp://HOST:PORT ({address[:80]!r})")
     deadline = time.monotonic() + timeout_s
 
     def left() -> float:
@@ -458,40 +482,62 @@ def probe_scheduler(address: str, timeout_s: float = PROBE_TIMEOUT_S) -> None:
         return remaining
 
     try:
-        sock = socket.create_connection((host, int(port_text)), timeout=left())
+        sock = socket.create_connection(host_port, timeout=left())
     except TimeoutError:
         raise TimeoutError(f"cannot reach the scheduler within {timeout_s:g} s") from None
     except OSError as exc:
         raise ConnectionError(f"cannot reach the scheduler ({exc.strerror or exc})") from None
     try:
-        def read(n: int) -> bytes:
-            data = b""
-            while len(data) < n:
-                sock.settimeout(left())
-                try:
-                    chunk = sock.recv(n - len(data))
-                except TimeoutError:
-                    raise TimeoutError(f"no answer like a Dask scheduler's within {timeout_s:g} s") from None
-                if not chunk:
-                    raise ConnectionError("the peer closed the connection: not a Dask scheduler")
-                data += chunk
-            return data
-
-        (size,) = struct.unpack("<Q", read(8))
-        if not 16 <= size <= _MAX_HANDSHAKE_BYTES:
-            raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
-        body = read(size)
-        try:
-            from distributed.protocol import loads as dask_loads
-            from distributed.protocol.utils import unpack_frames
-
-            msg = dask_loads(unpack_frames(body), deserialize=False)
-        except Exception:  # noqa: BLE001 - any garbage: not a scheduler
-            msg = None
-        if not isinstance(msg, dict) or "python" not in msg:
-            raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
+        _check_handshake(sock, left, timeout_s)
     finally:
         sock.close()
+
+
+def _tcp_host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of ``tcp://HOST:PORT`` or ``HOST:PORT``; None for another scheme;
+    ValueError for a malformed address."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return None
+    host, colon, port_text = rest.rstrip("/").rpartition(":")
+    host = host.strip("[]")
+    if not colon or not host or not port_text.isascii() or not port_text.isdigit() or not 0 < int(port_text) < 65536:
+        raise ValueError(f"not an address tcp://HOST:PORT ({address[:80]!r})")
+    return host, int(port_text)
+
+
+def _check_handshake(sock, left: Callable[[], float], timeout_s: float) -> None:
+    """Read the peer's first message (8-byte length, then a msgpack dict naming ``python``)."""
+    import struct
+
+    def read(n: int) -> bytes:
+        data = b""
+        while len(data) < n:
+            sock.settimeout(left())
+            try:
+                chunk = sock.recv(n - len(data))
+            except TimeoutError:
+                raise TimeoutError(f"no answer like a Dask scheduler's within {timeout_s:g} s") from None
+            if not chunk:
+                raise ConnectionError("the peer closed the connection: not a Dask scheduler")
+            data += chunk
+        return data
+
+    (size,) = struct.unpack("<Q", read(8))
+    if not 16 <= size <= _MAX_HANDSHAKE_BYTES:
+        raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
+    body = read(size)
+    try:
+        from distributed.protocol import loads as dask_loads
+        from distributed.protocol.utils import unpack_frames
+
+        msg = dask_loads(unpack_frames(body), deserialize=False)
+    except Exception:  # noqa: BLE001 - any garbage: not a scheduler
+        msg = None
+    if not isinstance(msg, dict) or "python" not in msg:
+        raise ConnectionError("the peer does not speak Dask's protocol (not a Dask scheduler)")
 
 
 def _dask_workers(client) -> int:
@@ -529,7 +575,8 @@ def sweep(
         Local processes when neither ``client`` nor ``executor`` is given: default all
         cores, 1 = in this process.
     executor : concurrent.futures.Executor, optional (left open)
-    batch_size : points per task (default: about 8 tasks per worker, at most 4 points)
+    batch_size : points per task (default: about 4 tasks per worker, at most 32 points;
+        in this process 1)
     per_angle : folder, optional
         Also write each good point's per-angle frame there as ``point_NNNNN.csv``
         (:meth:`Result.to_csv`, parameter header included); the table gets a
@@ -561,35 +608,17 @@ def sweep(
     check_values(names, points)
     base_dict = base.to_dict()
     cancel = cancel if cancel is not None else threading.Event()
-    folder = None
-    if per_angle is not None:
-        folder = Path(per_angle)
-        if folder.exists() and not folder.is_dir():
-            raise NotADirectoryError(errno.ENOTDIR, "not a folder (a file of that name exists)", os.fspath(folder))
-        folder.mkdir(parents=True, exist_ok=True)
-    keep_text = folder is not None
-
+    folder = _per_angle_folder(per_angle)
     own_client = None
     if isinstance(client, str):
         from distributed import Client
 
         probe_scheduler(client)
         client = own_client = Client(client, timeout=f"{PROBE_TIMEOUT_S}s")
+    write_errors: list[str] = []
     try:
-        if client is not None:
-            size = batch_size or _auto_batch_size(len(points), _dask_workers(client))
-            runs = _run_dask(client, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
-        elif executor is not None:
-            n = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
-            size = batch_size or _auto_batch_size(len(points), n)
-            runs = _run_executor(executor, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
-        elif (workers or os.cpu_count() or 1) <= 1 or len(points) <= 1:
-            runs = _run_local(base_dict, _batches(points, batch_size or 1), keep_text, cancel, point_timeout_s)
-        else:
-            n = workers or os.cpu_count() or 1
-            size = batch_size or _auto_batch_size(len(points), n)
-            runs = _collect_pool(n, base_dict, _batches(points, size), keep_text, cancel, point_timeout_s)
-        write_errors: list[str] = []
+        job = (base_dict, folder is not None, cancel, point_timeout_s)
+        runs = _engine(points, job, client, executor, workers, batch_size)
         rows, written = _gather(runs, len(points), folder, progress, on_progress, cancel, write_errors)
     finally:
         if own_client is not None:
@@ -600,12 +629,97 @@ def sweep(
     return table
 
 
+def _per_angle_folder(per_angle) -> Path | None:
+    """The per-angle folder, made with its parents (None: no per-angle files)."""
+    if per_angle is None:
+        return None
+    folder = Path(per_angle)
+    if folder.exists() and not folder.is_dir():
+        raise NotADirectoryError(errno.ENOTDIR, "not a folder (a file of that name exists)", os.fspath(folder))
+    folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _engine(points, job, client, executor, workers, batch_size):
+    """The batches' results as they come, from the engine the arguments choose (see sweep).
+
+    ``job``: (base dict, keep the per-angle text, cancel event, point time budget).
+    """
+    if client is not None:
+        size = batch_size or _auto_batch_size(len(points), _dask_workers(client))
+        return _run_dask(client, job[0], _batches(points, size), *job[1:])
+    if executor is not None:
+        n = getattr(executor, "_max_workers", None) or os.cpu_count() or 1
+        size = batch_size or _auto_batch_size(len(points), n)
+        return _run_executor(executor, job[0], _batches(points, size), *job[1:])
+    n = workers or os.cpu_count() or 1
+    if n <= 1 or len(points) <= 1:
+        return _run_local(job[0], _batches(points, batch_size or 1), *job[1:])
+    return _collect_pool(n, job[0], _batches(points, batch_size or _auto_batch_size(len(points), n)), *job[1:])
+
+
+#: The pool of ``sweep(workers=N)`` calls, kept between them (its workers keep the compiled
+#: model and the property tables loaded): {"pool": ProcessPoolExecutor, "workers": N,
+#: "busy": a sweep is using it}.
+_SHARED: dict = {}
+_SHARED_LOCK = threading.Lock()
+
+
+def _checkout_pool(n: int) -> tuple[ProcessPoolExecutor, bool]:
+    """(pool, shared): the kept pool of ``n`` workers, started on first use; a pool of its own
+    for a sweep that runs while another sweep of this process holds the kept one.
+
+    A spawned worker takes ≈ 1-2 s to import rvmodel and load the compiled model; keeping
+    the pool makes that a cost of the first sweep only (a script of many small sweeps paid
+    it at every call before). :func:`close_shared_pool` ends it (so does the interpreter's exit).
+    """
+    with _SHARED_LOCK:
+        if _SHARED.get("busy"):
+            return process_pool(n), False
+        if _SHARED.get("workers") != n or getattr(_SHARED.get("pool"), "_broken", False):
+            _close_shared_locked()
+            _SHARED.update(pool=process_pool(n), workers=n)
+        _SHARED["busy"] = True
+        return _SHARED["pool"], True
+
+
+def _checkin_pool(pool: ProcessPoolExecutor, shared: bool, keep: bool) -> None:
+    """Give the pool back: kept if ``keep`` (the sweep ran to its end), else shut down."""
+    if not shared:
+        pool.shutdown(wait=True, cancel_futures=True)
+        return
+    with _SHARED_LOCK:
+        _SHARED["busy"] = False
+        if not keep:
+            _close_shared_locked()
+
+
+def close_shared_pool() -> None:
+    """Shut the kept pool of ``sweep(workers=N)`` down (its workers exit); the next sweep starts one."""
+    with _SHARED_LOCK:
+        _close_shared_locked()
+
+
+def _close_shared_locked() -> None:
+    pool = _SHARED.pop("pool", None)
+    _SHARED.clear()
+    if pool is not None:
+        pool.shutdown(wait=True, cancel_futures=True)
+
+
+atexit.register(close_shared_pool)
+
+
 def _collect_pool(n, base, batches, per_angle, cancel, timeout_s=None):
-    pool = process_pool(n)
+    pool, shared = _checkout_pool(n)
+    finished = False
     try:
         yield from _run_executor(pool, base, batches, per_angle, cancel, timeout_s)
+        finished = not cancel.is_set()
     finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+        # cancelled, interrupted or failed: a batch may still run in a worker; the pool is
+        # closed (waiting for it, as before) and the next sweep starts a fresh one
+        _checkin_pool(pool, shared, keep=finished)
 
 
 def _gather(runs, total, folder, progress, on_progress, cancel, write_errors: list | None = None):
