@@ -109,7 +109,16 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(
         dest="command", metavar="{simulate,validate,params,calibrate,sweep,paper}", parser_class=_Parser
     )
+    _add_simulate_parser(sub)
+    _add_validate_parser(sub)
+    _add_calibrate_parser(sub)
+    par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
+    par.add_argument("--json", metavar="FILE", help="write the list as JSON")
+    _add_study_parsers(sub)
+    return ap
 
+
+def _add_simulate_parser(sub) -> None:
     sim = sub.add_parser("simulate", help="one operating point at periodic steady state")
     sim.add_argument(
         "--inlet-bar-g",
@@ -153,6 +162,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--timeout", type=_seconds, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
                      help=f"stop a run that takes longer (exit 2; default {DEFAULT_TIMEOUT_S:g})")  # fmt: skip
 
+
+def _add_validate_parser(sub) -> None:
     val = sub.add_parser("validate", help="compare with the paper's Table 3 (six cases, one parameter set)")
     val.add_argument("--json", metavar="FILE", help="write the six cases as a JSON list")
     val.add_argument("--timeout", type=_seconds, default=DEFAULT_TIMEOUT_S, metavar="SECONDS",
@@ -164,6 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
                      help="also print the leave-one-out RMS error of the default calibration "
                           "(six refits, 10-30 s)")  # fmt: skip
 
+
+def _add_calibrate_parser(sub) -> None:
     cal = sub.add_parser("calibrate", help="fit parameters to Table 3 or a measured trace, with uncertainty",
                          formatter_class=_CalibrateHelp)  # fmt: skip
     cal.add_argument("--fit", metavar="NAME[,NAME...]", help="the fields to fit (default: {default_fit})")
@@ -188,11 +201,6 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default: all cores; 1 = all in this process)")  # fmt: skip
     cal.add_argument("--out", metavar="FILE.toml", help="write the fitted parameter set (read it with --params)")
     cal.add_argument("--json", metavar="FILE", help="write the full report as JSON")
-
-    par = sub.add_parser("params", help="list every parameter: name, default, unit, provenance, range")
-    par.add_argument("--json", metavar="FILE", help="write the list as JSON")
-    _add_study_parsers(sub)
-    return ap
 
 
 def _calibrate_default():
@@ -407,25 +415,14 @@ def _cmd_params(args) -> int:
 
 
 def _cmd_calibrate(args) -> int:
-    from .io import paramfile
     from .studies import calibrate as cal
 
     if args.workers is not None and args.workers < 1:
         raise CliError("--workers must be at least 1")
     base = _parameters(args)
     names = _fit_names(args.fit) if args.fit is not None else list(cal.DEFAULT_FIT)
-    priors = None
-    if args.no_priors:
-        priors = {}
-    if args.prior:
-        priors = dict(cal.parse_prior(t) for t in args.prior)
-    data = None
-    if args.trace:
-        if args.inlet_bar_g is None or args.speed_rpm is None:
-            raise CliError("--trace needs the trace's operating point: --inlet-bar-g BAR --speed-rpm RPM")
-        data = cal.trace_data(args.trace, args.inlet_bar_g, args.speed_rpm)
-    elif args.inlet_bar_g is not None or args.speed_rpm is not None:
-        raise CliError("--inlet-bar-g and --speed-rpm belong to --trace")
+    priors = _calibrate_priors(args, cal)
+    data = _calibrate_data(args, cal)
     for path in (args.out, args.json):
         if path:
             _check_writable(path)
@@ -434,6 +431,33 @@ def _cmd_calibrate(args) -> int:
     with tqdm(desc="calibrate", unit=" runs", file=sys.stderr, disable=None, leave=False) as bar:
         rep = cal.calibrate(base, names, data, priors, loo=not args.no_loo, progress=bar,
                             workers=args.workers or os.cpu_count() or 1)  # fmt: skip
+    _write_all(_calibrate_outputs(args, rep))
+    print(rep.to_text())
+    return 0
+
+
+def _calibrate_priors(args, cal) -> dict | None:
+    """``--prior`` / ``--no-priors``: the priors (None: the defaults' own)."""
+    if args.prior:
+        return dict(cal.parse_prior(t) for t in args.prior)
+    return {} if args.no_priors else None
+
+
+def _calibrate_data(args, cal):
+    """``--trace FILE`` with its operating point, or None (Table 3)."""
+    if args.trace:
+        if args.inlet_bar_g is None or args.speed_rpm is None:
+            raise CliError("--trace needs the trace's operating point: --inlet-bar-g BAR --speed-rpm RPM")
+        return cal.trace_data(args.trace, args.inlet_bar_g, args.speed_rpm)
+    if args.inlet_bar_g is not None or args.speed_rpm is not None:
+        raise CliError("--inlet-bar-g and --speed-rpm belong to --trace")
+    return None
+
+
+def _calibrate_outputs(args, rep) -> list[tuple[str, str]]:
+    """(path, text) of ``--out`` (the fitted parameter file) and ``--json`` (the report)."""
+    from .io import paramfile
+
     outputs = []
     if args.out:
         comments = {n: f"fitted, 1-sigma {rep.sigma[n]:.3g} ({rep.sigma_method[n]})" for n in rep.names}
@@ -445,9 +469,7 @@ def _cmd_calibrate(args) -> int:
         outputs.append((args.out, paramfile.dumps(rep.params, comments, header)))
     if args.json:
         outputs.append((args.json, _json_text(rep.to_dict())))
-    _write_all(outputs)
-    print(rep.to_text())
-    return 0
+    return outputs
 
 
 def _fit_names(text: str) -> list[str]:
@@ -479,6 +501,16 @@ _COMMANDS = {"simulate": _cmd_simulate, "validate": _cmd_validate, "params": _cm
 
 # --- studies: sweep and paper ------------------------------------------------------------
 def _add_study_parsers(sub) -> None:
+    _add_sweep_parser(sub)
+    pa = sub.add_parser("paper", help="the data and figures behind the paper's Table 3 and Figs. 6-8, 10-12")
+    pa.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files, README.md and index.html")
+    pa.add_argument("--dask", metavar="tcp://HOST:PORT", help="run the points on this Dask distributed scheduler")
+    pa.add_argument("--dask-timeout", type=_seconds, default=DASK_TIMEOUT_S, metavar="SECONDS",
+                    help=f"how long to wait for the scheduler to answer (default {DASK_TIMEOUT_S:g})")  # fmt: skip
+    pa.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
+
+
+def _add_sweep_parser(sub) -> None:
     sw = sub.add_parser(
         "sweep",
         help="many operating points: a grid of ranges and lists, or a CSV of points, into one table",
@@ -510,13 +542,6 @@ def _add_study_parsers(sub) -> None:
     sw.add_argument("--batch-size", type=int, metavar="N", help="points per task (default: automatic)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
-    pa = sub.add_parser("paper", help="the data and figures behind the paper's Table 3 and Figs. 6-8, 10-12")
-    pa.add_argument("--out", required=True, metavar="DIR", help="folder for the CSV files, README.md and index.html")
-    pa.add_argument("--dask", metavar="tcp://HOST:PORT", help="run the points on this Dask distributed scheduler")
-    pa.add_argument("--dask-timeout", type=_seconds, default=DASK_TIMEOUT_S, metavar="SECONDS",
-                    help=f"how long to wait for the scheduler to answer (default {DASK_TIMEOUT_S:g})")  # fmt: skip
-    pa.add_argument("--workers", type=int, metavar="N", help="local processes (default: all cores)")
-
 
 def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
     """``FIELD=START:STOP:N`` (N evenly spaced values, both ends included) or ``FIELD=V1,V2,...``.
@@ -524,16 +549,19 @@ def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
     Every value is checked against its field (finite, in range, an allowed word) and N
     against ``max_points`` before any value is made: CliError names the axis and the value.
     """
-    import numpy as np
-
-    from .studies.sweeps import MAX_POINTS
-
     if "=" not in item:
         raise CliError(f"{item!r}: expected FIELD=START:STOP:N or FIELD=V1,V2,... (e.g. speed_rpm=120:360:5)")
     name, _, spec = item.partition("=")
     name, spec = name.strip(), spec.strip()
     if ":" not in spec:
         return name, [_axis_value(item, name, v) for v in spec.split(",")]
+    return name, _range_axis(item, name, spec, max_points)
+
+
+def _range_axis(item: str, name: str, spec: str, max_points: int | None) -> list:
+    """The values of ``START:STOP:N`` for the numeric field ``name``."""
+    import numpy as np
+
     parts = spec.split(":")
     if len(parts) != 3:
         raise CliError(f"{item!r}: a range is START:STOP:N, e.g. {name}=1:6:11")
@@ -544,7 +572,19 @@ def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
     if ftype not in (int, float):
         raise CliError(f"{item!r}: {name} is not a number; give its values as a list V1,V2,...")
     start, stop = (_axis_value(item, name, v) for v in parts[:2])
-    n_text = parts[2].strip()
+    n = _range_count(item, parts[2].strip(), max_points)
+    values = np.linspace(start, stop, n) if n > 1 else np.array([start])
+    if ftype is int:
+        if not np.all(values == np.round(values)):
+            raise CliError(f"{item!r}: {name} takes whole numbers; {n} points from {start} to {stop} are not")
+        return [int(v) for v in values]
+    return [float(v) for v in values]
+
+
+def _range_count(item: str, n_text: str, max_points: int | None) -> int:
+    """N of a range: a whole number from 1 to the cap (``--max-points``)."""
+    from .studies.sweeps import MAX_POINTS
+
     n = int(n_text) if n_text.isascii() and n_text.isdigit() and len(n_text) < 20 else 0
     if n < 1:
         raise CliError(f"{_shown(item)!r}: N must be a whole number of points >= 1")
@@ -552,12 +592,7 @@ def parse_axis(item: str, max_points: int | None = None) -> tuple[str, list]:
     if n > cap:
         raise CliError(f"{_shown(item)!r}: {n} points, more than the {cap} allowed "
                        "(fewer points, or raise the cap: --max-points N)")  # fmt: skip
-    values = np.linspace(start, stop, n) if n > 1 else np.array([start])
-    if ftype is int:
-        if not np.all(values == np.round(values)):
-            raise CliError(f"{item!r}: {name} takes whole numbers; {n} points from {start} to {stop} are not")
-        return name, [int(v) for v in values]
-    return name, [float(v) for v in values]
+    return n
 
 
 def _axis_value(item: str, name: str, text: str):
@@ -591,22 +626,56 @@ def _cmd_sweep(args) -> int:
 
     from .studies import sweeps as sw
 
+    _check_sweep_counts(args)
+    grid, names = _sweep_grid(args, sw)
+    base = _sweep_base(args, names)
+    max_points = args.max_points or sw.MAX_POINTS
+    try:
+        names, points = sw.grid_points(grid, max_points)  # the size before any point is made
+        sw.check_values(names, points)  # NaN, inf, out of range, unknown words: before any point runs
+    except ValueError as exc:
+        raise CliError(_one_line(exc)) from None
+    _check_sweep_outputs(args, sw)
+    client = _sweep_client(args.dask, args.dask_timeout)
+    t0 = time.perf_counter()
+    try:
+        table = sw.sweep(grid, base, client=client, workers=args.workers, batch_size=args.batch_size,
+                         per_angle=args.per_angle, progress=not args.no_progress, max_points=max_points)  # fmt: skip
+    finally:
+        if client is not None:
+            client.close()
+    elapsed = time.perf_counter() - t0
+    try:
+        sw.write_table(table, args.out)
+    except OSError as exc:
+        raise CliError(f"cannot write {args.out!r}: {exc.strerror or exc}") from None
+    return _sweep_report(args, table, elapsed)
+
+
+def _check_sweep_counts(args) -> None:
+    """``--max-points``, ``--workers``, ``--batch-size`` at least 1; a grid or a points file."""
     if args.max_points is not None and args.max_points < 1:
         raise CliError("--max-points must be at least 1")
     if bool(args.axes) == bool(args.points):
         raise CliError("give the grid as FIELD=SPEC arguments or as --points FILE.csv (one of the two)")
-    grid: dict | object
+
+
+def _sweep_grid(args, sw) -> tuple[dict | object, list[str]]:
+    """(grid, names of the varying fields) from ``--points FILE.csv`` or the FIELD=SPEC axes."""
     if args.points:
         grid = sw.read_points(args.points)
-        names = list(grid.columns)
-    else:
-        grid = {}
-        for item in args.axes:
-            name, values = parse_axis(item, args.max_points)
-            if name in grid:
-                raise CliError(f"{item!r}: {name} is given twice")
-            grid[name] = values
-        names = list(grid)
+        return grid, list(grid.columns)
+    axes: dict = {}
+    for item in args.axes:
+        name, values = parse_axis(item, args.max_points)
+        if name in axes:
+            raise CliError(f"{item!r}: {name} is given twice")
+        axes[name] = values
+    return axes, list(axes)
+
+
+def _sweep_base(args, names: list[str]) -> Parameters:
+    """The parameters every point starts from: ``--params`` and ``--set`` (not a varying field)."""
     fixed = {}
     for item in args.set:
         name, value = parse_set(item)
@@ -618,38 +687,20 @@ def _cmd_sweep(args) -> int:
         raise CliError("--workers must be at least 1")
     if args.batch_size is not None and args.batch_size < 1:
         raise CliError("--batch-size must be at least 1")
-    max_points = args.max_points or sw.MAX_POINTS
-    try:
-        names, points = sw.grid_points(grid, max_points)  # the size before any point is made
-        sw.check_values(names, points)  # NaN, inf, out of range, unknown words: before any point runs
-    except ValueError as exc:
-        raise CliError(_one_line(exc)) from None
+    return base
+
+
+def _check_sweep_outputs(args, sw) -> None:
+    """The table and the per-angle folder can be written (before any point runs)."""
     _check_writable(args.out)
     if args.per_angle is not None:
         _check_folder(args.per_angle, "--per-angle")
     if args.out.endswith(".parquet") and not sw.parquet_available():
         raise CliError(f"cannot write {args.out!r}: Parquet needs pyarrow (pip install pyarrow), or use .csv")
-    client = _sweep_client(args.dask, args.dask_timeout)
-    t0 = time.perf_counter()
-    try:
-        table = sw.sweep(
-            grid,
-            base,
-            client=client,
-            workers=args.workers,
-            batch_size=args.batch_size,
-            per_angle=args.per_angle,
-            progress=not args.no_progress,
-            max_points=max_points,
-        )
-    finally:
-        if client is not None:
-            client.close()
-    elapsed = time.perf_counter() - t0
-    try:
-        sw.write_table(table, args.out)
-    except OSError as exc:
-        raise CliError(f"cannot write {args.out!r}: {exc.strerror or exc}") from None
+
+
+def _sweep_report(args, table, elapsed: float) -> int:
+    """The one-line report; the exit status (2: per-angle files failed, 130: interrupted)."""
     n, status = len(table), table["status"]
     ran = int((status != "cancelled").sum())
     where = f"Dask {args.dask}" if args.dask else f"{args.workers or os.cpu_count()} local process(es)"
@@ -663,7 +714,7 @@ def _cmd_sweep(args) -> int:
         return EXIT_USAGE
     if table.attrs.get("cancelled"):
         print("rvmodel: sweep interrupted; the table holds the points run so far", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     return 0
 
 
