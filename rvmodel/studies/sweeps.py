@@ -565,6 +565,9 @@ def sweep(
 ) -> pd.DataFrame:
     """Simulate every point of ``grid`` over ``base``; one row per point (module docstring).
 
+    (Long for its reference text and its 12 arguments; its steps are the functions below:
+    the grid checked, the per-angle folder, the engine, the rows gathered, the table.)
+
     Parameters
     ----------
     grid : {field: values} (full factorial), a list of {field: value}, or a DataFrame of points
