@@ -13,6 +13,7 @@ log = logging.getLogger(__name__)
 
 
 def on_server_loaded(server_context):
+    from .compute import warm_up
     from .warmup import start
 
-    start()
+    start(then=warm_up)

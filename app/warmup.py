@@ -70,6 +70,7 @@ class Warmup:
         self.first_start = False
         self.timeline: dict[str, float] = {}
         self._ready = threading.Event()
+        self._then = None
         self._thread: threading.Thread | None = None
         self._lock = threading.Lock()
 
@@ -111,8 +112,10 @@ class Warmup:
                 raise rvmodel.RunTimeout(f"the model was not ready within {timeout_s:g} s", timeout_s)
 
     # --- the server side -----------------------------------------------------------------
-    def start(self) -> None:
-        """Start preparing the model (once per process).
+    def start(self, then=None) -> None:
+        """Start preparing the model (once per process); ``then()`` runs once it is ready
+        (the server passes :func:`app.compute.warm_up`, which caches the default point:
+        given by the caller, so that this module does not import the one that waits on it).
 
         With a filled cache the compiled code is loaded at once, before the server answers
         its first request (1-3 s, as before this module; the loading releases the
@@ -123,6 +126,7 @@ class Warmup:
             if self._thread is not None:
                 return
             self.started = time.monotonic()
+            self._then = then
             self._thread = threading.Thread(target=self._run, name="rvmodel-warm-up", daemon=True)
             if _cache_is_filled():
                 self.state = LOADING
@@ -168,10 +172,9 @@ class Warmup:
                 self._cache_default()
 
     def _cache_default(self) -> None:
-        from .compute import warm_up
-
-        warm_up()  # the default operating point, into the results cache (a plain run now)
-        self._mark("default point cached")
+        if self._then is not None:
+            self._then()  # the default operating point, into the results cache (a plain run now)
+            self._mark("default point cached")
 
     def _fill_cache(self, cache_base: str) -> bool:
         """Run the compiling child (niced) and follow its progress; True if it succeeded."""

@@ -156,3 +156,28 @@ def test_the_docs_picture_of_the_layers_is_current():
     script = PKG.parent / "scripts" / "layers.py"
     run = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True)
     assert run.returncode == 0, run.stdout + run.stderr
+
+
+def test_the_app_has_no_import_cycle_and_rvmodel_never_imports_it():
+    app = PKG.parent / "app"
+    names = {p.stem for p in app.glob("*.py")}
+    graph = {}
+    for path in app.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.ImportFrom) and node.level == 1:
+                deps.update([node.module] if node.module else [a.name for a in node.names])
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("app."):
+                deps.add(node.module.split(".")[1])
+        graph[path.stem] = {d for d in deps if d in names} - {path.stem}
+
+    def reaches(a, b, seen=()):
+        return any(d == b or (d not in seen and reaches(d, b, (*seen, d))) for d in graph[a])
+
+    cycles = sorted(f"app.{a} <-> app.{b}" for a in graph for b in graph[a] if reaches(b, a))
+    assert not cycles, cycles
+    for path in PKG.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                mods = [a.name for a in node.names] if isinstance(node, ast.Import) else [node.module or ""]
+                assert not any(m == "app" or m.startswith("app.") for m in mods), f"{path} imports the app"
