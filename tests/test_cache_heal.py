@@ -69,7 +69,8 @@ def test_unwritable_cache_folder_and_home_fall_back_at_import(tmp_path):
     # on the old main: `import rvmodel` fails: "cannot cache function '_cell': no locator available"
     env = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
     env.update(RVMODEL_CACHE="/proc/rvmodel-cache", HOME="/proc/nonexistent-home", TMPDIR=str(tmp_path))
-    proc = _run("import rvmodel; print('ok')", env)
+    # the compiled model's modules (``import rvmodel`` alone loads them only when first used)
+    proc = _run("import rvmodel.solver; print('ok')", env)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "ok"
     assert "not writable" in proc.stderr and proc.stderr.count("\n") == 1
