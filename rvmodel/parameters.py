@@ -480,6 +480,79 @@ class Parameters:
     )
     max_revolutions: int = _f(40, "-", "numerics", "Most revolutions run to reach the periodic state.", 2, 1000)
 
+    # --- lubricated slot and the rig's supply line (beyond the paper; docs/model.md §4, §7) --
+    # (appended after the numerics so that the earlier fields keep their positions)
+    squeeze_viscosity_Pa_s: float = _f(
+        0.0,
+        "Pa s",
+        "assumption: ISO VG 10-100 mineral oils at 40 °C (ISO 3448: 10-100 mm^2/s at ~870 kg/m^3, "
+        "0.009-0.09 Pa s); 0 = a dry slot",
+        "Viscosity of the oil film on the vane's flanks in the cylinder slot (with a slot clearance only). The film "
+        "the vane closes is squeezed out, F = mu L b^3 (dh/dt)/h^3 over the flank (docs/model.md §7). 0: no film.",
+        0.0,
+        10.0,
+        plausible=(0.009, 0.09, "ISO 3448 viscosity grades VG 10-100 at 40 °C"),
+    )
+    squeeze_flank_depth_mm: float = _f(
+        5.0,
+        "mm",
+        "assumption: the vane's depth in the cylinder slot, 16 mm vane less its 0-12 mm protrusion (4-16 mm), "
+        "partly wetted",
+        "Wetted depth of the vane's flank in the slot (radial); the flank's other side is the chamber length. "
+        "Used only with squeeze_viscosity_Pa_s > 0.",
+        0.0,
+        100.0,
+        lo_open=True,
+        plausible=(1.0, 10.0, "the vane's 4-16 mm depth in the slot, partly wetted"),
+    )
+    squeeze_film_min_um: float = _f(
+        1.0,
+        "µm",
+        "assumption: combined roughness of two ground steel flanks (Ra 0.2-0.8 µm each)",
+        "Smallest film thickness of the squeeze film: the film is the remaining gap plus this, so its force stays "
+        "bounded as the gap closes and it damps the contact too. Used only with squeeze_viscosity_Pa_s > 0.",
+        0.0,
+        50.0,  # (a floor above the gap's scale means no film model)
+        lo_open=True,
+        plausible=(0.3, 3.0, "ground steel, Ra 0.2-0.8 µm per surface"),
+    )
+    contact_hc_damping_s_m: float = _f(
+        0.0,
+        "s/m",
+        "assumption: Hunt & Crossley (1975) damping factor, 0.08-0.32 s/m for steel, bronze and ivory (as quoted by "
+        "Marhefka & Orin 1999); 0 = Kelvin-Voigt only",
+        "Hunt-Crossley term K alpha delta d(delta)/dt added to the contact force: a loss that grows with impact "
+        "speed v (e ≈ 1 - (2/3) alpha v). With contact_restitution = 1 the contact is pure Hunt-Crossley.",
+        0.0,
+        100.0,
+        plausible=(0.08, 0.32, "Hunt & Crossley 1975, metals"),
+    )
+    supply_area_mm2: float | None = _f(
+        None,
+        "mm^2",
+        "assumption: a 6-8 mm bore supply hose (28-50 mm^2) down to a small regulator's effective orifice "
+        "(5-15 mm^2)",
+        "Effective area of the supply line's restriction (regulator and hose) between the inlet reservoir and "
+        "the plenum that feeds the inlet port (docs/model.md §4). None = no supply line: the port is fed at the "
+        "reservoir state (the paper's model).",
+        0.0,
+        1e6,
+        lo_open=True,
+        none_ok=True,
+        plausible=(5.0, 50.0, "a regulator's orifice to a 6-8 mm hose bore"),
+    )
+    supply_plenum_volume_cm3: float = _f(
+        50.0,
+        "cm^3",
+        "assumption: a 1-2 m hose of 6-8 mm bore plus the inlet manifold (30-100 cm^3); 5-500 the range",
+        "Volume between the supply restriction and the inlet port (hose, manifold). Used only with "
+        "supply_area_mm2 set.",
+        0.0,
+        1e6,
+        lo_open=True,
+        plausible=(5.0, 500.0, "hose and manifold volumes"),
+    )
+
     def __post_init__(self):
         for f in fields(self):
             value = _check_field(f, getattr(self, f.name))

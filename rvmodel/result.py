@@ -215,6 +215,8 @@ def _books(s, rev, output_torque):
         indicated_work_J=float(w_ind),
         shaft_work_J=float(w_shaft),
         friction_work_J=float(end[STATE.W_FRIC]),
+        impact_loss_J=float(end[STATE.W_IMPACT]),  # the slot contact law's loss (clearance model)
+        squeeze_loss_J=float(end[STATE.W_SQUEEZE]),  # the slot's squeeze film's loss (clearance model)
         heat_J=float(q),
         energy_balance_error=float(energy_err),
         # work out over the isentropic work of the air through it; 0 where the machine takes

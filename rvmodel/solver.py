@@ -29,8 +29,10 @@ from .numerics.layout import (
     LEAK,
     LOAD,
     N_AUX,
+    N_DYN,
     N_DYN_CLEARANCE,
     N_DYN_RIGID,
+    N_DYN_SUPPLY,
     N_STATE,
     PARAM,
     PARAM_TABLE,
@@ -43,7 +45,7 @@ from .numerics.layout import (
 )  # fmt: skip
 from .parameters import P_ATM_BAR, Parameters
 from .physics import fluid
-from .physics.contact import damping_ratio
+from .physics.contact import damping_ratio, squeeze_coefficient
 from .physics.flows import tangency_seal_length
 from .physics.geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .result import PhysicsError, Result
@@ -113,6 +115,9 @@ class Setup:
         self.i_rotor = p.rotor_inertia_kgm2 + (fw if p.variant == "I" else 0.0)
         self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
         j_m = p.motor_inertia_kgm2
+        # the supply line (physics.supply): A_sup = 0 in P turns it off
+        self.supply_area = 0.0 if p.supply_area_mm2 is None else p.supply_area_mm2 * 1e-6
+        self.supply = self.supply_area > 0.0
         # with a slot clearance the motor rotor sits behind the transducer coupling's
         # compliance (its own degree of freedom): a vane impact (≈ 3 kHz) is far above the
         # coupling's resonance (≈ 0.2-0.5 kHz) and does not shake the motor rotor. The rigid
@@ -144,6 +149,9 @@ class Setup:
             COUPLED=SWITCH.ON if self.coupled else SWITCH.OFF, KT=k_t,
             CT=2.0 * p.coupling_damping_ratio * np.sqrt(k_t * j_eff) if self.coupled else 0.0,
             **{f"A{i + 1}": ai for i, ai in enumerate(a)},
+            SQZ=squeeze_coefficient(p.squeeze_viscosity_Pa_s, p.squeeze_flank_depth_mm * mm, self.length),
+            HMIN=p.squeeze_film_min_um * 1e-6, HCA=p.contact_hc_damping_s_m,
+            ASUP=self.supply_area, VPL=p.supply_plenum_volume_cm3 * 1e-6,
         )  # fmt: skip
         #: the parameter vector (layout.PARAM); PARAM.W0 holds the set speed, the motor's
         #: zero-torque speed of each revolution is the controller's (see simulate)
@@ -154,9 +162,12 @@ class Setup:
         self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
         m0 = self.rho_in * self.v0
         floors = dict(MS=m0, TS=self.t_in, MD=m0, TD=self.t_in, W=self.omega_set, PHI=1e-6, WC=self.omega_set,
-                      PSI=1e-4, WM=self.omega_set)  # fmt: skip
-        self.floor = np.array([floors[row[0]] for row in STATE_TABLE[:N_DYN_CLEARANCE]])
+                      PSI=1e-4, WM=self.omega_set, PM=self.rho_in * p.supply_plenum_volume_cm3 * 1e-6,
+                      PT=self.t_in)  # fmt: skip
+        self.floor = np.array([floors[row[0]] for row in STATE_TABLE[:N_DYN]])
         self.n_dyn = N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else N_DYN_RIGID
+        if self.supply:
+            self.n_dyn = N_DYN_SUPPLY
         # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
         self.omega_start = (
             self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
@@ -187,6 +198,8 @@ def _initial_state(s: Setup):
     y[STATE.W] = s.omega_start
     y[STATE.WC] = s.omega_start * s.k0
     y[STATE.WM] = y[STATE.WC] if s.params.variant == "II" else y[STATE.W]  # the motor turns with the shaft
+    if s.supply:  # the plenum starts at the reservoir state
+        y[STATE.PM], y[STATE.PT] = s.rho_in * s.P[PARAM.VPL], s.t_in
     return y
 
 
@@ -198,6 +211,7 @@ def _next_state(s: Setup, y_end):
     y[STATE.W] = y_end[STATE.W]
     y[STATE.PHI], y[STATE.WC] = y_end[STATE.PHI], y_end[STATE.WC]
     y[STATE.PSI], y[STATE.WM] = y_end[STATE.PSI], y_end[STATE.WM]
+    y[STATE.PM], y[STATE.PT] = y_end[STATE.PM], y_end[STATE.PT]
     if s.params.load == "constant_speed" and not s.clearance:
         # the ideal controller holds the shaft speed exactly: the integration's drift of the
         # rotor speed over a revolution (to the step tolerance) is not carried into the next

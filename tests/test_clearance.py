@@ -241,3 +241,134 @@ def test_transducer_torque_is_motor_torque_plus_motor_inertia_behind_the_couplin
     assert np.quantile(err, 0.9) < 0.03 * scale  # differences of 1° rows resolve the ≈ 290 Hz mode roughly
     shaft = f.cylinder_speed_rpm if variant == "II" else f.rotor_speed_rpm
     assert f.motor_speed_rpm.mean() == pytest.approx(shaft.mean(), rel=1e-3)
+
+
+# --- the lubricated slot's losses (issue 22): Hunt–Crossley term and squeeze film ---------------
+def _free_vane(v0, mass, c, stiffness, damping, alpha=0.0, squeeze=0.0, film_min=1e-6, impacts=2, dt=2e-8):
+    """A free vane of ``mass`` (kg) between two walls ±c (m), thrown at ``v0`` (m/s): RK4 in time
+    with the model's force laws (physics.contact). Returns the speeds after each impact (as it
+    leaves a wall), the energy lost (J) and the losses the two books integrate (J)."""
+
+    def accel(s, v):
+        f = contact.contact_force(s, v, c, stiffness, damping, alpha)
+        normal = (1.0 if s >= 0.0 else -1.0) * f + contact.squeeze_damping(s, v, c, squeeze, film_min) * v
+        loss_c = contact.contact_loss_power(s, v, c, stiffness, f)
+        loss_s = contact.squeeze_damping(s, v, c, squeeze, film_min) * v * v
+        return -normal / mass, loss_c, loss_s
+
+    def deriv(x):
+        a, lc, ls = accel(x[0], x[1])
+        return np.array([x[1], a, lc, ls])
+
+    x = np.array([0.0, v0, 0.0, 0.0])
+    out, in_contact = [], False
+    for _ in range(200_000):
+        k1 = deriv(x)
+        k2 = deriv(x + 0.5 * dt * k1)
+        k3 = deriv(x + 0.5 * dt * k2)
+        k4 = deriv(x + dt * k3)
+        x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        touching = abs(x[0]) > c
+        if in_contact and not touching:
+            out.append(abs(x[1]))
+            if len(out) == impacts:
+                break
+        in_contact = touching
+    spring = 0.5 * stiffness * max(abs(x[0]) - c, 0.0) ** 2
+    lost = 0.5 * mass * (v0**2 - x[1] ** 2) - spring
+    return np.array(out), lost, x[2], x[3]
+
+
+def test_free_vane_loses_per_impact_what_its_restitution_says():
+    """Kelvin–Voigt: each impact returns e times the speed (the contact never pulls: where the
+    dashpot would, the vane leaves a little early, at the clipped law's e' = 0.718 for e = 0.7);
+    Hunt–Crossley: 1 − e² = (4/3) α v, the loss growing with the impact speed; and the energy
+    the vane loses is what the impact book integrates."""
+    m, k, c = 1.0, 5e7, 10e-6
+    e = 0.7
+    damping = 2.0 * contact.damping_ratio(e) * np.sqrt(k * m)
+    v, lost, book, film = _free_vane(0.05, m, c, k, damping)
+    e_clipped = contact.clipped_restitution(e)
+    assert e < e_clipped < e + 0.03
+    assert v[0] / 0.05 == pytest.approx(e_clipped, rel=2e-3) and v[1] / v[0] == pytest.approx(e_clipped, rel=2e-3)
+    assert book == pytest.approx(lost, rel=1e-6) and film == 0.0
+    for v0 in (0.05, 0.2):  # pure Hunt–Crossley (no dashpot): the faster impact loses more
+        alpha = 0.3
+        v, lost, book, _ = _free_vane(v0, m, c, k, 0.0, alpha=alpha, impacts=1)
+        assert v[0] / v0 == pytest.approx(contact.hunt_crossley_restitution(alpha, v0), abs=3e-3)
+        assert book == pytest.approx(lost, rel=1e-5)
+    assert contact.hunt_crossley_restitution(0.3, 0.2) < contact.hunt_crossley_restitution(0.3, 0.05) < 1.0
+
+
+def test_squeeze_film_slows_the_vane_bounded_and_booked():
+    """The closing film takes energy before and in contact, its force stays finite as the gap
+    closes (h ≥ h_min), and the squeeze book holds exactly that loss."""
+    m, k, c = 1.0, 5e7, 10e-6
+    sq = contact.squeeze_coefficient(0.03, 1e-3, 10e-3)
+    assert sq == pytest.approx(0.03 * 10e-3 * 1e-9)
+    assert contact.squeeze_damping(20e-6, 1.0, c, sq, 1e-6) == pytest.approx(sq / 1e-18)  # in contact: h = h_min
+    assert contact.squeeze_damping(0.0, 1.0, c, sq, 1e-6) == pytest.approx(sq / 11e-6**3)
+    assert contact.squeeze_damping(5e-6, -1.0, c, sq, 1e-6) == pytest.approx(sq / 16e-6**3)  # the film behind
+    assert contact.squeeze_damping(5e-6, 1.0, c, 0.0, 1e-6) == 0.0  # dry slot
+    # a thin film (μ L b³ = 1e-13 N s m², h_min = 3 µm) that lets the vane reach the wall
+    v, lost, book, film = _free_vane(0.05, m, c, k, 0.0, squeeze=1e-13, film_min=3e-6, impacts=1)
+    assert book == 0.0 and film == pytest.approx(lost, rel=1e-6)
+    assert 0.3 * 0.05 < v[0] < 0.9 * 0.05  # elastic contact, yet the film took energy
+
+
+def test_zero_losses_are_the_clearance_model_exactly():
+    """α = 0 and a dry slot give the Kelvin–Voigt force to the last bit; a vanishing film and α
+    change the run by nothing measurable; the contact law's loss is booked (> 0) with e < 1."""
+    rng = np.random.default_rng(3)
+    for _ in range(500):
+        s, sd = rng.normal(0, 2e-5), rng.normal(0, 0.05)
+        f = contact.contact_force(s, sd, 1e-5, 1e8, 100.0, 0.0)
+        delta, dd = abs(s) - 1e-5, (sd if s >= 0 else -sd)
+        assert f == (max(1e8 * delta + 100.0 * dd, 0.0) if delta > 0 else 0.0)
+    p = BASE.replace(slot_clearance_mm=0.02)
+    today = rvmodel.simulate(p).summary
+    tiny = rvmodel.simulate(p.replace(squeeze_viscosity_Pa_s=1e-12, contact_hc_damping_s_m=1e-9)).summary
+    assert tiny["peak_output_torque_Nm"] == pytest.approx(today["peak_output_torque_Nm"], rel=1e-4)
+    assert tiny["knocks_per_rev"] == today["knocks_per_rev"]
+    assert today["squeeze_loss_J"] == 0.0 and today["impact_loss_J"] > 0.0
+
+
+def _sealed_revolution(**losses):
+    """One revolution of the sealed, frictionless, unloaded machine of
+    test_energy_conserved_without_losses (elastic contact unless ``losses`` say otherwise):
+    its mechanical + gas energy (J) along the rows, and the run."""
+    p = rvmodel.Parameters(
+        speed_rpm=240.0, slot_clearance_mm=0.02, contact_restitution=1.0,
+        gas="ideal", heat_transfer=False, leakage_model="none", friction_xi=0.0, friction_zeta_Nms=0.0,
+        chamber_length_mm=1.0, dead_volume_cm3=10.0, outlet_pressure_bar=0.1, inlet_pressure_bar_g=0.01,
+        rtol=1e-7, coupling_damping_ratio=0.0,
+    ).replace(**losses)  # fmt: skip
+    s = solver.Setup(p)
+    s.P[PARAM.AIN] = 0.0
+    s.P[PARAM.AD] = 0.0
+    s.P[PARAM.A1 : PARAM.A1 + N_MOTOR] = 0.0
+    rev = solver.run_revolution(s, solver._initial_state(s))
+    return sum(_mechanical_energy(s, rev.y, rev.aux)), rev
+
+
+@pytest.mark.parametrize(
+    "losses",
+    [
+        dict(contact_restitution=0.6, contact_hc_damping_s_m=0.3),
+        dict(squeeze_viscosity_Pa_s=0.01, squeeze_flank_depth_mm=1.0),
+    ],
+    ids=["contact", "squeeze"],
+)
+def test_energy_books_close_with_the_losses(losses):
+    """Rotor, cylinder, contact and gas lose what the impact and squeeze books hold: with the
+    books the energy drifts no more than the elastic, lossless run's (integration error), and
+    the loss is many times that drift."""
+    elastic, _ = _sealed_revolution()
+    drift_elastic = np.max(np.abs(elastic - elastic[0]))
+    energy, rev = _sealed_revolution(**losses)
+    booked = rev.y[:, STATE.W_IMPACT] + rev.y[:, STATE.W_SQUEEZE]
+    total = energy + booked
+    assert booked[-1] > 20 * drift_elastic  # a loss well above the integration error
+    assert np.max(np.abs(total - total[0])) < 1.5 * drift_elastic + 0.01 * booked[-1]
+    assert np.max(np.abs(energy - energy[0])) > 0.9 * booked[-1]  # without the books it would not close
+    assert (np.diff(booked) >= -1e-6 * booked[-1]).all()  # losses only (to the interpolation of the rows)

@@ -13,7 +13,7 @@ import numpy as np
 from .._jit import jit
 from ..physics import fluid
 from ..physics.chambers import temperature_rate
-from ..physics.dynamics import clearance_dynamics, rigid_dynamics, slot_displacement
+from ..physics.dynamics import clearance_dynamics_losses, rigid_dynamics, slot_displacement
 from ..physics.flows import internal_leakage, nozzle_flow, ramp
 from ..physics.geometry import (
     TWO_PI,
@@ -27,6 +27,7 @@ from ..physics.geometry import (
 )
 from ..physics.heat import heat_flow
 from ..physics.loads import friction_torque, motor_torque
+from ..physics.supply import plenum_rates
 from .layout import AUX, FLOW, FRICTION, LEAK, LOAD, LOCK, N_MOTOR, PARAM, STATE, SWITCH, VARIANT
 
 # Every slot of y (state), P (parameters) and aux (outputs) is declared in rvmodel.numerics.layout.
@@ -83,6 +84,8 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     phi, w_c, psi, w_m = y[STATE.PHI], y[STATE.WC], y[STATE.PSI], y[STATE.WM]
     t_wall, h_in, h_out, j_m = P[PARAM.TWALL], P[PARAM.HIN], P[PARAM.HOUT], P[PARAM.JM]
     i_r, i_c, w_0 = P[PARAM.IR], P[PARAM.IC], P[PARAM.W0]
+    m_pl, t_pl, a_sup, v_pl = y[STATE.PM], y[STATE.PT], P[PARAM.ASUP], P[PARAM.VPL]
+    p_res, t_res = P[PARAM.PIN], P[PARAM.TIN]
 
     # geometry and kinematics: sin θ, cos θ, √(R_c² − ε² sin²θ) and γ once for all of them
     # (the same expressions as geometry.chamber_volumes, vane_length, kinematic_ratio, … each
@@ -94,6 +97,17 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     k = _kinematic_ratio(eps, cs, root)
     kp = _kinematic_ratio_derivative(eps, sn, cs, root)
 
+    # the inlet port's upstream state: the reservoir, or the supply line's plenum (physics.supply;
+    # its properties in st_s before the chamber's overwrite them)
+    supply = a_sup > 0.0
+    p_up, t_up, h_up = p_res, t_res, h_in
+    cv_pl = 0.0
+    tdpdt_pl = 0.0
+    if supply:
+        fluid.props_at(grid, props, m_pl / v_pl, t_pl, st_s)
+        p_up, t_up, h_up = st_s[fluid.IP], t_pl, st_s[fluid.IH]
+        cv_pl, tdpdt_pl = st_s[fluid.ICV], st_s[fluid.ITDPDT]
+
     # chamber states
     fluid.props_at(grid, props, m_s / v_s, t_s, st_s)
     fluid.props_at(grid, props, m_d / v_d, t_d, st_d)
@@ -103,11 +117,11 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     # flows (kg/s): inlet → s, d → outlet, s → d
     a_in = P[PARAM.AIN] * ramp(theta, P[PARAM.THIO], P[PARAM.THIC], P[PARAM.RAMP])
     a_out = P[PARAM.AD] * ramp(theta, 0.0, TWO_PI, P[PARAM.RAMP])
-    m_in = nozzle_flow(a_in, P[PARAM.PIN], P[PARAM.TIN], p_s, t_s)
+    m_in = nozzle_flow(a_in, p_up, t_up, p_s, t_s)
     m_out = nozzle_flow(a_out, p_d, t_d, P[PARAM.POUT], P[PARAM.TOUT])
     kind = int(P[PARAM.LEAK])
     # the direction of each flow (its sign): down its pressure difference, or as held
-    fwd_in = forward(lock, LOCK.INLET, P[PARAM.PIN] >= p_s)
+    fwd_in = forward(lock, LOCK.INLET, p_up >= p_s)
     fwd_out = forward(lock, LOCK.OUTLET, p_d >= P[PARAM.POUT])
     fwd_leak = forward(lock, LOCK.LEAK, p_s >= p_d)
     heat = int(P[PARAM.HT]) == SWITCH.ON
@@ -133,7 +147,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     ex_s = 0.0
     ex_d = 0.0
     if fwd_in:
-        ex_s += m_in * (h_in - h_s)
+        ex_s += m_in * (h_up - h_s)
     if fwd_leak:
         ex_d += m_leak * (h_s - h_d)
     else:
@@ -144,6 +158,11 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     dm_d = m_leak - m_out
     dt_s = temperature_rate(m_s, v_s, cv_s, tdpdt_s, dv_s * w, dm_s, q_s, ex_s)
     dt_d = temperature_rate(m_d, v_d, cv_d, tdpdt_d, dv_d * w, dm_d, q_d, ex_d)
+    dm_pl = 0.0
+    dt_pl = 0.0
+    if supply:
+        _, dm_pl, dt_pl = plenum_rates(a_sup, p_res, t_res, h_in, m_pl, v_pl, p_up, t_pl, h_up, cv_pl, tdpdt_pl,
+                                       m_in, fwd_in, h_s)  # fmt: skip
 
     # torques (N·m) and dynamics; Eq. 21: the gas acts on the vane, i.e. on the rotor.
     # The chambers' p dV work (w_ind) plus the slot back space's: the vane leaves in the back
@@ -156,6 +175,9 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     constant_speed = int(P[PARAM.LOAD]) == LOAD.CONSTANT_SPEED
     coupled = int(P[PARAM.COUPLED]) == SWITCH.ON
     clear, k_t, c_t, k_c, zeta_c = P[PARAM.CLEAR], P[PARAM.KT], P[PARAM.CT], P[PARAM.KC], P[PARAM.ZETAC]
+    hc_a, sqz, h_min = P[PARAM.HCA], P[PARAM.SQZ], P[PARAM.HMIN]
+    p_impact = 0.0
+    p_squeeze = 0.0
     psi_dot = 0.0
     alpha_m = 0.0
     motor_load = 0.0
@@ -166,9 +188,9 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
         motor_m = motor_torque(w_m, w_0, coeffs)  # used if coupled
         w_shaft = w_c if type2 else w
         coupling = k_t * psi + c_t * (w_shaft - w_m) if coupled else 0.0
-        alpha, alpha_c, load_shaft, load_theta, contact, phi_dot = clearance_dynamics(
+        alpha, alpha_c, load_shaft, load_theta, contact, phi_dot, p_impact, p_squeeze = clearance_dynamics_losses(
             theta, m_g - m_f, w, phi, w_c, rr, rc, rrc, k, i_r, i_c, type2,
-            constant_speed, coeffs, w_0, clear, k_c, zeta_c, coupled, coupling,
+            constant_speed, coeffs, w_0, clear, k_c, zeta_c, coupled, coupling, hc_a, sqz, h_min,
         )  # fmt: skip
         if coupled:  # the motor rotor behind the coupling: J_m ω̇_m = T − (−M_m(ω_m))
             motor_load = -motor_m
@@ -191,16 +213,20 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     dy[STATE.WC] = alpha_c * inv_w
     dy[STATE.PSI] = psi_dot * inv_w
     dy[STATE.WM] = alpha_m * inv_w
+    dy[STATE.PM] = dm_pl * inv_w
+    dy[STATE.PT] = dt_pl * inv_w
     dy[STATE.T] = inv_w
     dy[STATE.M_IN] = m_in * inv_w
     dy[STATE.M_OUT] = m_out * inv_w
-    dy[STATE.H_IN] = m_in * (h_in if fwd_in else h_s) * inv_w
+    dy[STATE.H_IN] = m_in * (h_up if fwd_in else h_s) * inv_w
     dy[STATE.H_OUT] = m_out * (h_d if fwd_out else h_out) * inv_w
     dy[STATE.W_GAS] = w_ind  # the chambers' indicated work (the first law's W)
     dy[STATE.Q] = (q_s + q_d) * inv_w
     dy[STATE.W_FRIC] = m_f
     dy[STATE.W_LOAD] = load_theta
     dy[STATE.M_LEAK] = m_leak * inv_w
+    dy[STATE.W_IMPACT] = p_impact * inv_w
+    dy[STATE.W_SQUEEZE] = p_squeeze * inv_w
 
     aux[AUX.PS] = p_s
     aux[AUX.PD] = p_d
@@ -228,3 +254,4 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     aux[AUX.QD] = q_d
     aux[AUX.ALPHA_C] = alpha_c
     aux[AUX.FC] = contact
+    aux[AUX.PUP] = p_up

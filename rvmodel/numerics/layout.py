@@ -47,6 +47,8 @@ STATE_TABLE = (
     ("WC", "rad/s", "cylinder speed ω_c (clearance model; rigid vane: integrates k'ω² + kθ̈)"),
     ("PSI", "rad", "twist ψ of the transducer coupling (clearance model with a motor inertia)"),
     ("WM", "rad/s", "motor rotor speed ω_m behind the coupling (clearance model with a motor inertia)"),
+    ("PM", "kg", "gas mass in the supply plenum (supply line only)"),
+    ("PT", "K", "gas temperature in the supply plenum (supply line only)"),
     ("T", "s", "time since the revolution began"),
     # the books: integrals over the revolution
     ("M_IN", "kg", "mass in through the inlet port"),
@@ -58,13 +60,17 @@ STATE_TABLE = (
     ("W_FRIC", "J", "friction work"),
     ("W_LOAD", "J", "work delivered to the load"),
     ("M_LEAK", "kg", "internal leakage suction → discharge"),
+    ("W_IMPACT", "J", "work the vane-slot contact law dissipates, ∫(F − Kδ) dδ (clearance model)"),
+    ("W_SQUEEZE", "J", "work the slot's squeeze film dissipates, ∫ c_sq ṡ² dt (clearance model)"),
 )
 STATE = slots("STATE", STATE_TABLE)
-#: The right-hand side depends on the first N_DYN_RIGID states (rigid vane) or the first
-#: N_DYN_CLEARANCE (with a slot clearance); the others are pure integrals.
+#: The right-hand side depends on the first N_DYN_RIGID states (rigid vane), the first
+#: N_DYN_CLEARANCE (with a slot clearance) or the first N_DYN_SUPPLY (with the supply line,
+#: with or without a clearance); the others are pure integrals.
 N_DYN_RIGID = STATE.W + 1
 N_DYN_CLEARANCE = STATE.WM + 1
-N_DYN = N_DYN_CLEARANCE
+N_DYN_SUPPLY = STATE.PT + 1
+N_DYN = N_DYN_SUPPLY
 #: Masses, temperatures and the rotor speed must stay positive: the first N_POSITIVE states.
 N_POSITIVE = STATE.W + 1
 
@@ -135,6 +141,11 @@ PARAM_TABLE = (
     ("A4", "N m/(rad/s)^4", "motor coefficient a₄"),
     ("A5", "N m/(rad/s)^5", "motor coefficient a₅"),
     ("A6", "N m/(rad/s)^6", "motor coefficient a₆"),
+    ("SQZ", "N s m^2", "squeeze-film coefficient μ L b³ of the slot flank (0: dry slot)"),
+    ("HMIN", "m", "smallest squeeze-film thickness (the flanks' roughness)"),
+    ("HCA", "s/m", "Hunt–Crossley damping factor α of the contact (0: Kelvin–Voigt only)"),
+    ("ASUP", "m^2", "effective area of the supply line's restriction (0: no supply line)"),
+    ("VPL", "m^3", "supply plenum volume between the restriction and the inlet port"),
 )
 PARAM = slots("PARAM", PARAM_TABLE)
 #: The motor polynomial's coefficients a₁…a₆ are the slice P[PARAM.A1 : PARAM.A1 + N_MOTOR].
@@ -160,6 +171,7 @@ AUX_TABLE = (
     ("ALPHA_C", "rad/s^2", "cylinder angular acceleration"),
     ("FC", "N", "contact force, signed by the slot wall"),
     ("MOTOR", "N m", "the motor's torque −M_m"),
+    ("PUP", "Pa", "pressure upstream of the inlet port (the reservoir's, or the supply plenum's)"),
 )
 AUX = slots("AUX", AUX_TABLE)
 

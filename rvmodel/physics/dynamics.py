@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import inline_jit, jit
-from .contact import contact_force, effective_mass
+from .contact import contact_force, contact_loss_power, effective_mass, squeeze_damping
 from .loads import motor_torque
 
 
@@ -82,22 +82,37 @@ def slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl):
 @inline_jit
 def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl, type2,
                        constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta, coupled=False,
-                       coupling_torque=0.0):  # fmt: skip
+                       coupling_torque=0.0, hc_damping=0.0, squeeze=0.0, film_min=1e-6):  # fmt: skip
     """Rotor and cylinder as two degrees of freedom coupled by the vane–slot contact (§7).
 
     I_r θ̈_r = M_g − M_f − [load on rotor] + Q_r,   I_c θ̈_c = −[load on cylinder] + Q_c,
-    Q_c = −sgn(s) F R_c cos γ,  Q_r = +sgn(s) F R_rc. The ideal speed controller holds
+    Q_c = −N R_c cos γ,  Q_r = +N R_rc, N = sgn(s) F + c_sq ṡ the vane's slot-normal force
+    (contact law and squeeze film, physics.contact). The ideal speed controller holds
     the shaft member's speed (θ̈ = 0 of the rotor for Type-I, of the cylinder for Type-II).
     With ``coupled`` the shaft drives the motor rotor through the transducer coupling, whose
     torque ``coupling_torque`` (N·m) is the load on the shaft instead of the motor curve; the
-    caller integrates the motor rotor (docs/model.md §5; kernel.rhs).
+    caller integrates the motor rotor (docs/model.md §5; kernel.rhs). ``hc_damping`` (s/m),
+    ``squeeze`` (N s m²) and ``film_min`` (m): the optional losses (physics.contact; 0: none).
 
     Returns
     -------
     alpha, alpha_c : rad/s²
     load_shaft : N·m at the shaft       load_theta : N·m, shaft power / ω (for the work books)
-    contact : N, signed by the slot wall (+ for s > 0)      phi_dot : rad/s
+    normal : N, the slot-normal force N, signed by the slot wall (+ for s > 0)
+    phi_dot : rad/s
     """
+    out = clearance_dynamics_losses(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl,
+                                    type2, constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta,
+                                    coupled, coupling_torque, hc_damping, squeeze, film_min)  # fmt: skip
+    return out[0], out[1], out[2], out[3], out[4], out[5]
+
+
+@inline_jit
+def clearance_dynamics_losses(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, k, i_rotor, i_cyl, type2,
+                              constant_speed, coeffs, omega_zero, half_clearance, stiffness, zeta, coupled,
+                              coupling_torque, hc_damping, squeeze, film_min):  # fmt: skip
+    """:func:`clearance_dynamics`, and the powers (W) its contact law and squeeze film
+    dissipate (physics.contact.contact_loss_power; c_sq ṡ²) as two more results."""
     s_n, s_dot = slot_displacement(theta, phi, omega_c, omega, r_rotor, r_cyl)
     motor = motor_torque(omega_c if type2 else omega, omega_zero, coeffs)  # at every call: see rigid_dynamics
     lever_c = np.sqrt(r_cyl * r_cyl - (r_cyl - r_rotor) ** 2 * np.sin(theta) ** 2)
@@ -106,10 +121,12 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
     else:
         m_eff = effective_mass(lever_c, r_rc, i_cyl, i_rotor)
     damping = 2.0 * zeta * np.sqrt(stiffness * m_eff)
-    f = contact_force(s_n, s_dot, half_clearance, stiffness, damping)
+    f = contact_force(s_n, s_dot, half_clearance, stiffness, damping, hc_damping)
+    c_sq = squeeze_damping(s_n, s_dot, half_clearance, squeeze, film_min)
     sg = 1.0 if s_n >= 0.0 else -1.0
-    q_c = -sg * f * lever_c
-    q_r = sg * f * r_rc
+    normal = sg * f + c_sq * s_dot
+    q_c = -normal * lever_c
+    q_r = normal * r_rc
     if type2:
         if constant_speed:
             alpha_c = 0.0
@@ -128,7 +145,8 @@ def clearance_dynamics(theta, drive, omega, phi, omega_c, r_rotor, r_cyl, r_rc, 
             alpha = (drive - load_shaft + q_r) / i_rotor
         alpha_c = q_c / i_cyl
         load_theta = load_shaft
-    return alpha, alpha_c, load_shaft, load_theta, sg * f, omega_c - k * omega
+    p_impact = contact_loss_power(s_n, s_dot, half_clearance, stiffness, f)
+    return alpha, alpha_c, load_shaft, load_theta, normal, omega_c - k * omega, p_impact, c_sq * s_dot * s_dot
 
 
 def torque_components(gas, friction, alpha, alpha_c, k, i_rotor, i_cyl, variant):
