@@ -530,8 +530,8 @@ class Parameters:
     supply_area_mm2: float | None = _f(
         None,
         "mm^2",
-        "assumption: a 6-8 mm bore supply hose (28-50 mm^2) down to a small regulator's effective orifice "
-        "(5-15 mm^2)",
+        "assumption: a 6-8 mm bore supply hose (28-50 mm^2) down to a miniature regulator (ISO 6358 sonic "
+        "conductance C = 0.4-2 dm^3/(s bar), effective area S ≈ 5 C = 2-10 mm^2)",
         "Effective area of the supply line's restriction (regulator and hose) between the inlet reservoir and "
         "the plenum that feeds the inlet port (docs/model.md §4). None = no supply line: the port is fed at the "
         "reservoir state (the paper's model).",
@@ -539,7 +539,7 @@ class Parameters:
         1e6,
         lo_open=True,
         none_ok=True,
-        plausible=(5.0, 50.0, "a regulator's orifice to a 6-8 mm hose bore"),
+        plausible=(2.0, 50.0, "a miniature regulator's effective area to a 6-8 mm hose bore"),
     )
     supply_plenum_volume_cm3: float = _f(
         50.0,
