@@ -491,7 +491,7 @@ class Parameters:
         "the vane closes is squeezed out, F = mu L b^3 (dh/dt)/h^3 over the flank (docs/model.md §7). 0: no film.",
         0.0,
         10.0,
-        plausible=(0.009, 0.09, "ISO 3448 viscosity grades VG 10-100 at 40 °C"),
+        plausible=(0.0, 0.09, "a dry slot, to ISO 3448 grades VG 10-100 at 40 °C (0.009-0.09)"),
     )
     squeeze_flank_depth_mm: float = _f(
         5.0,
@@ -525,28 +525,33 @@ class Parameters:
         "speed v (e ≈ 1 - (2/3) alpha v). With contact_restitution = 1 the contact is pure Hunt-Crossley.",
         0.0,
         100.0,
-        plausible=(0.08, 0.32, "Hunt & Crossley 1975, metals"),
+        plausible=(0.0, 0.32, "none, to Hunt & Crossley 1975 for metals (0.08-0.32)"),
     )
-    supply_area_mm2: float | None = _f(
-        None,
+    supply_line: bool = _f(
+        False,
+        "-",
+        "beyond the paper (issue 22): off = the paper's model",
+        "Feed the inlet port through the rig's supply line: a restriction (supply_area_mm2) into a plenum "
+        "(supply_plenum_volume_cm3) between the inlet reservoir and the port (docs/model.md §4). Off: the port is "
+        "fed at the reservoir state, the paper's model exactly.",
+    )
+    supply_area_mm2: float = _f(
+        10.0,
         "mm^2",
         "assumption: a 6-8 mm bore supply hose (28-50 mm^2) down to a miniature regulator (ISO 6358 sonic "
         "conductance C = 0.4-2 dm^3/(s bar), effective area S ≈ 5 C = 2-10 mm^2)",
         "Effective area of the supply line's restriction (regulator and hose) between the inlet reservoir and "
-        "the plenum that feeds the inlet port (docs/model.md §4). None = no supply line: the port is fed at the "
-        "reservoir state (the paper's model).",
+        "the plenum that feeds the inlet port. Used only with supply_line = true.",
         0.0,
         1e6,
         lo_open=True,
-        none_ok=True,
         plausible=(2.0, 50.0, "a miniature regulator's effective area to a 6-8 mm hose bore"),
     )
     supply_plenum_volume_cm3: float = _f(
         50.0,
         "cm^3",
         "assumption: a 1-2 m hose of 6-8 mm bore plus the inlet manifold (30-100 cm^3); 5-500 the range",
-        "Volume between the supply restriction and the inlet port (hose, manifold). Used only with "
-        "supply_area_mm2 set.",
+        "Volume between the supply restriction and the inlet port (hose, manifold). Used only with supply_line = true.",
         0.0,
         1e6,
         lo_open=True,

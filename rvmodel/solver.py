@@ -116,7 +116,7 @@ class Setup:
         self.i_cyl = p.cylinder_inertia_kgm2 + (fw if p.variant == "II" else 0.0)
         j_m = p.motor_inertia_kgm2
         # the supply line (physics.supply): A_sup = 0 in P turns it off
-        self.supply_area = 0.0 if p.supply_area_mm2 is None else p.supply_area_mm2 * 1e-6
+        self.supply_area = p.supply_area_mm2 * 1e-6 if p.supply_line else 0.0
         self.supply = self.supply_area > 0.0
         # with a slot clearance the motor rotor sits behind the transducer coupling's
         # compliance (its own degree of freedom): a vane impact (≈ 3 kHz) is far above the

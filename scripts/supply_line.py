@@ -36,7 +36,8 @@ def main():
     print("| measured | | " + " | ".join(f"{measured[c]:.3f}" for c in cases) + " | "
           + " | ".join(f"{r:.3f}" for r in ratios(measured)) + " | |")  # fmt: skip
     for area, volume in LINES:
-        base = rvmodel.Parameters(supply_area_mm2=area, supply_plenum_volume_cm3=volume)
+        line = dict(supply_line=True, supply_area_mm2=area) if area is not None else {}
+        base = rvmodel.Parameters(supply_plenum_volume_cm3=volume, **line)
         peaks, low = {}, []
         for speed, bar in cases:
             r = rvmodel.simulate(base.replace(speed_rpm=float(speed), inlet_pressure_bar_g=float(bar)))

@@ -14,18 +14,20 @@ BASE = rvmodel.Parameters(inlet_pressure_bar_g=3.0, speed_rpm=360.0)
 def runs():
     out = {None: rvmodel.simulate(BASE)}
     for area in (1e5, 5.0, 1.0):
-        out[area] = rvmodel.simulate(BASE.replace(supply_area_mm2=area, supply_plenum_volume_cm3=20.0))
+        out[area] = rvmodel.simulate(
+            BASE.replace(supply_line=True, supply_area_mm2=area, supply_plenum_volume_cm3=20.0)
+        )
     return out
 
 
 def test_off_by_default_and_no_new_state():
-    """None (the default) is the earlier model: no restriction in P, no plenum among the states
+    """Off (the default) is the earlier model: no restriction in P, no plenum among the states
     the integrator controls, rigid or with a clearance."""
-    assert rvmodel.Parameters().supply_area_mm2 is None
+    assert rvmodel.Parameters().supply_line is False
     s = solver.Setup(BASE)
     assert s.P[PARAM.ASUP] == 0.0 and not s.supply and s.n_dyn == N_DYN_RIGID
     assert solver.Setup(BASE.replace(slot_clearance_mm=0.02)).n_dyn == N_DYN_CLEARANCE
-    on = solver.Setup(BASE.replace(supply_area_mm2=5.0))
+    on = solver.Setup(BASE.replace(supply_line=True, supply_area_mm2=5.0))
     assert on.supply and on.n_dyn == N_DYN_SUPPLY and on.P[PARAM.ASUP] == pytest.approx(5e-6)
     assert on.P[PARAM.VPL] == pytest.approx(50e-6)
 
@@ -60,5 +62,5 @@ def test_restriction_throttles_and_the_plenum_repeats(runs):
 
 
 def test_supply_line_with_a_clearance():
-    r = rvmodel.simulate(BASE.replace(supply_area_mm2=5.0, slot_clearance_mm=0.02))
+    r = rvmodel.simulate(BASE.replace(supply_line=True, supply_area_mm2=5.0, slot_clearance_mm=0.02))
     assert r.summary["knocks_per_rev"] > 0 and abs(r.summary["energy_balance_error"]) < 5e-3

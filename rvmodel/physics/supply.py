@@ -14,7 +14,7 @@ volume (V_pl, m³) that the inlet port draws from. The plenum is a third control
 flow (back into the plenum where negative, carrying the suction chamber's enthalpy). The
 plenum pressure sags while the port is open, the more the larger the mass flow: a rig effect
 that grows with speed and pressure. Without the supply line (A_sup = 0 in the parameter
-vector, ``supply_area_mm2 = None``) the port is fed at the reservoir state, the earlier model.
+vector, ``supply_line = False``) the port is fed at the reservoir state, the earlier model.
 """
 
 from __future__ import annotations
