@@ -372,3 +372,18 @@ def test_energy_books_close_with_the_losses(losses):
     assert np.max(np.abs(total - total[0])) < 1.5 * drift_elastic + 0.01 * booked[-1]
     assert np.max(np.abs(energy - energy[0])) > 0.9 * booked[-1]  # without the books it would not close
     assert (np.diff(booked) >= -1e-6 * booked[-1]).all()  # losses only (to the interpolation of the rows)
+
+
+def test_a_thick_squeeze_film_holds_the_vane_at_every_speed():
+    """VG 32 over 5 mm (μ L b³ ≈ 3.5e-11 N s m²): no knock at 120 or 360 rpm, and at 360 rpm the
+    peak is that of a vane without play behind the same compliant coupling (a 1 µm clearance):
+    what stays of the dry model's rise is the drive train's, not the vane's (docs/validation.md)."""
+    film = dict(slot_clearance_mm=0.02, squeeze_viscosity_Pa_s=0.028, squeeze_flank_depth_mm=5.0)
+    for speed in (120.0, 360.0):
+        s = rvmodel.simulate(BASE.replace(speed_rpm=speed, **film)).summary
+        assert s["knocks_per_rev"] == 0 and s["squeeze_loss_J"] > 0.0 and s["impact_loss_J"] < 1e-9
+    p = BASE.replace(speed_rpm=360.0, inlet_pressure_bar_g=3.0)
+    held = rvmodel.simulate(p.replace(**film)).summary["peak_output_torque_Nm"]
+    tight = rvmodel.simulate(p.replace(slot_clearance_mm=0.001)).summary["peak_output_torque_Nm"]
+    dry = rvmodel.simulate(p.replace(slot_clearance_mm=0.02)).summary["peak_output_torque_Nm"]
+    assert held == pytest.approx(tight, rel=5e-3) and dry > 1.05 * held
