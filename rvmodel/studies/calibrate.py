@@ -22,7 +22,8 @@ Method (docs/model.md §8)
   with its provenance, listed by ``rvmodel params``); a fitted value on a bound is flagged.
 - **Optimiser** (deterministic): a fixed grid (5 points for one parameter, 3 per parameter
   otherwise) in variables scaled to [0, 1], then ``scipy.optimize.least_squares``
-  (trust-region reflective, bounds) from the two best grid points.
+  (trust-region reflective, bounds) from the two best grid points and from the starting
+  set's own values (clipped to the bounds).
 - **Uncertainty**: covariance (JᵀJ)⁻¹ from the Jacobian at the optimum, multiplied by the
   reduced χ² where that is above 1 (the model misfits by more than ``data_sd``); the
   correlation matrix and the condition number of the scaled Jacobian. Where J is near
@@ -258,6 +259,20 @@ def _fit(prob: _Problem, data: Data, starts: Sequence[np.ndarray], max_nfev=60):
     return best
 
 
+def _base_start(prob: _Problem) -> list[np.ndarray]:
+    """The starting set's own values (scaled, clipped to the bounds) as one more start.
+
+    The coarse grid (3 points a parameter) can put both of its best points in another basin
+    than the starting set's; a third parameter added to a calibrated set then stopped on a
+    bound with a worse χ² than the fit it contains (issue 22: the supply line's area at
+    2 mm², χ² 11.9 against 11.4 without it). Starting from the base too cannot do worse.
+    """
+    x = [getattr(prob.base, n, None) for n in prob.names]
+    if any(v is None for v in x):  # a stand-in base without the fields (tests): the grid alone
+        return []
+    return [np.clip((np.array(x, dtype=float) - prob.lo) / (prob.hi - prob.lo), 0.0, 1.0)]
+
+
 def _grid(n: int) -> list[np.ndarray]:
     pts = np.linspace(0.0, 1.0, 5 if n == 1 else 3)
     return [np.array(u) for u in itertools.product(pts, repeat=n)]
@@ -444,7 +459,7 @@ def _calibrate(prob: _Problem, fit, data: Data, priors, loo, workers, t0) -> Cal
     """The body of :func:`calibrate`: the fit, its uncertainty and the per-case tables."""
     grid = _grid(len(fit))
     scored = sorted(grid, key=lambda u: float(np.sum(prob.residuals(u) ** 2)))
-    u_opt, cost, fun = _fit(prob, data, scored[:2])
+    u_opt, cost, fun = _fit(prob, data, scored[:2] + _base_start(prob))
     n_res = sum(m.size for m in data.measured)
     dof = max(1, n_res + len(priors) - len(fit))
     chi2_red = float(np.sum(fun**2) / dof)
