@@ -542,9 +542,9 @@ class Parameters:
         "conductance C = 0.4-2 dm^3/(s bar), effective area S ≈ 5 C = 2-10 mm^2)",
         "Effective area of the supply line's restriction (regulator and hose) between the inlet reservoir and "
         "the plenum that feeds the inlet port. Used only with supply_line = true.",
-        0.0,
-        1e6,
+        lo=0.0,
         lo_open=True,
+        hi=1e6,
         plausible=(2.0, 50.0, "a miniature regulator's effective area to a 6-8 mm hose bore"),
     )
     supply_plenum_volume_cm3: float = _f(
