@@ -64,3 +64,12 @@ def test_restriction_throttles_and_the_plenum_repeats(runs):
 def test_supply_line_with_a_clearance():
     r = rvmodel.simulate(BASE.replace(supply_line=True, supply_area_mm2=5.0, slot_clearance_mm=0.02))
     assert r.summary["knocks_per_rev"] > 0 and abs(r.summary["energy_balance_error"]) < 5e-3
+
+
+def test_no_warm_start_across_the_supply_switch(runs):
+    """A result without the plenum's states cannot start a run with them (nor the other way)."""
+    on = BASE.replace(supply_line=True, supply_area_mm2=5.0)
+    assert solver.warm_start(runs[None], on) is None
+    assert solver.warm_start(runs[5.0], BASE) is None
+    y0, _ = solver.warm_start(runs[5.0], on.replace(supply_area_mm2=6.0))
+    assert y0[STATE.PM] > 0.0
