@@ -41,8 +41,10 @@ from .numerics.layout import (
     LEAK,
     LOAD,
     N_AUX,
+    N_DYN,
     N_DYN_CLEARANCE,
     N_DYN_RIGID,
+    N_DYN_SUPPLY,
     N_STATE,
     PARAM,
     PARAM_TABLE,
@@ -55,7 +57,7 @@ from .numerics.layout import (
 )  # fmt: skip
 from .parameters import P_ATM_BAR, Parameters
 from .physics import fluid
-from .physics.contact import damping_ratio
+from .physics.contact import damping_ratio, squeeze_coefficient
 from .physics.flows import tangency_seal_length
 from .physics.geometry import TWO_PI, chamber_volumes, kinematic_ratio
 from .result import BooksNotClosed, PhysicsError, Result
@@ -231,6 +233,9 @@ class Setup:
         self.tab = fluid.tables(p.gas)
         self._si_quantities(p)
         self._inertias(p)
+        # the supply line (physics.supply): A_sup = 0 in P turns it off
+        self.supply_area = p.supply_area_mm2 * 1e-6 if p.supply_line else 0.0
+        self.supply = self.supply_area > 0.0
         #: the parameter vector (layout.PARAM); PARAM.W0 holds the set speed, the motor's
         #: zero-torque speed of each revolution is the controller's (see simulate)
         self.P = pack(PARAM_TABLE, self._parameter_values(p))
@@ -238,6 +243,8 @@ class Setup:
         self.k0 = kinematic_ratio(0.0, self.r_r, self.r_c)
         self.floor = self._error_floors()
         self.n_dyn = N_DYN_CLEARANCE if p.slot_clearance_mm > 0.0 else N_DYN_RIGID
+        if self.supply:  # the plenum's two states follow the clearance model's
+            self.n_dyn = N_DYN_SUPPLY
         # the shaft member turns at the set speed (Type-II: the cylinder, ω = ω_c / k)
         self.omega_start = (
             self.omega_set / self.k0 if p.variant == "II" and p.load == "constant_speed" else self.omega_set
@@ -301,14 +308,18 @@ class Setup:
             COUPLED=SWITCH.ON if self.coupled else SWITCH.OFF, KT=k_t,
             CT=2.0 * p.coupling_damping_ratio * np.sqrt(k_t * j_eff) if self.coupled else 0.0,
             **{f"A{i + 1}": ai for i, ai in enumerate(a)},
+            SQZ=squeeze_coefficient(p.squeeze_viscosity_Pa_s, p.squeeze_flank_depth_mm * mm, self.length),
+            HMIN=p.squeeze_film_min_um * 1e-6, HCA=p.contact_hc_damping_s_m,
+            ASUP=self.supply_area, VPL=p.supply_plenum_volume_cm3 * 1e-6,
         )  # fmt: skip
 
     def _error_floors(self) -> np.ndarray:
         """Error-scale floors of the dynamic states: newborn pocket mass, inlet temperature, set speed."""
         m0 = self.rho_in * self.v0
         floors = dict(MS=m0, TS=self.t_in, MD=m0, TD=self.t_in, W=self.omega_set, PHI=1e-6, WC=self.omega_set,
-                      PSI=1e-4, WM=self.omega_set)  # fmt: skip
-        return np.array([floors[row[0]] for row in STATE_TABLE[:N_DYN_CLEARANCE]])
+                      PSI=1e-4, WM=self.omega_set, PM=self.rho_in * self.params.supply_plenum_volume_cm3 * 1e-6,
+                      PT=self.t_in)  # fmt: skip
+        return np.array([floors[row[0]] for row in STATE_TABLE[:N_DYN]])
 
     def breaks(self):
         """Angles (rad) in (0, 2π) where a port schedule has a corner: the steps end there."""
@@ -336,6 +347,8 @@ def initial_state(s: Setup):
     y[STATE.W] = s.omega_start
     y[STATE.WC] = s.omega_start * s.k0
     y[STATE.WM] = y[STATE.WC] if s.params.variant == "II" else y[STATE.W]  # the motor turns with the shaft
+    if s.supply:  # the plenum starts at the reservoir state
+        y[STATE.PM], y[STATE.PT] = s.rho_in * s.P[PARAM.VPL], s.t_in
     return y
 
 
@@ -351,6 +364,7 @@ def _next_state(s: Setup, y_end):
     y[STATE.W] = y_end[STATE.W]
     y[STATE.PHI], y[STATE.WC] = y_end[STATE.PHI], y_end[STATE.WC]
     y[STATE.PSI], y[STATE.WM] = y_end[STATE.PSI], y_end[STATE.WM]
+    y[STATE.PM], y[STATE.PT] = y_end[STATE.PM], y_end[STATE.PT]
     if s.params.load == "constant_speed" and not s.clearance:
         # the ideal controller holds the shaft speed exactly: the integration's drift of the
         # rotor speed over a revolution (to the step tolerance) is not carried into the next
@@ -591,14 +605,14 @@ def warm_start(result: Result, params: Parameters):
     The periodic state of a nearby operating point is a better first guess than the cold
     start (calibration, a dragged slider): the speeds are scaled to the new set speed and
     the motor's setting shifted by the change of the set speed. Returns None where the two
-    runs do not share a state layout (a different variant, load or clearance switch).
+    runs do not share a state layout (a different variant, load, clearance or supply-line switch).
     """
     run = getattr(result, "run", None)
     if run is None:
         return None
     old = run.parameters
-    same = (old.variant, old.load, old.slot_clearance_mm > 0.0) == (
-        params.variant, params.load, params.slot_clearance_mm > 0.0)  # fmt: skip
+    same = (old.variant, old.load, old.slot_clearance_mm > 0.0, old.supply_line) == (
+        params.variant, params.load, params.slot_clearance_mm > 0.0, params.supply_line)  # fmt: skip
     if not same:
         return None
     ratio = params.speed_rpm / old.speed_rpm
