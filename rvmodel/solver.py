@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from . import _aside
+from . import _aside, periodic_start
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .numerics import rosenbrock as I
 from .numerics.bdf import integrate_bdf
@@ -356,6 +356,11 @@ WARMUP_MAX_CLEARANCE = 2
 WARMUP_ON_RIGID_VANE = True
 
 
+#: Start a cold run from the table of periodic states where it applies (NR-14); False: the
+#: cold start and warm-up of before (the table's own runs, tests and the benchmark compare).
+TABLE_START = True
+
+
 def _warms_up(p: Parameters) -> bool:
     """Whether a cold start of ``p`` runs warm-up revolutions: not at constant speed (nothing
     to settle) nor at an rtol no tighter than WARMUP_RTOL (nothing cheaper)."""
@@ -626,8 +631,14 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     motor = p.load == "motor"
     warm = warm_start(start, p) if start is not None else None
     steps = rejected = rhs_calls = warmup = 0
-    if warm is not None:
-        y0, omega_zero = warm
+    # a cold start begins near the periodic state interpolated in the shipped table where it
+    # applies (rvmodel.periodic_start; docs/numerics.md NR-14): no warm-up revolutions, and at
+    # the defaults two accurate revolutions instead of three; elsewhere the warm-up as before
+    table = periodic_start.table_start(s) if warm is None and TABLE_START else None
+    if warm is not None or table is not None:
+        y0, omega_zero = warm if warm is not None else table
+        if table is not None and s.clearance:
+            y0 = _clearance_start(s, y0, None)  # the rigid vane's state, handed over as after a warm-up
         _newborn_pocket(s, y0)  # this run's inlet gas, not the earlier run's
     else:
         # omega_zero: the frequency controller's setting, the motor's zero-torque speed
@@ -686,6 +697,7 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
         rhs_evaluations=int(rhs_calls),  # with the warm-up's (simulate adds those of runs it retried)
         warmup_revolutions=int(warmup),
         warm_started=warm is not None,
+        table_started=table is not None,
     )
     residual = max(res_books, res_knocks)
     return Result.from_run(run, rev, residual, steps, time.perf_counter() - t0, extra)

@@ -18,7 +18,7 @@ LAYERS = (
     ("base", ["_jit", "cancel", "io.safe_write", "io.measured"]),
     ("physics", ["physics.*"]),
     ("numerics", ["numerics.*"]),
-    ("records", ["parameters", "run", "result", "_aside"]),
+    ("records", ["parameters", "run", "result", "_aside", "periodic_start"]),
     ("solver", ["solver", "_aside_child"]),
     ("files", ["io.paramfile"]),
     ("studies", ["studies.*"]),

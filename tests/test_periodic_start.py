@@ -1,0 +1,146 @@
+"""The start from the shipped table of periodic states (rvmodel.periodic_start, docs/numerics.md NR-14)."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rvmodel
+from rvmodel import periodic_start as ps
+from rvmodel import solver
+from rvmodel.parameters import Parameters
+
+CASES = {
+    "rigid": dict(),
+    "type-II": dict(variant="II"),
+    "flywheel": dict(flywheel_inertia_kgm2=0.05),
+    "clearance": dict(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0),
+    "off-grid": dict(inlet_pressure_bar_g=2.3, speed_rpm=170.0),
+}
+
+
+def _cold(p: Parameters):
+    """The run of before: cold start, warm-up, revolutions to repetition."""
+    saved = solver.TABLE_START
+    solver.TABLE_START = False
+    try:
+        return rvmodel.simulate(p)
+    finally:
+        solver.TABLE_START = saved
+
+
+def _gap(a, b) -> float:
+    """Largest difference of peak torque (on the torque swing), indicated work, mass per
+    revolution and mean speed (relative)."""
+    s, t = a.summary, b.summary
+    swing = t["peak_output_torque_Nm"] - t["min_output_torque_Nm"]
+    on_swing = abs(s["peak_output_torque_Nm"] - t["peak_output_torque_Nm"]) / swing
+    rel = [abs(s[k] / t[k] - 1.0) for k in ("indicated_work_J", "mass_per_rev_g", "mean_speed_rpm")]
+    return max(on_swing, *rel)
+
+
+@pytest.fixture(scope="module")
+def pairs():
+    """name -> (table-started run, cold run) at the defaults' tolerances."""
+    return {name: (rvmodel.simulate(Parameters(**kw)), _cold(Parameters(**kw))) for name, kw in CASES.items()}
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_table_start_lands_on_the_periodic_state_of_a_cold_start(pairs, name):
+    table, cold = pairs[name]
+    assert table.summary["table_started"] and table.summary["warmup_revolutions"] == 0
+    assert not cold.summary["table_started"] and cold.summary["warmup_revolutions"] >= 1
+    assert _gap(table, cold) < table.params.steady_tol
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_the_table_start_costs_fewer_right_hand_sides(pairs, name):
+    table, cold = pairs[name]
+    assert table.summary["rhs_evaluations"] < cold.summary["rhs_evaluations"]
+
+
+def test_the_default_point_needs_fewer_accurate_revolutions(pairs):
+    """At the defaults the start is near enough for the stopping rule's least: two revolutions."""
+    table, cold = pairs["rigid"]
+    assert cold.summary["revolutions"] == 3 and cold.summary["warmup_revolutions"] == 1
+    assert table.summary["revolutions"] == 2
+
+
+def test_the_start_is_deterministic():
+    """The same parameters give bit-identical results whatever ran before in the process."""
+    p = Parameters(inlet_pressure_bar_g=2.3, speed_rpm=170.0)
+    first = rvmodel.simulate(p)
+    rvmodel.simulate(Parameters(variant="II", speed_rpm=400.0))
+    rvmodel.simulate(p.replace(inlet_pressure_bar_g=5.0), start=first)
+    again = rvmodel.simulate(p)
+    np.testing.assert_array_equal(first.run.y0, again.run.y0)
+    np.testing.assert_array_equal(first.run.y, again.run.y)
+    assert first.summary["rhs_evaluations"] == again.summary["rhs_evaluations"]
+
+
+@pytest.mark.parametrize(
+    "change",
+    [dict(load="constant_speed", speed_rpm=360.0), dict(speed_rpm=2000.0), dict(inlet_pressure_bar_g=12.0),
+     dict(flywheel_inertia_kgm2=0.5), dict(inlet_cutoff_deg=90.0), dict(gas="ideal")],
+    ids=["constant-speed", "fast", "high-pressure", "big-flywheel", "other-cutoff", "other-gas"],
+)  # fmt: skip
+def test_no_table_start_where_it_does_not_apply(change):
+    try:
+        p = Parameters(**change)
+    except ValueError:
+        pytest.skip(f"not a valid parameter set here: {change}")
+    assert ps.table_start(solver.Setup(p)) is None
+
+
+def test_a_constant_speed_run_starts_as_before():
+    """No speed or motor state to settle at constant speed: no table start, no warm-up (NR-8)."""
+    r = rvmodel.simulate(Parameters(load="constant_speed", speed_rpm=360.0, inlet_pressure_bar_g=3.0))
+    assert not r.summary["table_started"] and r.summary["warmup_revolutions"] == 0
+
+
+def test_no_table_no_start(tmp_path):
+    assert ps.load(str(tmp_path / "none.npz")) is None
+
+
+def test_a_missing_node_gives_no_start():
+    """A stencil holding a point the model could not settle (NaN) gives no start."""
+    table = ps.load()
+    s = solver.Setup(Parameters())
+    values = {v: a.copy() for v, a in table["values"].items()}
+    values["I"][...] = np.nan
+    assert ps.table_start(s, {**table, "values": values}) is None
+    assert ps.table_start(s, table) is not None
+
+
+def _script():
+    path = Path(__file__).resolve().parent.parent / "scripts" / "periodic_table.py"
+    spec = importlib.util.spec_from_file_location("periodic_table", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("variant, node", [("I", (5, 7, 0)), ("II", (3, 3, 3))])
+def test_the_shipped_table_holds_periodic_states_of_the_current_model(variant, node):
+    """Grid points re-solved as scripts/periodic_table.py solves them: a stale table (the model
+    changed since it was made) fails here, as it would silently cost revolutions."""
+    script = _script()
+    table = ps.load()
+    change = {a: script.GRID[i][j] for i, (a, j) in enumerate(zip(ps.AXES, node, strict=True))}
+    fresh = script.periodic_row(Parameters(variant=variant, **change))
+    np.testing.assert_allclose(table["values"][variant][node], fresh, rtol=0, atol=script.CHECK_TOL)
+    assert table["columns"] == ps.COLUMNS
+    assert table["key"] == ps.key(Parameters())
+
+
+def test_the_interpolation_is_exact_on_the_nodes_and_cubic_between():
+    """Cubic Lagrange weights reproduce a cubic; on a node they pick that node."""
+    nodes = np.array([0.0, 0.5, 1.5, 2.0, 3.5, 4.0])
+    for x in (0.0, 0.7, 1.5, 3.9, 4.0):
+        i, w = ps._weights(nodes, x)
+        xs = nodes[i : i + len(w)]
+        assert w @ (xs**3 - 2 * xs) == pytest.approx(x**3 - 2 * x, abs=1e-12)
+    assert ps._weights(nodes, 4.01) is None and ps._weights(nodes, -0.01) is None
