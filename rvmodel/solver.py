@@ -600,7 +600,8 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     start : Result, optional: an earlier result (a nearby operating point) whose periodic
         state is the first guess (:func:`warm_start`); without it a cold start with a cheap
         warm-up (WARMUP_METHOD). Either way the result is the periodic state to within
-        ``steady_tol``; a start from a result of another state layout is ignored.
+        ``steady_tol``; a start from a result of another state layout is ignored, and so is
+        any where the table of periodic states applies (its start is nearer; NR-14).
 
     Returns
     -------
@@ -629,12 +630,13 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
         _aside.start()  # both integrators are needed: the BDF one compiles beside this process
     s = Setup(p)
     motor = p.load == "motor"
-    warm = warm_start(start, p) if start is not None else None
+    # the periodic state interpolated in the shipped table where it applies (rvmodel.periodic_start;
+    # docs/numerics.md NR-14): no warm-up, and at the defaults two accurate revolutions instead of
+    # three. It is nearer than a nearby result's (measured: fewer revolutions in every case), so
+    # ``start`` is used only where the table does not apply; elsewhere the warm-up as before
+    table = periodic_start.table_start(s) if TABLE_START else None
+    warm = warm_start(start, p) if start is not None and table is None else None
     steps = rejected = rhs_calls = warmup = 0
-    # a cold start begins near the periodic state interpolated in the shipped table where it
-    # applies (rvmodel.periodic_start; docs/numerics.md NR-14): no warm-up revolutions, and at
-    # the defaults two accurate revolutions instead of three; elsewhere the warm-up as before
-    table = periodic_start.table_start(s) if warm is None and TABLE_START else None
     if warm is not None or table is not None:
         y0, omega_zero = warm if warm is not None else table
         if table is not None and s.clearance:

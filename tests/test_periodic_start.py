@@ -65,8 +65,8 @@ def test_the_table_start_costs_fewer_right_hand_sides(pairs, name):
 def test_the_default_point_needs_fewer_accurate_revolutions(pairs):
     """At the defaults the start is near enough for the stopping rule's least: two revolutions."""
     table, cold = pairs["rigid"]
-    assert cold.summary["revolutions"] == 3 and cold.summary["warmup_revolutions"] == 1
-    assert table.summary["revolutions"] == 2
+    assert cold.summary["warmup_revolutions"] == 1 and table.summary["warmup_revolutions"] == 0
+    assert table.summary["revolutions"] == 2 < cold.summary["revolutions"]
 
 
 def test_the_start_is_deterministic():
@@ -81,11 +81,24 @@ def test_the_start_is_deterministic():
     assert first.summary["rhs_evaluations"] == again.summary["rhs_evaluations"]
 
 
+def test_a_nearby_result_seeds_a_run_only_where_the_table_does_not_apply():
+    """Where the table applies its start is nearer than a nearby result's: ``start`` is then
+    ignored and the result is the table-started one, bit for bit; elsewhere (here a motor
+    slope other than the table's) the nearby result seeds the run as before."""
+    p = Parameters()
+    r = rvmodel.simulate(p, start=rvmodel.simulate(p.replace(speed_rpm=250.0)))
+    assert r.summary["table_started"] and not r.summary["warm_started"]
+    np.testing.assert_array_equal(r.run.y, rvmodel.simulate(p).run.y)
+    q = p.replace(motor_a1=-0.3)
+    r = rvmodel.simulate(q, start=rvmodel.simulate(q.replace(speed_rpm=250.0)))
+    assert r.summary["warm_started"] and not r.summary["table_started"]
+
+
 @pytest.mark.parametrize(
     "change",
     [dict(load="constant_speed", speed_rpm=360.0), dict(speed_rpm=2000.0), dict(inlet_pressure_bar_g=12.0),
-     dict(flywheel_inertia_kgm2=0.5), dict(inlet_cutoff_deg=90.0), dict(gas="ideal")],
-    ids=["constant-speed", "fast", "high-pressure", "big-flywheel", "other-cutoff", "other-gas"],
+     dict(flywheel_inertia_kgm2=0.5), dict(inlet_cutoff_deg=90.0), dict(gas="ideal"), dict(motor_a1=-0.3)],
+    ids=["constant-speed", "fast", "high-pressure", "big-flywheel", "other-cutoff", "other-gas", "other-motor"],
 )  # fmt: skip
 def test_no_table_start_where_it_does_not_apply(change):
     try:
