@@ -555,16 +555,20 @@ def cold_runs(runs):
     from rvmodel import solver
 
     out = {}
-    for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
-        saved = solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
-        try:
-            plain = rvmodel.simulate(Parameters(**kw))
-        finally:
-            solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE = saved
-        # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
-        tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
-        out[name] = (runs(**kw), plain, tight)
+    table_start, solver.TABLE_START = solver.TABLE_START, False  # the cold start and warm-up (NR-8)
+    try:
+        for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
+            saved = solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE
+            solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
+            try:
+                plain = rvmodel.simulate(Parameters(**kw))
+            finally:
+                solver.WARMUP_MAX, solver.WARMUP_MAX_CLEARANCE = saved
+            # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
+            tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
+            out[name] = (rvmodel.simulate(Parameters(**kw)), plain, tight)
+    finally:
+        solver.TABLE_START = table_start
     return out
 
 
@@ -611,7 +615,10 @@ def test_no_warm_up_at_constant_speed(runs):
 
 
 @pytest.mark.parametrize("name", WARM_IDS)
-def test_warm_start_from_a_nearby_point_gives_the_same_state_sooner(cold_runs, name):
+def test_warm_start_from_a_nearby_point_gives_the_same_state_sooner(cold_runs, name, monkeypatch):
+    from rvmodel import solver
+
+    monkeypatch.setattr(solver, "TABLE_START", False)  # where the table applies it is preferred (NR-14)
     warm, plain, tight = cold_runs[name]
     p = warm.params
     near = rvmodel.simulate(p.replace(speed_rpm=1.1 * p.speed_rpm, inlet_pressure_bar_g=0.95 * p.inlet_pressure_bar_g))
@@ -627,10 +634,12 @@ def test_a_start_that_is_not_a_result_is_refused():
         rvmodel.simulate(Parameters(), start="run.csv")
 
 
-def test_warm_start_from_another_state_layout_is_ignored(runs):
+def test_warm_start_from_another_state_layout_is_ignored(runs, monkeypatch):
     """A Type-II or clearance result cannot seed a Type-I rigid run: it starts cold, and says so."""
+    from rvmodel import solver
     from rvmodel.solver import warm_start
 
+    monkeypatch.setattr(solver, "TABLE_START", False)  # the cold start of before (NR-8)
     base, other = Parameters(), runs(variant="II")
     assert warm_start(other, base) is None
     r = rvmodel.simulate(base, start=other)
@@ -663,6 +672,7 @@ def test_warm_start_gives_the_newborn_pocket_this_runs_inlet_gas(runs, monkeypat
 
     old = runs(inlet_pressure_bar_g=2.0)
     monkeypatch.setattr(solver, "run_revolution", spy)
+    monkeypatch.setattr(solver, "TABLE_START", False)  # where the table applies it is preferred (NR-14)
     rvmodel.simulate(Parameters(), start=old)
     cold = solver._initial_state(solver.Setup(Parameters()))
     for i in (STATE.MS, STATE.TS):
