@@ -14,6 +14,9 @@ on the parameters, never on what ran before.
 from __future__ import annotations
 
 import json
+import math
+from bisect import bisect_left
+from dataclasses import fields
 from functools import lru_cache
 from pathlib import Path
 
@@ -28,6 +31,7 @@ TABLE_PATH = Path(__file__).resolve().parent / "data" / "periodic_states.npz"
 #: discharge chamber's mass on inlet gas filling its volume at θ = 0, its temperature on the
 #: inlet's, the speeds and the motor's zero-torque speed (column "OMEGA_ZERO") on the set speed.
 COLUMNS = ("MD", "TD", "W", "WC", "WM", "OMEGA_ZERO")
+_STATE_INDEX = [getattr(STATE, c) for c in COLUMNS[:-1]]
 #: The table's axes: inlet pressure (bar(g)), set speed (rev/min) and flywheel inertia
 #: (kg·m²), each interpolated in the coordinate of :func:`coordinates`.
 AXES = ("inlet_pressure_bar_g", "speed_rpm", "flywheel_inertia_kgm2")
@@ -50,27 +54,31 @@ def scales(s) -> np.ndarray:
 FLYWHEEL_SCALE_KGM2 = 1e-3
 
 
-def coordinates(params) -> np.ndarray:
+def coordinates(params) -> tuple[float, float, float]:
     """Interpolation coordinates of ``params`` along :data:`AXES`: ln of the absolute inlet
     pressure (bar), ln of the speed (rev/min) and I_f / (I_f + FLYWHEEL_SCALE_KGM2) for the
     flywheel inertia I_f (0 to 1; the speed swing goes about as 1 / inertia). The same for
     both variants: the nodes are shared."""
     fw = params.flywheel_inertia_kgm2
     p_abs = params.inlet_pressure_bar_g + P_ATM_BAR
-    return np.array([np.log(p_abs), np.log(params.speed_rpm), fw / (fw + FLYWHEEL_SCALE_KGM2)])
+    return math.log(p_abs), math.log(params.speed_rpm), fw / (fw + FLYWHEEL_SCALE_KGM2)
 
 
 def row(s, y0, omega_zero: float) -> np.ndarray:
     """The table row (:data:`COLUMNS`, dimensionless) of a start (y0, omega_zero in rad/s) for Setup ``s``."""
-    values = [y0[getattr(STATE, c)] for c in COLUMNS[:-1]] + [omega_zero]
-    return np.array(values) / scales(s)
+    return np.append(np.asarray(y0)[_STATE_INDEX], omega_zero) / scales(s)
 
 
 def key(params) -> dict:
     """What a table is keyed on besides its axes: the variant and the parameters not in
     :data:`AXES` or :data:`NOT_KEYED` (JSON-comparable values)."""
+    return {k: getattr(params, k) for k in _keyed(type(params))}
+
+
+@lru_cache(maxsize=2)
+def _keyed(cls) -> tuple:
     skip = set(AXES) | set(NOT_KEYED)
-    return {k: v for k, v in params.to_dict().items() if k not in skip}
+    return tuple(f.name for f in fields(cls) if f.name not in skip)
 
 
 @lru_cache(maxsize=4)
@@ -83,33 +91,41 @@ def load(path: str = str(TABLE_PATH)):
     with np.load(path, allow_pickle=False) as f:
         nodes = [f[f"nodes_{i}"] for i in range(len(AXES))]
         values = {v: f[f"values_{v}"] for v in ("I", "II")}
-        return dict(nodes=nodes, values=values, key=json.loads(str(f["key"])), columns=tuple(f["columns"]))
+        return dict(nodes=nodes, node_lists=[n.tolist() for n in nodes], values=values,
+                    key=json.loads(str(f["key"])), columns=tuple(f["columns"]))  # fmt: skip
 
 
-def _weights(nodes: np.ndarray, x: float):
-    """Cubic Lagrange weights on the four nodes around ``x`` (three or two near a short axis):
-    (first index, weights); None outside [nodes[0], nodes[-1]]."""
+def _weights(nodes, x: float):
+    """Cubic Lagrange weights on the four nodes around ``x`` (fewer on a shorter axis): (first
+    index, weights); None outside [nodes[0], nodes[-1]]. Plain floats: a lookup costs tens of
+    microseconds, not the hundreds numpy's small-array calls take."""
     n = len(nodes)
-    if n == 1:
-        return (0, np.ones(1)) if x == nodes[0] else None
     if not nodes[0] <= x <= nodes[-1]:
         return None
     m = min(4, n)
-    i = int(np.clip(np.searchsorted(nodes, x) - m // 2, 0, n - m))
+    i = min(max(bisect_left(nodes, x) - m // 2, 0), n - m)
     xs = nodes[i : i + m]
-    w = np.array([np.prod([(x - xs[k]) / (xs[j] - xs[k]) for k in range(m) if k != j]) for j in range(m)])
+    w = []
+    for j in range(m):
+        wj = 1.0
+        for k in range(m):
+            if k != j:
+                wj *= (x - xs[k]) / (xs[j] - xs[k])
+        w.append(wj)
     return i, w
 
 
 def interpolate(table, variant: str, x) -> np.ndarray | None:
     """The table's row at coordinates ``x`` (:func:`coordinates`), or None outside its range or
     where a node of the stencil is missing (NaN)."""
-    stencil = [_weights(nodes, xi) for nodes, xi in zip(table["nodes"], x, strict=True)]
+    stencil = [_weights(nodes, xi) for nodes, xi in zip(table["node_lists"], x, strict=True)]
     if any(w is None for w in stencil):
         return None
     (i, wi), (j, wj), (k, wk) = stencil
     block = table["values"][variant][i : i + len(wi), j : j + len(wj), k : k + len(wk)]
-    out = np.einsum("abcn,a,b,c->n", block, wi, wj, wk)
+    out = np.asarray(wi) @ block.reshape(len(wi), -1)  # one axis after the other
+    out = np.asarray(wj) @ out.reshape(len(wj), -1)
+    out = np.asarray(wk) @ out.reshape(len(wk), -1)
     return None if not np.all(np.isfinite(out)) else out
 
 
@@ -130,6 +146,5 @@ def table_start(s, table=None):
         return None
     values = r * scales(s)
     y0 = np.zeros(STATE.N)
-    for c, v in zip(COLUMNS[:-1], values[:-1], strict=True):
-        y0[getattr(STATE, c)] = v
+    y0[_STATE_INDEX] = values[:-1]
     return y0, float(values[-1])
