@@ -89,8 +89,10 @@ def main(argv=None) -> int:
     if a.check:
         old = ps.load(str(ps.TABLE_PATH))
         worst = max(float(np.nanmax(np.abs(new[f"values_{v}"] - old["values"][v]))) for v in ("I", "II"))
-        print(f"largest difference from the shipped table: {worst:.3g} (tolerance {CHECK_TOL:g})")
-        return 0 if worst <= CHECK_TOL else 1
+        same_gaps = all(np.array_equal(np.isnan(new[f"values_{v}"]), np.isnan(old["values"][v])) for v in ("I", "II"))
+        print(f"largest difference from the shipped table: {worst:.3g} (tolerance {CHECK_TOL:g}); "
+              f"{'the same' if same_gaps else 'other'} unsettled points")  # fmt: skip
+        return 0 if worst <= CHECK_TOL and same_gaps else 1
     Path(a.out).parent.mkdir(parents=True, exist_ok=True)
     np.savez_compressed(a.out, **new)
     print(f"wrote {a.out}")
