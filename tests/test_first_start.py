@@ -289,12 +289,13 @@ def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp
                           timeout=900)  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(proc.stdout.strip().splitlines()[-1])
-    # this process compiled the Rosenbrock integrator of the warm-up, not the BDF one nor
-    # the right-hand side: both came from the cache the second process filled
-    assert "rvmodel.numerics.rosenbrock.integrate" in out["compiled"]
+    # a default run starts from the table of periodic states (docs/numerics.md NR-14), without
+    # the warm-up: this process compiled neither the warm-up's Rosenbrock integrator nor the BDF
+    # one nor the right-hand side: both came from the cache the second process filled
+    assert "rvmodel.numerics.rosenbrock.integrate" not in out["compiled"]
     assert "rvmodel.numerics.bdf.integrate_bdf" not in out["compiled"]
     assert "rvmodel.numerics.kernel.rhs" not in out["compiled"]
-    assert out["bdf_hits"] == 1 and out["rhs_hits"] >= 1
+    assert out["bdf_hits"] == 1  # (the right-hand side on its own is not loaded: only the warm-up calls it)
     assert len(out["compiled"]) <= 25  # 52 when one process compiled all
     import rvmodel
 
