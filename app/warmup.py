@@ -224,7 +224,7 @@ class Warmup:
 
 
 #: The compiled functions a default run needs most (their numba index files, by name).
-KEY_INDEXES = ("kernel.rhs-*.nbi", "integrator.integrate-*.nbi", "bdf.integrate_bdf-*.nbi")
+KEY_INDEXES = ("kernel.rhs-*.nbi", "rosenbrock.integrate-*.nbi", "bdf.integrate_bdf-*.nbi")
 
 
 def _cache_is_filled() -> bool:

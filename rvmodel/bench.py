@@ -75,7 +75,7 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[object, float
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None):
+def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None, table: bool = True):
     """The steady-state policy of a benchmark line (rvmodel.solver.SteadyPolicy).
 
     ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver:
@@ -83,13 +83,15 @@ def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | No
     flows' directions over each step (the solver before, ``hold_flows=False``, with the two
     warm-up revolutions it had then); ``warmup_rtol``: the warm-up's tolerance instead of the
     solver's, one warm-up revolution, with a clearance on the clearance model (1e-3: the
-    solver before the loose warm-up).
+    solver before the loose warm-up); ``table=False``: without the start from the shipped
+    table of periodic states (the cold start and warm-up of before; the earlier solvers'
+    lines are all without it).
     """
     from dataclasses import replace
 
     from rvmodel.solver import DEFAULT_POLICY
 
-    changes: dict = dict(hold_flows=hold)
+    changes: dict = dict(hold_flows=hold, table_start=table)
     if not warmup:
         changes.update(warmup_max=0, warmup_max_clearance=0)
     elif not hold:
@@ -102,16 +104,16 @@ def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | No
 
 
 def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
-              warmup_rtol: float | None = None, **changes):  # fmt: skip
+              warmup_rtol: float | None = None, table: bool = True, **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
-    ``warmup``, ``hold``, ``warmup_rtol``: the solver's policy (:func:`bench_policy`).
+    ``warmup``, ``hold``, ``warmup_rtol``, ``table``: the solver's policy (:func:`bench_policy`).
     Returns (times, summary of the last call).
     """
     import rvmodel
 
     p = rvmodel.Parameters(**changes)
-    policy = bench_policy(warmup, hold, warmup_rtol)
+    policy = bench_policy(warmup, hold, warmup_rtol, table)
     rvmodel.simulate(p, method=method, start=start, policy=policy)
     times = []
     for _ in range(repeats):
@@ -245,24 +247,26 @@ def _print_warm(repeats: int, processes: int):
     from .solver import DEFAULT_METHOD
 
     methods = [DEFAULT_METHOD] + [m for m in ("rodas4", "bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
-    cases = [("one operating point (default, real gas)", {}, "10"),
+    cases = [("one operating point (default, real gas)", {}, "4"),
              ("20 µm slot clearance (120 rpm, 2 bar g)", dict(slot_clearance_mm=0.02, speed_rpm=120.0,
-                                                            inlet_pressure_bar_g=2.0), "30")]  # fmt: skip
+                                                            inlet_pressure_bar_g=2.0), "12")]  # fmt: skip
     for label, changes, target in cases:
-        # (method, warm-up, held flows, warm-up rtol): the default, without its warm-up, then
-        # the earlier solver (Rodas4 after a warm-up at rtol 1e-3) and before the held
-        # flows, then each other method with today's warm-up
-        runs = [(DEFAULT_METHOD, True, True, None), (DEFAULT_METHOD, False, True, None),
-                ("rodas4", True, True, 1e-3), ("rodas4", True, False, 1e-3)]  # fmt: skip
-        for m, warmup, hold, w_rtol in runs + [(x, True, True, None) for x in methods[1:]]:
+        # (method, warm-up, held flows, warm-up rtol, table start): the default (from the table
+        # of periodic states), then without the table (the cold start and warm-up of before),
+        # without either, the earlier solver (Rodas4 after a warm-up at rtol 1e-3) and before
+        # the held flows, then each other method with the cold start and today's warm-up
+        runs = [(DEFAULT_METHOD, True, True, None, True), (DEFAULT_METHOD, True, True, None, False),
+                (DEFAULT_METHOD, False, True, None, False), ("rodas4", True, True, 1e-3, False),
+                ("rodas4", True, False, 1e-3, False)]  # fmt: skip
+        for m, warmup, hold, w_rtol, table in runs + [(x, True, True, None, False) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
             times, medians, summary = warm_time_fresh(repeats, processes, method=m, warmup=warmup, hold=hold,
-                                                      warmup_rtol=w_rtol, **changes)  # fmt: skip
-            tag = (f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
-                   f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
+                                                      warmup_rtol=w_rtol, table=table, **changes)  # fmt: skip
+            tag = (f"{m}{'' if table else ', cold start'}{'' if warmup else ', no warm-up'}"
+                   f"{'' if hold else ', free flows'}{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
             print(
-                f"warm, {label}, {tag:33s}: median {statistics.median(times) * 1e3:.1f} ms over "
+                f"warm, {label}, {tag:45s}: median {statistics.median(times) * 1e3:.1f} ms over "
                 f"{len(medians)} x {repeats} (per process {min(medians) * 1e3:.1f}-{max(medians) * 1e3:.1f}; "
                 f"min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
             )
@@ -275,7 +279,7 @@ def _print_started_and_lsoda(repeats: int):
     from .solver import DEFAULT_METHOD
 
     near = rvmodel.simulate(rvmodel.Parameters(speed_rpm=250.0))
-    times, summary = warm_time(repeats, start=near)
+    times, summary = warm_time(repeats, start=near, table=False)  # where it applies the table wins over start
     print(
         f"warm, one operating point started from the 250 rpm result (simulate(p, start=res)): median "
         f"{statistics.median(times) * 1e3:.1f} ms (min {min(times) * 1e3:.1f}; {_revolutions(summary)})"

@@ -115,6 +115,8 @@ SUMMARY_FIELDS = (
        "controller"),
     _F("warmup_revolutions", "1", int, "cheap warm-up revolutions before the accurate ones", "controller"),
     _F("warm_started", "—", bool, "started from an earlier result (simulate(p, start=res))", "controller"),
+    _F("table_started", "—", bool, "started from the shipped table of periodic states (docs/numerics.md NR-14)",
+       "controller"),
     _F("revolutions", "1", int, "accurate revolutions run", "controller"),
     _F("residual", "1", float, "estimated relative change still to come to the periodic state", "controller"),
     _F("steps", "1", int, "accepted steps over all revolutions, warm-up included", "controller"),
