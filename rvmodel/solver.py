@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _aside
+from . import _aside, periodic_start
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .numerics import rosenbrock as I
 from .numerics.bdf import integrate_bdf
@@ -148,6 +148,11 @@ class SteadyPolicy:
     #: with a slot clearance warm up on the rigid vane; False: on the clearance model itself
     #: (the solver before; for the benchmark)
     warmup_on_rigid_vane: bool = True
+    #: start a run under the motor load from the shipped table of periodic states where it
+    #: applies (rvmodel.periodic_start; docs/numerics.md NR-14: at the defaults 0 + 2
+    #: revolutions, 9 196 right-hand sides, against 1 + 3 and 15 057 from the cold start);
+    #: False: the cold start and warm-up (the table's own runs, tests and the benchmark)
+    table_start: bool = True
     #: smallest contraction ratio trusted by :func:`_distance_to_periodic`. Measured against
     #: runs at rtol 1e-8 and steady_tol 1e-6 (defaults, Type-II, flywheel 0.01 kg·m², 120 rpm
     #: 2 bar(g), 360 rpm, 20 µm clearance, constant speed): 0.2 needs 4/5/6/4/4/5/2 revolutions,
@@ -543,6 +548,7 @@ class _Start:
     omega_zero: float
     warmup_revolutions: int = 0
     warm_started: bool = False
+    table_started: bool = False
     tally: _Tally = field(default_factory=_Tally)
 
 
@@ -813,10 +819,25 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
 
 
 def _begin(p: Parameters, method, stop, start, policy: SteadyPolicy) -> tuple[Setup, _Start]:
-    """The set-up and the start of the accurate revolutions: from ``start`` (a warm start) or a warm-up."""
+    """The set-up and the start of the accurate revolutions: the shipped table of periodic
+    states where it applies (:mod:`rvmodel.periodic_start`, docs/numerics.md NR-14), else
+    ``start`` (a warm start from an earlier result), else a warm-up from the cold start.
+
+    The table's start is nearer than a nearby result's (measured: fewer revolutions in
+    every pair tried), so ``start`` is used only where the table does not apply.
+    """
     if start is None and _method_name(method) == "bdf" and _warms_up(p, policy):
-        _aside.start()  # both integrators are needed: the BDF one compiles beside this process
+        # a cold process: the BDF loop compiles in a second process while this one builds the
+        # property tables (and, for a warm-up, compiles the Rosenbrock loop) (rvmodel._aside)
+        _aside.start()
     s = Setup(p)
+    table = periodic_start.table_start(s) if policy.table_start else None
+    if table is not None:
+        y0, omega_zero = table
+        if s.clearance:
+            y0 = clearance_start(s, y0, None)  # the rigid vane's state, handed over as after a warm-up
+        _newborn_pocket(s, y0)
+        return s, _Start(y0, omega_zero, table_started=True)
     warm = warm_start(start, p) if start is not None else None
     if warm is None:
         # omega_zero: the frequency controller's setting, the motor's zero-torque speed
@@ -910,6 +931,7 @@ def _assemble(run: Run, rev: int, judge: _Periodicity, tally: _Tally, begin: _St
         rhs_evaluations=int(tally.rhs),  # with the warm-up's (simulate adds those of runs it retried)
         warmup_revolutions=int(begin.warmup_revolutions),
         warm_started=begin.warm_started,
+        table_started=begin.table_started,
         revolutions=int(rev),
         residual=float(judge.residual),
         steps=int(tally.steps),

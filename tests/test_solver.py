@@ -525,34 +525,50 @@ def test_docs_summary_table_is_the_declaration():
 
 # --- the steady-state controller: pinned counts, the policy --------------------------------------
 
-#: Right-hand sides, steps and revolutions of two points (main at 3ad008d, BDF, the default
-#: policy; bench cases of docs/benchmark.md). A change to the integrators or the controller
-#: that moves them must say so: re-measure and re-pin, with the reason, in the same commit.
+#: Right-hand sides, steps and revolutions of two points (BDF; bench cases of
+#: docs/benchmark.md): from the cold start and warm-up (main at 3ad008d, before the
+#: architecture round: its refactoring left them exactly as they were) and from the shipped
+#: table of periodic states (the default policy since; docs/numerics.md NR-14). A change to
+#: the integrators or the controller that moves them must say so: re-measure and re-pin, with
+#: the reason, in the same commit.
+CLEARANCE_20UM = dict(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
 PINNED = {
-    "default": (dict(), dict(warmup_revolutions=1, revolutions=3, rhs_evaluations=15057, steps=2125)),
-    "clearance-20um": (dict(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0),
-                       dict(warmup_revolutions=2, revolutions=3, rhs_evaluations=42811, steps=6935)),
+    "default-cold": (dict(), False, dict(warmup_revolutions=1, revolutions=3, rhs_evaluations=15057, steps=2125)),
+    "clearance-20um-cold": (CLEARANCE_20UM, False,
+                            dict(warmup_revolutions=2, revolutions=3, rhs_evaluations=42811, steps=6935)),
+    "default-table": (dict(), True, dict(warmup_revolutions=0, revolutions=2, rhs_evaluations=9196, steps=1309)),
+    "clearance-20um-table": (CLEARANCE_20UM, True,
+                             dict(warmup_revolutions=0, revolutions=3, rhs_evaluations=39691, steps=6531)),
 }  # fmt: skip
 
 
 @pytest.mark.parametrize("case", list(PINNED))
 def test_pinned_revolutions_and_rhs_counts(runs, case):
-    changes, pinned = PINNED[case]
-    s = runs(**changes).summary
+    from rvmodel import solver
+
+    changes, table, pinned = PINNED[case]
+    if table:
+        s = runs(**changes).summary
+    else:
+        cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)
+        s = rvmodel.simulate(Parameters(**changes), policy=cold).summary
+    assert s["table_started"] is table
     assert {k: s[k] for k in pinned} == pinned
 
 
 def test_the_policy_is_passed_in_not_patched(runs):
-    """simulate(p, policy=...) changes the controller for that call only: without a warm-up
-    the default point takes more accurate revolutions; the next default call is as before."""
+    """simulate(p, policy=...) changes the controller for that call only: from the cold start
+    without a warm-up the default point takes more accurate revolutions than with it; the next
+    default call is as before."""
     from rvmodel import solver
 
-    base = runs().summary
-    plain = rvmodel.simulate(Parameters(), policy=dataclasses.replace(solver.DEFAULT_POLICY, warmup_max=0))
+    cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)
+    base = rvmodel.simulate(Parameters(), policy=cold).summary
+    plain = rvmodel.simulate(Parameters(), policy=dataclasses.replace(cold, warmup_max=0))
     assert plain.summary["warmup_revolutions"] == 0 and plain.summary["revolutions"] > base["revolutions"]
-    again = rvmodel.simulate(Parameters())
-    assert {k: again.summary[k] for k in ("revolutions", "rhs_evaluations")} == {
-        k: base[k] for k in ("revolutions", "rhs_evaluations")}  # fmt: skip
+    again = rvmodel.simulate(Parameters()).summary
+    assert {k: again[k] for k in ("revolutions", "rhs_evaluations")} == {
+        k: runs().summary[k] for k in ("revolutions", "rhs_evaluations")}  # fmt: skip
 
 
 @pytest.mark.parametrize("bad", [dict(warmup_method="euler"), dict(warmup_max=-1), dict(q_floor=0.0),
@@ -674,12 +690,13 @@ def cold_runs(runs):
     from rvmodel import solver
 
     out = {}
-    no_warm_up = dataclasses.replace(solver.DEFAULT_POLICY, warmup_max=0, warmup_max_clearance=0)
+    cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)  # the cold start and warm-up (NR-8)
+    no_warm_up = dataclasses.replace(cold, warmup_max=0, warmup_max_clearance=0)
     for kw, name in zip(WARM_CASES, WARM_IDS, strict=True):
         plain = rvmodel.simulate(Parameters(**kw), policy=no_warm_up)
         # tight in both: revolutions repeat only to the integration noise (BDF: 1-5 × rtol)
         tight = rvmodel.simulate(Parameters(**kw, rtol=1e-7, steady_tol=1e-6, max_revolutions=80))
-        out[name] = (runs(**kw), plain, tight)
+        out[name] = (rvmodel.simulate(Parameters(**kw), policy=cold), plain, tight)
     return out
 
 
@@ -727,10 +744,13 @@ def test_no_warm_up_at_constant_speed(runs):
 
 @pytest.mark.parametrize("name", WARM_IDS)
 def test_warm_start_from_a_nearby_point_gives_the_same_state_sooner(cold_runs, name):
+    from rvmodel import solver
+
+    cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)  # the table is preferred (NR-14)
     warm, plain, tight = cold_runs[name]
     p = warm.params
     near = rvmodel.simulate(p.replace(speed_rpm=1.1 * p.speed_rpm, inlet_pressure_bar_g=0.95 * p.inlet_pressure_bar_g))
-    r = rvmodel.simulate(p, start=near)
+    r = rvmodel.simulate(p, start=near, policy=cold)
     assert r.summary["warm_started"] and r.summary["warmup_revolutions"] == 0
     assert _distance(r, tight) < 3 * p.steady_tol
     assert r.summary["rhs_evaluations"] < plain.summary["rhs_evaluations"]
@@ -744,11 +764,13 @@ def test_a_start_that_is_not_a_result_is_refused():
 
 def test_warm_start_from_another_state_layout_is_ignored(runs):
     """A Type-II or clearance result cannot seed a Type-I rigid run: it starts cold, and says so."""
+    from rvmodel import solver
     from rvmodel.solver import warm_start
 
+    cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)  # the cold start of before (NR-8)
     base, other = Parameters(), runs(variant="II")
     assert warm_start(other, base) is None
-    r = rvmodel.simulate(base, start=other)
+    r = rvmodel.simulate(base, start=other, policy=cold)
     assert not r.summary["warm_started"] and r.summary["warmup_revolutions"] >= 1
     assert _distance(r, runs()) < 3 * base.steady_tol
 
@@ -778,7 +800,8 @@ def test_warm_start_gives_the_newborn_pocket_this_runs_inlet_gas(runs, monkeypat
 
     old = runs(inlet_pressure_bar_g=2.0)
     monkeypatch.setattr(solver, "run_revolution", spy)
-    rvmodel.simulate(Parameters(), start=old)
+    cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)  # the table is preferred (NR-14)
+    rvmodel.simulate(Parameters(), start=old, policy=cold)
     cold = solver.initial_state(solver.Setup(Parameters()))
     for i in (STATE.MS, STATE.TS):
         assert first[0][i] == pytest.approx(cold[i], rel=1e-12)
