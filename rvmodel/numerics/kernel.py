@@ -58,6 +58,12 @@ def contact_state(theta, y, P):
 def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     """dy/dθ at rotor angle θ (rad, 0..2π of the current revolution) into ``dy``.
 
+    One long function on purpose (about 200 lines, the longest in the package): it only
+    assembles the sub-models of ``rvmodel.physics`` in the order of the equations, and each
+    of its blocks writes the state and output slots the next ones read. It is the inner loop
+    (a few thousand calls a revolution): every array is read on its main line (see below),
+    which a split into helpers taking the arrays would give up.
+
     ``aux`` receives pressures, volumes, torques and flows (layout.AUX); ``st_s`` and
     ``st_d`` are work arrays (fluid.NQ,) for the two chamber property sets.
 
@@ -71,7 +77,7 @@ def rhs(theta, y, P, grid, props, transport, dy, aux, st_s, st_d, lock):
     the right-hand side is continuous there (the flow is zero) but its slope jumps by
     dṁ/dp · Δh, which near an open port (large dṁ/dp) is a kink the step control trips
     over. The step control sees a smooth function if each step holds the directions of its
-    start (integrator, "Flow reversals"). A held direction differs from the free one only
+    start (rosenbrock, "Flow reversals"). A held direction differs from the free one only
     where a stage, or the step's own end, is past a reversal; outputs and step ends are
     evaluated free.
     """
