@@ -5,19 +5,25 @@ side's to the other's: the right-hand side is continuous there but its slope jum
 integrator holds each direction over a step so that its stages see one smooth function.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
+import rvmodel
 from rvmodel.numerics import layout as L
 from rvmodel.numerics.kernel import FREE, rhs
 from rvmodel.physics import fluid
-from rvmodel.solver import Setup, run_revolution
+from rvmodel.solver import DEFAULT_POLICY, Setup, run_revolution
 
 
-@pytest.fixture
-def prototype(simulated):
-    """The default prototype's run record with Rodas4: the start the bounds were measured from."""
-    return simulated(method="rodas4").run
+@pytest.fixture(scope="module")
+def prototype():
+    """The default prototype's run record with Rodas4 from the cold start and warm-up: the start
+    the bounds were measured from (from the table of periodic states the last revolution begins
+    one revolution less settled, and the held and free discharge books differ by 5e-5)."""
+    cold = dataclasses.replace(DEFAULT_POLICY, table_start=False)
+    return rvmodel.simulate(rvmodel.Parameters(), method="rodas4", policy=cold).run
 
 
 def _eval(run, theta, y, lock):

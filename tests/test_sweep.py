@@ -29,7 +29,9 @@ GRID = {"inlet_pressure_bar_g": [2.0, 3.0], "speed_rpm": [120.0, 240.0]}
 FAILING = [
     {"speed_rpm": 240.0, "rotor_radius_mm": 29.0},
     {"speed_rpm": 240.0, "rotor_radius_mm": 36.0},
-    {"speed_rpm": 240.0, "max_revolutions": 2},
+    # off the table of periodic states (a changed cut-off): from the cold start this point needs
+    # 1 + 4 revolutions, so 2 are too few (from the table the default point needs only 2)
+    {"speed_rpm": 240.0, "max_revolutions": 2, "inlet_cutoff_deg": 60.0},
 ]
 
 
