@@ -9,4 +9,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/venv.sh
 python -m pip install -q -e ".[test]" -c constraints.txt  # the tested versions are the pinned ones (Dockerfile)
+# compile the model once into numba's disk cache (a no-op when it is there), so that the two
+# workers load it instead of both compiling the same code at once
+python -c "import rvmodel; rvmodel.simulate(rvmodel.Parameters())" || echo "the model did not run; the tests will say why" >&2
 python -m pytest -n "${RVMODEL_TEST_WORKERS:-2}" --durations=25 "$@"

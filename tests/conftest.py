@@ -54,6 +54,33 @@ CHROMIUM_ARGS = [
 LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws://localhost")
 
 
+# --- tests that compare latencies run with the other worker paused -----------------------------
+@pytest.fixture(autouse=True)
+def _machine_share(request, tmp_path_factory):
+    """Under pytest-xdist, a test marked ``alone`` runs while no other worker runs a test.
+
+    Such a test compares response times during a compile with those after it, on the same
+    machine; the other worker's tests (a model run, a browser page) would load one half and
+    not the other. A lock file in the workers' shared temporary folder, taken shared by every
+    test and exclusively by an ``alone`` one; a second "gate" lock, held by the ``alone`` test
+    while it waits, keeps the other worker from starting new tests meanwhile. In a single
+    process (no workers) nothing is locked.
+    """
+    if not os.environ.get("PYTEST_XDIST_WORKER"):
+        yield
+        return
+    import fcntl
+
+    root = tmp_path_factory.getbasetemp().parent
+    alone = request.node.get_closest_marker("alone") is not None
+    with open(root / "rvmodel-tests.gate", "a") as gate, open(root / "rvmodel-tests.share", "a") as share:
+        fcntl.flock(gate, fcntl.LOCK_EX)
+        fcntl.flock(share, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+        if not alone:
+            fcntl.flock(gate, fcntl.LOCK_UN)
+        yield  # the files' closing releases both locks
+
+
 # --- model runs shared by the session ------------------------------------------------------------
 @pytest.fixture(scope="session")
 def simulated():

@@ -116,6 +116,7 @@ def _shown_run_time_s(page) -> float:
 @pytest.mark.server
 @pytest.mark.browser
 @pytest.mark.slow
+@pytest.mark.alone
 def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
     url, log_path, t0 = cold_server
     base = url.rsplit("/", 1)[0]
@@ -161,13 +162,7 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
         # a static file: the 1 s of the issue (a few ms when the loop is free); a whole new
         # session's page: its build's own cost grows with the machine's load (see above)
         bound = LATENCY_S if kind == "static" else max(LATENCY_S, 3.0 * ref + 1.0)
-        # the typical answer within the bound and none beyond twice it: a server frozen by the
-        # compile (the bug this guards) answers nothing for the compile's 20-200 s, while one
-        # page of several can meet a busy scheduler slice (seen: 7.3 s among 3.7-3.9 s at
-        # load 5.6 with other engineers' runs beside it)
-        worst, typical = max(during[kind]), statistics.median(during[kind])
-        assert typical <= bound and worst <= 2.0 * bound, (
-            f"{kind} took {typical:.2f} s (median) and {worst:.2f} s (worst) during the compile (bound {bound:.2f} s)")
+        assert max(during[kind]) <= bound, f"{kind} took {max(during[kind]):.2f} s during the compile (bound {bound:.2f} s)"
     assert "Traceback" not in log_path.read_text()
     assert not [e for e in errors if "pageerror" in e], errors
 
