@@ -1,16 +1,16 @@
 """Compiling the BDF integrator beside a cold start, in a second process.
 
-A cold default run needs both integrators: the Rosenbrock one (``integrator.integrate``)
+A cold default run needs both integrators: the Rosenbrock one (``rosenbrock.integrate``)
 for the warm-up revolution and the BDF one (``bdf.integrate_bdf``) for the accurate
-revolutions. Compiled in one interpreter they come one after the other (numba compiles
-under one lock). When the BDF integrator is not in the disk cache, :func:`start` has a
-child process compile it into the cache, by one call with the argument types of a real
-run that stops at once, while this process builds the property tables, compiles the
-Rosenbrock integrator (on the right-hand side the child compiled first and put in the
-cache: :func:`wait_rhs`) and runs the warm-up; :func:`wait`, before the first BDF revolution,
-waits for the child, and this process then loads the BDF integrator from the cache.
-The wall time of a cold start on two cores falls by about the smaller integrator's
-compile (docs/first-start.md).
+revolutions, both built for the expander in ``numerics.expander``. Compiled in one
+interpreter they come one after the other (numba compiles under one lock). When the BDF
+integrator is not in the disk cache, :func:`start` has a child process compile it into the
+cache, by one call with the argument types of a real run that stops at once, while this
+process builds the property tables, compiles the Rosenbrock integrator (on the right-hand
+side the child compiled first and put in the cache: :func:`wait_rhs`) and runs the
+warm-up; :func:`wait`, before the first BDF revolution, waits for the child, and this process
+then loads the BDF integrator from the cache. The wall time of a cold start on two cores
+falls by about the smaller integrator's compile (docs/first-start.md).
 
 Nothing changes where there is no disk cache, with ``NUMBA_DISABLE_JIT=1``, with a filled
 cache, or if the child fails: this process then compiles what it needs itself.
@@ -25,7 +25,7 @@ import threading
 import time
 
 from . import _jit
-from .numerics.bdf import integrate_bdf
+from .numerics.expander import integrate_bdf
 from .numerics.kernel import rhs
 
 #: Longest wait for the child (s); after it the child is stopped and this process compiles.

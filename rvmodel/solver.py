@@ -19,8 +19,8 @@ import numpy as np
 
 from . import _aside
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
+from .numerics import expander
 from .numerics import rosenbrock as I
-from .numerics.bdf import integrate_bdf
 from .numerics.layout import (
     AUX,
     COUNT,
@@ -41,6 +41,7 @@ from .numerics.layout import (
     VARIANT,
     pack,
 )  # fmt: skip
+from .numerics.problem import outputs, settings
 from .parameters import P_ATM_BAR, Parameters
 from .physics import fluid
 from .physics.contact import damping_ratio
@@ -247,12 +248,13 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
             raise RunStopped(f"stopped in revolution {revolution}")
     else:
         _aside.wait_rhs(stop)  # the right-hand side that process compiled first
-    integrate = integrate_bdf if name == "bdf" else I.integrate  # (BDF takes, and ignores, a tableau)
-    status = integrate(
-        y0, TWO_PI, N_OUT, P, (s.tab.grid, s.tab.props, s.tab.transport), rtol, s.floor, s.n_dyn, h_init,
-        I.method_args(I.METHOD_NAMES.get(name, I.METHOD_RODAS4)), s.breaks(), bool(hold_flows), stop, out_y,
-        out_aux, events, counts, extremes, trace,
-    )  # fmt: skip
+    st = settings(TWO_PI, N_OUT, rtol, s.floor, s.n_dyn, h_init, s.breaks(), hold_flows, stop)
+    out = outputs(out_y, out_aux, events, counts, extremes, trace)
+    args = expander.args(P, s.tab, s.n_dyn)
+    if name == "bdf":
+        status = expander.integrate_bdf(y0, st, args, out)
+    else:
+        status = expander.integrate(y0, st, args, I.method_args(I.METHOD_NAMES.get(name, I.METHOD_RODAS4)), out)
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
     if status != STATUS.OK:

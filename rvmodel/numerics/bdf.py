@@ -36,25 +36,27 @@ their outputs from one free right-hand side there.
 
 from __future__ import annotations
 
+from collections import namedtuple
+
 import numpy as np
 
-from .._jit import inline_jit, jit
-from .kernel import FREE, contact_state, rhs
-from .layout import AUX, COUNT, EXTREME, N_AUX, N_DYN_RIGID, N_STATE, STATUS
+from .._jit import inline_jit
+from .layout import COUNT, EXTREME, STATUS, slots
+from .problem import build, make_workspace, named_outputs, named_settings
 from .rosenbrock import (
     H_MIN,
     N_INSIDE,
     _begin,
     _clip_step,
     _dense_row,
+    _end_rhs,
+    _end_rows,
     _finish_step,
-    _hold_directions,
     _iteration_matrix,
     _jacobian,
     _lu_solve,
-    _physical,
     _sample_point,
-    _workspace,
+    _trace_row,
     _write_output,
 )
 
@@ -156,15 +158,15 @@ def _nordsieck_state(s, z, q, out):
 
 
 @inline_jit
-def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, floor, counts, work):
+def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     """The Newton iteration of one step; returns (converged, its last update's norm).
 
-    On return ``y`` = z₀ + l₀ e is the corrected state, ``f`` the right-hand side at the
-    iterate before the last correction. The integrals take the same linearised update as the dynamic states
-    (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as the mass books hold to
-    round-off whether or not the iteration has fully converged.
+    On return ``ws.ynew`` = z₀ + l₀ e is the corrected state, ``bw.fit`` the right-hand side
+    at the iterate before the last correction. The integrals take the same linearised update
+    as the dynamic states (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as
+    the mass books hold to round-off whether or not the iteration has fully converged.
     """
-    ytmp, f1, aux, st_s, st_d, _ = work
+    z, e, y, f, f1, jac, floor, nd = bw.z, bw.e, ws.ynew, bw.fit, ws.f1, ws.jac, st.floor, st.nd
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -176,13 +178,13 @@ def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, flo
     conit = 0.5 / (q + 2)
     tesco = (q + 1) / l0
     for m in range(MAX_NEWTON):
-        if not _physical(y):
+        if not pb.physical(y):
             return False, np.inf
-        rhs(theta1, y, P, tab[0], tab[1], tab[2], f, aux, st_s, st_d, lock)
+        pb.rhs(theta1, y, args, f, ws.aux_tmp, ws.scratch, ws.lock)
         counts[COUNT.RHS] += 1
         for i in range(nd):
             f1[i] = (h * f[i] - z[1, i] - e[i]) / hl0  # (I/(h l0) − J) δ = r/(h l0)
-        _lu_solve(lu, piv, f1, nd)
+        _lu_solve(ws.lu, ws.piv, f1, nd)
         for i in range(nd):
             e[i] += f1[i]
             y[i] = z[0, i] + l0 * e[i]
@@ -197,7 +199,7 @@ def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, flo
             crate = max(0.2 * crate, dlt / del_prev)
         dcon = dlt * min(1.0, 1.5 * crate) / (tesco * conit)
         if dcon <= 1.0:
-            return _physical(y), dlt
+            return pb.physical(y), dlt
         if m > 0 and dlt > 2.0 * del_prev:
             return False, dlt
         del_prev = dlt
@@ -205,38 +207,38 @@ def _correct(theta1, h, q, z, e, y, f, nd, P, tab, lock, jac, lu, piv, rtol, flo
 
 
 @inline_jit
-def _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux_end, ynew, P, tab, out_y, out_aux, extremes, counts,
-                 ydense, dy, work):  # fmt: skip
+def _accept_rows(pb, j_out, theta_new, h, z, q, ws, st, args, out):
     """Output rows in (θ_new − h, θ_new] from the Nordsieck polynomial; returns the next row."""
-    while j_out <= n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
+    d_out = st.d_out
+    while j_out <= st.n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
         t_out = j_out * d_out
         if abs(t_out - theta_new) <= 1e-12 * d_out:
-            _write_output(j_out, ynew, aux_end, out_y, out_aux)
+            _write_output(j_out, ws.ynew, ws.aux, out)
         else:
-            _nordsieck_state((t_out - theta_new) / h, z, q, ydense)
-            _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work)
+            _nordsieck_state((t_out - theta_new) / h, z, q, ws.ydense)
+            _dense_row(pb, j_out, t_out, ws, args, out)
         j_out += 1
     return j_out
 
 
 @inline_jit
-def _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work):
-    """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
+def _sample_inside(pb, theta_new, h, z, q, ws, args, out):
+    """What the problem observes inside a step at N_INSIDE points of its polynomial."""
     for k in range(1, N_INSIDE + 1):
         s = k / (N_INSIDE + 1.0) - 1.0
-        _nordsieck_state(s, z, q, ydense)
-        _sample_point(theta_new + s * h, ydense, P, tab, extremes, dy, work)
+        _nordsieck_state(s, z, q, ws.ydense)
+        _sample_point(pb, theta_new + s * h, ws, args, out)
 
 
 @inline_jit
-def _peak_inside(theta_new, h, z, q, P, d_start, ydense):
-    """Whether the contact force may peak between a step's ends: the penetration δ (m) at the
-    step's middle (from the step's polynomial z, no right-hand side) is off the chord of δ
-    at its ends (d_start at θ_new − h, rad) by more than PEAK_BULGE of the largest of the
-    three."""
-    d_end, _ = contact_state(theta_new, z[0], P)
+def _peak_inside(pb, theta_new, h, z, q, args, d_start, ydense):
+    """Whether the contact force may peak between a step's ends: the problem's contact depth
+    (the expander: the penetration δ, m) at the step's middle (from the step's polynomial z,
+    no right-hand side) is off the chord of δ at its ends (d_start at θ_new − h) by more than
+    PEAK_BULGE of the largest of the three."""
+    d_end = pb.contact_depth(theta_new, z[0], args)
     _nordsieck_state(-0.5, z, q, ydense)
-    d_mid, _ = contact_state(theta_new - 0.5 * h, ydense, P)
+    d_mid = pb.contact_depth(theta_new - 0.5 * h, ydense, args)
     scale = max(abs(d_start), abs(d_end), abs(d_mid))
     return abs(d_mid - 0.5 * (d_start + d_end)) > PEAK_BULGE * scale
 
@@ -269,159 +271,216 @@ def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise):
     return r_down, q - 1
 
 
+# --- the loop's pieces: attempt, error test, accept, order and step change ------------------
+#: The loop's integer and float scalars between its pieces (named slots of two arrays):
+#: order q, steps at this (h, q), error test failures in a row, the Jacobian's age (steps),
+#: whether it is fresh, whether to restart at order 1, the next corner, the next output row;
+#: the angle θ (rad) at the step's start, the step h (rad), h l₀ of the iteration matrix,
+#: the attempted step's end θ₁ (rad), its error norm.
+IC = slots("IC", ["Q", "STEPS_AT", "FAILS", "JAC_AGE", "JAC_FRESH", "RESTART", "I_BREAK", "J_OUT"])
+FC = slots("FC", ["THETA", "H", "HL_LU", "THETA1", "DSM"])
+
+#: The BDF loop's own arrays: the Nordsieck array z (MAX_ORDER + 2, n) and its copy before a
+#: step, the step's correction e and the last accepted one's, the right-hand side of the
+#: Newton iteration.
+BdfWork = namedtuple("BdfWork", "z z_saved e e_prev fit")
+
+
 @inline_jit
-def _trace_row(trace, n_try, theta, h, err):
-    """Record an attempted step (error inf: the iteration did not converge; no worst state)."""
-    if n_try < trace.shape[0]:
-        trace[n_try, 0] = theta
-        trace[n_try, 1] = h
-        trace[n_try, 2] = err
-        trace[n_try, 3] = -1.0
+def _start(pb, y0, st, args, out):
+    """The workspaces, the first row and the scalars of the first step."""
+    ws = make_workspace(pb, y0, st.nd)
+    n = y0.shape[0]
+    bw = BdfWork(np.zeros((MAX_ORDER + 2, n)), np.zeros((MAX_ORDER + 2, n)), np.zeros(n), np.zeros(n), np.empty(n))
+    ic = np.zeros(IC.N, dtype=np.int64)
+    fc = np.zeros(FC.N)
+    ic[IC.I_BREAK] = _begin(pb, ws, st, args, out)
+    ic[IC.J_OUT] = 1
+    fc[FC.H] = min(st.h_init, st.d_out)
+    ic[IC.Q] = 1
+    ic[IC.RESTART] = 1
+    ic[IC.JAC_AGE] = JAC_AGE_MAX
+    fc[FC.HL_LU] = -1.0
+    return ws, bw, ic, fc
 
 
-@jit
-def integrate_bdf(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, hold, stop,
-                  out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
-    """As rosenbrock.integrate (same arguments and outputs; ``method`` is ignored), by BDF.
+@inline_jit
+def _attempt(pb, ws, bw, st, args, out, ic, fc, rtol):
+    """One attempted step from θ: a restart at order 1 if due, the step clipped at the next
+    corner, a fresh Jacobian if due, the iteration matrix, the prediction and the Newton
+    correction. Returns whether the iteration converged (fc[THETA1]: the step's end)."""
+    z, n = bw.z, ws.y.shape[0]
+    theta, h = fc[FC.THETA], fc[FC.H]
+    if ic[IC.RESTART]:  # order 1 from the current state: z₀ = y, z₁ = h f
+        ic[IC.Q] = 1
+        for i in range(n):
+            z[0, i] = ws.y[i]
+            z[1, i] = h * ws.f0[i]
+        ic[IC.STEPS_AT] = 0
+        ic[IC.RESTART] = 0
+    q = ic[IC.Q]
+    h_clip, t_next, hit = _clip_step(theta, h, st, ic[IC.I_BREAK])
+    if h_clip != h:
+        _rescale(z, q, h_clip / h, n)
+        h = h_clip
+        ic[IC.STEPS_AT] = 0
+    if ic[IC.JAC_AGE] >= JAC_AGE_MAX:
+        out.counts[COUNT.RHS] += _jacobian(pb, theta, ws, st, args, False)
+        out.counts[COUNT.JACOBIANS] += 1
+        ic[IC.JAC_AGE] = 0
+        ic[IC.JAC_FRESH] = 1
+        fc[FC.HL_LU] = -1.0
+    if h * EL[q, 0] != fc[FC.HL_LU]:
+        _iteration_matrix(ws.jac, h, EL[q, 0], st.nd, ws.lu, ws.piv)
+        fc[FC.HL_LU] = h * EL[q, 0]
+    _copy_rows(z, bw.z_saved, q + 1, n)
+    _predict(z, q, n)
+    fc[FC.H] = h
+    fc[FC.THETA1] = t_next if hit else theta + h
+    ok, _ = _correct(pb, fc[FC.THETA1], h, q, ws, bw, st, args, rtol, out.counts)
+    return ok
 
-    In ``trace`` an error of inf marks a step whose Newton iteration did not converge (or
-    left the physical range); the worst-state column is -1 throughout.
+
+@inline_jit
+def _newton_failed(pb, ws, bw, out, ic, fc):
+    """After an iteration that did not converge: back to z, first a fresh Jacobian at the same
+    step, then a shorter step. Returns STATUS.OK to go on, else why the run ends."""
+    _trace_row(out, fc[FC.THETA], fc[FC.H], np.inf, -1.0)
+    q, n = ic[IC.Q], ws.y.shape[0]
+    _copy_rows(bw.z_saved, bw.z, q + 1, n)
+    out.counts[COUNT.REJECTED] += 1
+    if not ic[IC.JAC_FRESH]:
+        ic[IC.JAC_AGE] = JAC_AGE_MAX
+    else:
+        _rescale(bw.z, q, NEWTON_FAIL_FACTOR, n)
+        fc[FC.H] *= NEWTON_FAIL_FACTOR
+        ic[IC.STEPS_AT] = 0
+    if fc[FC.H] < H_MIN:  # did not converge down to the smallest step
+        return STATUS.STEP_UNDERFLOW if pb.physical(ws.ynew) else STATUS.RANGE
+    return STATUS.OK
+
+
+@inline_jit
+def _error_test(ws, bw, st, out, ic, fc, rtol):
+    """The local error estimate l₀ ‖e‖/(q + 1) of a converged step (fc[DSM]); whether it passes.
+    A step that fails goes back to z with a shorter step and maybe a lower order, or after
+    RESTART_AFTER failures in a row restarts at order 1 with a tenth of the step."""
+    q = ic[IC.Q]
+    dsm = _norm(bw.e, ws.ynew, rtol, st.floor, st.nd) * EL[q, 0] / (q + 1)
+    fc[FC.DSM] = dsm
+    _trace_row(out, fc[FC.THETA], fc[FC.H], dsm, -1.0)
+    if dsm <= 1.0:
+        return True
+    n = ws.y.shape[0]
+    _copy_rows(bw.z_saved, bw.z, q + 1, n)
+    out.counts[COUNT.REJECTED] += 1
+    ic[IC.FAILS] += 1
+    if ic[IC.FAILS] >= RESTART_AFTER:
+        fc[FC.H] *= 0.1
+        ic[IC.RESTART] = 1
+        ic[IC.FAILS] = 0
+    else:
+        ratio, q = _order_change(q, dsm, bw.e, bw.e, bw.z, ws.y, rtol, st.floor, st.nd, False)
+        ratio = min(MAX_AFTER_REJECT, max(MIN_FACTOR, ratio))
+        _rescale(bw.z, q, ratio, n)
+        fc[FC.H] *= ratio
+        ic[IC.Q] = q
+    ic[IC.STEPS_AT] = 0
+    return False
+
+
+@inline_jit
+def _accept_step(pb, ws, bw, st, args, out, ic, fc):
+    """A step that passed: z ← z + l e, the end's right-hand side, the output rows, the samples
+    inside (if the problem is in contact and its depth bulges), the step's end recorded."""
+    z, e, q, n = bw.z, bw.e, ic[IC.Q], ws.y.shape[0]
+    h = fc[FC.H]
+    ic[IC.FAILS] = 0
+    for j in range(q + 1):
+        lj = EL[q, j]
+        for i in range(n):
+            z[j, i] += lj * e[i]
+    theta_new = fc[FC.THETA1]
+    _end_rhs(pb, theta_new, ws, args, out)
+    ic[IC.J_OUT] = _accept_rows(pb, ic[IC.J_OUT], theta_new, h, z, q, ws, st, args, out)
+    if pb.in_contact(ws.aux, args, ws.contact) and _peak_inside(pb, theta_new, h, z, q, args, ws.contact[0],
+                                                                 ws.ydense):  # fmt: skip
+        _sample_inside(pb, theta_new, h, z, q, ws, args, out)
+        out.counts[COUNT.RHS] += N_INSIDE
+    ic[IC.I_BREAK] = _finish_step(pb, theta_new, ws, st, args, out, ic[IC.I_BREAK])
+    fc[FC.THETA] = theta_new
+    ic[IC.JAC_AGE] += 1
+    ic[IC.JAC_FRESH] = 0
+    if st.hold:
+        pb.hold(ws.aux, args, ws.lock)
+    ic[IC.STEPS_AT] += 1
+
+
+@inline_jit
+def _order_and_step(ws, bw, st, out, ic, fc, rtol):
+    """After q + 1 steps at one (h, q): the order among q − 1, q, q + 1 that allows the longest
+    step, and that step (unless the gain is below MIN_CHANGE)."""
+    z, e, q, n = bw.z, bw.e, ic[IC.Q], ws.y.shape[0]
+    if ic[IC.STEPS_AT] > q:  # time to consider a new step and order
+        ratio, q_new = _order_change(q, fc[FC.DSM], e, bw.e_prev, z, ws.y, rtol, st.floor, st.nd, True)
+        if ratio >= MIN_CHANGE:
+            ratio = min(ratio, MAX_GROWTH)
+            if q_new > q:  # the new column from this step's correction: z_{q+1} ≈ l_q e/(q + 1)
+                lq = EL[q, q] / (q + 1)
+                for i in range(n):
+                    z[q + 1, i] = lq * e[i]
+            ic[IC.Q] = q_new
+            _rescale(z, q_new, ratio, n)
+            fc[FC.H] *= ratio
+        ic[IC.STEPS_AT] = 0
+    for i in range(n):
+        bw.e_prev[i] = e[i]
+    out.extremes[EXTREME.H_LAST] = fc[FC.H]
+
+
+#: The problem a template is built for (problem.build sets it in the built copy's globals).
+PB = None
+
+
+def _bdf_loop(y0, settings, args, outputs):
+    """As rosenbrock's loop (same records and outputs, no tableau), by BDF: the template of
+    :func:`make_integrate_bdf`.
+
+    In ``out.trace`` an error of inf marks a step whose Newton iteration did not converge
+    (or left the physical range); the worst-state column is -1 throughout.
     """
-    rtol = rtol * RTOL_FACTOR
-    n = N_STATE
-    z = np.zeros((MAX_ORDER + 2, n))
-    z_saved = np.zeros((MAX_ORDER + 2, n))
-    e = np.zeros(n)
-    e_prev = np.zeros(n)
-    y = y0.copy()
-    ynew = np.empty(n)
-    f0 = np.empty(n)
-    fnew = np.empty(n)
-    fit = np.empty(n)
-    ydense = np.empty(n)
-    dy = np.empty(n)
-    aux = np.empty(N_AUX)
-    lock = FREE.copy()
-    work, jac, lu, piv = _workspace(n)
-    contact_prev = np.zeros(2)
-    knocks = nd > N_DYN_RIGID
-    d_out = theta_end / n_out
-
-    theta = 0.0
-    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work,
-                     hold, lock)  # fmt: skip
-    j_out = 1
-    h = min(h_init, d_out)
-    q = 1
-    restart = True
-    jac_age = JAC_AGE_MAX
-    jac_fresh = False
-    hl_lu = -1.0
-    steps_at = 0  # steps taken at this (h, q)
-    fails = 0
-    while theta < theta_end:
-        if stop[0] != 0:
+    st, out = named_settings(settings), named_outputs(outputs)
+    rtol = st.rtol * RTOL_FACTOR
+    ws, bw, ic, fc = _start(PB, y0, st, args, out)
+    while fc[FC.THETA] < st.theta_end:
+        if st.stop[0] != 0:
             return STATUS.STOPPED
-        if restart:  # order 1 from the current state: z₀ = y, z₁ = h f
-            q = 1
-            for i in range(n):
-                z[0, i] = y[i]
-                z[1, i] = h * f0[i]
-            steps_at = 0
-            restart = False
-        h_clip, t_next, hit = _clip_step(theta, h, breaks, i_break, theta_end, d_out)
-        if h_clip != h:
-            _rescale(z, q, h_clip / h, n)
-            h = h_clip
-            steps_at = 0
-        if jac_age >= JAC_AGE_MAX:
-            counts[COUNT.RHS] += _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work, False)
-            counts[COUNT.JACOBIANS] += 1
-            jac_age = 0
-            jac_fresh = True
-            hl_lu = -1.0
-        if h * EL[q, 0] != hl_lu:
-            _iteration_matrix(jac, h, EL[q, 0], nd, lu, piv)
-            hl_lu = h * EL[q, 0]
-        _copy_rows(z, z_saved, q + 1, n)
-        _predict(z, q, n)
-        theta1 = t_next if hit else theta + h
-        ok, _ = _correct(theta1, h, q, z, e, ynew, fit, nd, P, tab, lock, jac, lu, piv, rtol, floor, counts, work)
-        n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
-        if not ok:
-            _copy_rows(z_saved, z, q + 1, n)
-            counts[COUNT.REJECTED] += 1
-            _trace_row(trace, n_try, theta, h, np.inf)
-            if not jac_fresh:
-                jac_age = JAC_AGE_MAX  # first a fresh Jacobian at the same step
-            else:
-                _rescale(z, q, NEWTON_FAIL_FACTOR, n)
-                h *= NEWTON_FAIL_FACTOR
-                steps_at = 0
-            if h < H_MIN:  # did not converge down to the smallest step
-                return STATUS.STEP_UNDERFLOW if _physical(ynew) else STATUS.RANGE
+        if not _attempt(PB, ws, bw, st, args, out, ic, fc, rtol):
+            status = _newton_failed(PB, ws, bw, out, ic, fc)
+            if status != STATUS.OK:
+                return status
             continue
-        dsm = _norm(e, ynew, rtol, floor, nd) * EL[q, 0] / (q + 1)
-        _trace_row(trace, n_try, theta, h, dsm)
-        if dsm > 1.0:  # error test failed: back to z, a shorter step (and maybe a lower order)
-            _copy_rows(z_saved, z, q + 1, n)
-            counts[COUNT.REJECTED] += 1
-            fails += 1
-            if fails >= RESTART_AFTER:
-                h *= 0.1
-                restart = True
-                fails = 0
-            else:
-                ratio, q = _order_change(q, dsm, e, e, z, y, rtol, floor, nd, False)
-                ratio = min(MAX_AFTER_REJECT, max(MIN_FACTOR, ratio))
-                _rescale(z, q, ratio, n)
-                h *= ratio
-            steps_at = 0
-            if h < H_MIN:
+        if not _error_test(ws, bw, st, out, ic, fc, rtol):
+            if fc[FC.H] < H_MIN:
                 return STATUS.STEP_UNDERFLOW
             continue
-        # accepted: z ← z + l e
-        fails = 0
-        for j in range(q + 1):
-            lj = EL[q, j]
-            for i in range(n):
-                z[j, i] += lj * e[i]
-        theta_new = theta1
-        rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], work[5])
-        counts[COUNT.RHS] += 1
-        j_out = _accept_rows(j_out, n_out, d_out, theta_new, h, z, q, aux, ynew, P, tab, out_y, out_aux, extremes,
-                             counts, ydense, dy, work)  # fmt: skip
-        if (
-            knocks
-            and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0)
-            and _peak_inside(theta_new, h, z, q, P, contact_prev[0], ydense)
-        ):
-            _sample_inside(theta_new, h, z, q, P, tab, extremes, ydense, dy, work)
-            counts[COUNT.RHS] += N_INSIDE
-        i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,
-                               events, contact_prev)  # fmt: skip
-        theta = theta_new
-        jac_age += 1
-        jac_fresh = False
-        if hold:
-            _hold_directions(aux, P, lock)
-        steps_at += 1
-        if steps_at > q:  # time to consider a new step and order
-            ratio, q_new = _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, True)
-            if ratio >= MIN_CHANGE:
-                ratio = min(ratio, MAX_GROWTH)
-                if q_new > q:  # the new column from this step's correction: z_{q+1} ≈ l_q e/(q + 1)
-                    lq = EL[q, q] / (q + 1)
-                    for i in range(n):
-                        z[q + 1, i] = lq * e[i]
-                q = q_new
-                _rescale(z, q, ratio, n)
-                h *= ratio
-            steps_at = 0
-        for i in range(n):
-            e_prev[i] = e[i]
-        extremes[EXTREME.H_LAST] = h
-    while j_out <= n_out:  # round-off at the end: the last row is the end state
-        _write_output(j_out, y, aux, out_y, out_aux)
-        j_out += 1
+        _accept_step(PB, ws, bw, st, args, out, ic, fc)
+        _order_and_step(ws, bw, st, out, ic, fc, rtol)
+    _end_rows(ws, st, out, ic[IC.J_OUT])
     return STATUS.OK
+
+
+def make_integrate_bdf(problem, qualname: str):
+    """The compiled BDF loop for ``problem`` (problem.make_problem), named ``qualname``:
+    ``integrate_bdf(y0, settings, args, outputs) -> status`` (see :func:`_bdf_loop`)."""
+    return build(_bdf_loop, problem, qualname)
+
+
+def __getattr__(name):
+    # ``bdf.integrate_bdf``: the expander's loop (built in numerics.expander, which imports
+    # this module), kept under its old name for the dashboard's warm-up and the tests
+    if name == "integrate_bdf":
+        from .expander import integrate_bdf
+
+        return integrate_bdf
+    raise AttributeError(name)

@@ -56,11 +56,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_jit, jit
-from ..physics import fluid
-from ..physics.contact import KNOCK_SPEED_MIN
-from .kernel import FREE, contact_state, rhs
-from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN, N_DYN_RIGID, N_POSITIVE, N_STATE, PARAM, STATUS
+from .._jit import inline_jit
+from .layout import COUNT, EXTREME, STATUS
+from .problem import build, make_workspace, named_outputs, named_settings
 
 # --- step-size control (Hairer & Wanner II, §IV.8) ----------------------------------------
 #: Safety factor on the optimal step from the error estimate.
@@ -214,24 +212,30 @@ def _lu_solve(lu, piv, b, n):
 
 
 # --- pieces of a step ---------------------------------------------------------------------
+# The functions below take the problem's hooks (``pb``, problem.make_problem) and the loop's
+# records (``ws`` problem.Workspace, ``st`` problem.Settings, ``out`` problem.Outputs,
+# ``args`` the problem's own arguments); the loop itself is a template built per problem
+# (problem.build), so none of them names the expander.
 @inline_jit
-def _jacobian(theta, y, f0, nd, floor, h_theta, P, tab, lock, jac, work, with_theta=True):
-    """Forward differences: jac[:, :nd] = ∂f/∂y over the nd dynamic states, jac[:, nd] = ∂f/∂θ
-    (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton iteration does not).
-    Returns the number of right-hand sides it took."""
-    ytmp, f1, aux, st_s, st_d, _ = work
+def _jacobian(pb, theta, ws, st, args, with_theta=True):
+    """Forward differences at (θ, ws.y): jac[:, :nd] = ∂f/∂y over the nd dynamic states,
+    jac[:, nd] = ∂f/∂θ (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton
+    iteration does not), with the held directions. Returns the number of right-hand sides
+    it took."""
+    ytmp, f1, y, f0, jac = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac
+    nd = st.nd
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
     for c in range(n_col):
         for i in range(n):
             ytmp[i] = y[i]
         if c < nd:
-            dlt = JAC_EPS * max(abs(y[c]), floor[c])
+            dlt = JAC_EPS * max(abs(y[c]), st.floor[c])
             ytmp[c] += dlt
-            rhs(theta, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
+            pb.rhs(theta, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
         else:
-            dlt = JAC_EPS * max(h_theta, 1e-3)
-            rhs(theta + dlt, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
+            dlt = JAC_EPS * max(st.d_out, 1e-3)
+            pb.rhs(theta + dlt, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
     return n_col
@@ -249,21 +253,12 @@ def _iteration_matrix(jac, h, gamma, nd, lu, piv):
 
 
 @inline_jit
-def _physical(y):
-    """Masses, temperatures and the speed strictly positive (and not NaN)."""
-    for i in range(N_POSITIVE):
-        if not (y[i] > 0.0):
-            return False
-    return True
-
-
-@inline_jit
-def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew, err_vec, work):
-    """One step of the method with coefficients ``m``; U[i] the stage increments.
+def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
+    """One step from (θ, ws.y) into ws.ynew with coefficients ``m``; U[i] the stage increments.
 
     Returns False if a stage left the physical range (the step is then rejected).
     """
-    ytmp, f1, aux, st_s, st_d, _ = work
+    ytmp, f1, y, f0, jac, ynew = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac, ws.ynew
     a, cm, c, d, b, e, gamma = m
     n = y.shape[0]
     s = c.shape[0]
@@ -278,9 +273,9 @@ def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew
                 for j in range(i):
                     acc += a[i, j] * U[j, k]
                 ytmp[k] = acc
-            if not _physical(ytmp):
+            if not pb.physical(ytmp):
                 return False
-            rhs(theta + c[i] * h, ytmp, P, tab[0], tab[1], tab[2], f1, aux, st_s, st_d, lock)
+            pb.rhs(theta + c[i] * h, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
             fi = f1
         ui = U[i]
         for k in range(n):
@@ -288,7 +283,7 @@ def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew
             for j in range(i):
                 acc += cm[i, j] * inv_h * U[j, k]
             ui[k] = acc
-        _lu_solve(lu, piv, ui, nd)
+        _lu_solve(ws.lu, ws.piv, ui, nd)
         for k in range(nd, n):  # integrals: no coupling back, U = hγ (r + J U_dyn)
             acc = ui[k]
             for j in range(nd):
@@ -302,7 +297,7 @@ def _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, m, U, ynew
             err += e[i] * U[i, k]
         ynew[k] = acc
         err_vec[k] = err
-    return _physical(ynew)
+    return pb.physical(ynew)
 
 
 @inline_jit
@@ -340,6 +335,18 @@ def _step_factor(err, err_order, rejected):
 
 
 @inline_jit
+def _trace_row(out, theta, h, err, worst):
+    """Record an attempted step (before its counts change) in out.trace, as far as it has rows."""
+    n_try = out.counts[COUNT.STEPS] + out.counts[COUNT.REJECTED]
+    trace = out.trace
+    if n_try < trace.shape[0]:
+        trace[n_try, 0] = theta
+        trace[n_try, 1] = h
+        trace[n_try, 2] = err
+        trace[n_try, 3] = worst
+
+
+@inline_jit
 def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
     """State at the fraction t ∈ [0, 1] of the step: the method's interpolant, or cubic Hermite."""
     n = y0.shape[0]
@@ -360,42 +367,49 @@ def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
 
 
 @inline_jit
-def _write_output(j, ystate, aux, out_y, out_aux):
-    for i in range(ystate.shape[0]):  # loops, not slices: see _workspace
-        out_y[j, i] = ystate[i]
+def _write_output(j, ystate, aux, out):
+    for i in range(ystate.shape[0]):  # loops, not slices: see problem.make_workspace
+        out.y[j, i] = ystate[i]
     for i in range(aux.shape[0]):
-        out_aux[j, i] = aux[i]
+        out.aux[j, i] = aux[i]
 
 
 @inline_jit
-def _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y0, y1, f0, f1, U, dense, aux_end, P, tab, out_y,
-                  out_aux, extremes, counts, ydense, dy, work):  # fmt: skip
+def _end_rows(ws, st, out, j_out):
+    """Rows left after the last step (round-off at the end): the end state."""
+    while j_out <= st.n_out:
+        _write_output(j_out, ws.y, ws.aux, out)
+        j_out += 1
+
+
+@inline_jit
+def _rows_in_step(pb, j_out, theta, h, theta_new, U, dense, ws, st, args, out):
     """Write the output rows j_out, … that fall in the step (θ, θ_new]; returns the next row.
 
-    A row at the step end takes the end state and its outputs ``aux_end``; a row inside the
-    step the method's dense output, with its outputs from one right-hand side there.
+    A row at the step end takes the end state ws.ynew and its outputs ws.aux; a row inside
+    the step the method's dense output, with its outputs from one right-hand side there.
     """
-    while j_out <= n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
+    d_out = st.d_out
+    while j_out <= st.n_out and j_out * d_out <= theta_new + 1e-12 * d_out:
         t_out = j_out * d_out
         if abs(t_out - theta_new) <= 1e-12 * d_out:
-            _write_output(j_out, y1, aux_end, out_y, out_aux)
+            _write_output(j_out, ws.ynew, ws.aux, out)
         else:
-            _dense_state((t_out - theta) / h, y0, y1, f0, f1, h, U, dense, ydense)
-            _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work)
+            _dense_state((t_out - theta) / h, ws.y, ws.ynew, ws.f0, ws.fnew, h, U, dense, ws.ydense)
+            _dense_row(pb, j_out, t_out, ws, args, out)
         j_out += 1
     return j_out
 
 
 @inline_jit
-def _dense_row(j_out, t_out, ydense, P, tab, out_y, out_aux, extremes, counts, dy, work):
-    """Output row j_out at t_out (rad) from an interpolated state: its outputs from one free
-    right-hand side there, and the torque extremes."""
-    rhs(t_out, ydense, P, tab[0], tab[1], tab[2], dy, out_aux[j_out], work[3], work[4], work[5])
-    counts[COUNT.RHS] += 1
-    for i in range(ydense.shape[0]):
-        out_y[j_out, i] = ydense[i]
-    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], out_aux[j_out, AUX.LOAD])
-    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], out_aux[j_out, AUX.LOAD])
+def _dense_row(pb, j_out, t_out, ws, args, out):
+    """Output row j_out at t_out (rad) from the interpolated state ws.ydense: its outputs from
+    one free right-hand side there, and what the problem observes at a row."""
+    pb.rhs(t_out, ws.ydense, args, ws.dy, out.aux[j_out], ws.scratch, ws.free)
+    out.counts[COUNT.RHS] += 1
+    for i in range(ws.ydense.shape[0]):
+        out.y[j_out, i] = ws.ydense[i]
+    pb.observe_row(out.aux[j_out], out.extremes)
 
 
 #: Points inside a step in contact where the force and torque are sampled (dense output).
@@ -403,51 +417,33 @@ N_INSIDE = 3
 
 
 @inline_jit
-def _sample_inside(theta, h, y0, y1, f0, f1, U, dense, P, tab, extremes, ydense, dy, work):
-    """Largest |contact force| and the torque extremes at N_INSIDE points inside the step."""
+def _sample_inside(pb, theta, h, U, dense, ws, args, out):
+    """What the problem observes inside a step (the expander: the largest |contact force|
+    and the torque extremes) at N_INSIDE points of the dense output."""
     for q in range(1, N_INSIDE + 1):
         t = q / (N_INSIDE + 1.0)
-        _dense_state(t, y0, y1, f0, f1, h, U, dense, ydense)
-        _sample_point(theta + t * h, ydense, P, tab, extremes, dy, work)
+        _dense_state(t, ws.y, ws.ynew, ws.f0, ws.fnew, h, U, dense, ws.ydense)
+        _sample_point(pb, theta + t * h, ws, args, out)
 
 
 @inline_jit
-def _sample_point(theta, ydense, P, tab, extremes, dy, work):
-    """Largest |contact force| and the torque extremes at one interpolated state at θ (rad)."""
-    aux = work[2]
-    rhs(theta, ydense, P, tab[0], tab[1], tab[2], dy, aux, work[3], work[4], work[5])
-    extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
-    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
-    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
+def _sample_point(pb, theta, ws, args, out):
+    """One free right-hand side at the interpolated state ws.ydense at θ, and what the
+    problem observes there."""
+    pb.rhs(theta, ws.ydense, args, ws.dy, ws.aux_tmp, ws.scratch, ws.free)
+    pb.observe_inside(ws.aux_tmp, out.extremes)
 
 
 @inline_jit
-def _record_step_end(theta, y, aux, P, knocks, extremes, counts, events, contact_prev):
-    """Torque extremes and contact force at a step end; a knock where a contact starts fast."""
-    extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
-    extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
-    if knocks:
-        extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
-        delta, v = contact_state(theta, y, P)
-        if contact_prev[0] <= 0.0 < delta and max(v, contact_prev[1]) > KNOCK_SPEED_MIN:
-            n_ev = counts[COUNT.EVENTS]
-            if n_ev < events.shape[0]:
-                events[n_ev, 0] = theta
-                events[n_ev, 1] = max(v, contact_prev[1])
-            counts[COUNT.EVENTS] = n_ev + 1
-        contact_prev[0] = delta
-        contact_prev[1] = v
-
-
-@inline_jit
-def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
+def _clip_step(theta, h, st, i_break):
     """The step ends at the next corner of the right-hand side, or at the end.
 
     Returns (h, t_next, hit): the step, the next corner and whether the step reaches it;
     a step that would leave a sliver before the corner becomes the first of two even ones.
     """
-    t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
-    hit = theta + h >= t_next - 1e-9 * d_out
+    breaks = st.breaks
+    t_next = breaks[i_break] if i_break < breaks.shape[0] else st.theta_end
+    hit = theta + h >= t_next - 1e-9 * st.d_out
     if hit:
         h = t_next - theta
     elif theta + 1.5 * h > t_next:
@@ -456,168 +452,120 @@ def _clip_step(theta, h, breaks, i_break, theta_end, d_out):
 
 
 @inline_jit
-def _workspace(n):
-    """A revolution's work arrays: (the right-hand side's, the Jacobian, its LU factors, pivots).
-
-    work[5] is a writable copy of kernel.FREE, passed to rhs wherever it runs free: the
-    global FREE is a read-only array to numba, a type of its own, and rhs would be compiled
-    twice (once for each lock type; ~20 s of a cold start). For the same reason of compile
-    cost these helpers copy arrays with loops rather than slice assignments (whose shape
-    check compiles numba's error-message formatting) and are inlined into ``integrate``
-    (``inline_jit``): each separately compiled helper would link, optimise and emit a copy
-    of rhs again (measured: docs/first-start.md).
-    """
-    work = (np.empty(n), np.empty(n), np.empty(N_AUX), np.empty(fluid.NQ), np.empty(fluid.NQ),
-            np.zeros(LOCK.N, dtype=np.int64))  # fmt: skip
-    return work, np.empty((n, N_DYN + 1)), np.empty((N_DYN, N_DYN)), np.empty(N_DYN, dtype=np.int64)
-
-
-@inline_jit
-def _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work, hold,
-           lock):  # fmt: skip
-    """The first row at θ = 0: the counts from zero, f₀, the outputs, the extremes, the contact
-    state and (if ``hold``) the first step's flow directions; returns the index of the first
-    corner after θ = 0."""
-    counts[:] = 0
-    rhs(0.0, y, P, tab[0], tab[1], tab[2], f0, aux, work[3], work[4], work[5])
-    counts[COUNT.RHS] += 1
-    if hold:
-        _hold_directions(aux, P, lock)
-    extremes[EXTREME.F_MAX] = 0.0
-    extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
-    extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
-    if knocks:
-        contact_prev[0], contact_prev[1] = contact_state(0.0, y, P)
-    _write_output(0, y, aux, out_y, out_aux)
+def _begin(pb, ws, st, args, out):
+    """The first row at θ = 0: the counts from zero, f₀ and the outputs at ws.y, what the
+    problem observes at the start and (if ``st.hold``) the first step's held directions;
+    returns the index of the first corner after θ = 0."""
+    out.counts[:] = 0
+    pb.rhs(0.0, ws.y, args, ws.f0, ws.aux, ws.scratch, ws.free)
+    out.counts[COUNT.RHS] += 1
+    if st.hold:
+        pb.hold(ws.aux, args, ws.lock)
+    pb.observe_start(0.0, ws.y, ws.aux, args, out.extremes, ws.contact)
+    _write_output(0, ws.y, ws.aux, out)
     i_break = 0
-    while i_break < breaks.shape[0] and breaks[i_break] <= 1e-9 * d_out:
+    while i_break < st.breaks.shape[0] and st.breaks[i_break] <= 1e-9 * st.d_out:
         i_break += 1
     return i_break
 
 
 @inline_jit
-def _accept(theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab, knocks, j_out, n_out, d_out, breaks,
-            i_break, out_y, out_aux, extremes, counts, events, contact_prev, ydense, dy, work):  # fmt: skip
-    """Take an accepted step (θ, θ_new]: its outputs, knocks and extremes; y and f₀ become the end's.
+def _end_rhs(pb, theta_new, ws, args, out):
+    """The free right-hand side at an accepted step's end (ws.ynew): ws.fnew and ws.aux."""
+    pb.rhs(theta_new, ws.ynew, args, ws.fnew, ws.aux, ws.scratch, ws.free)
+    out.counts[COUNT.RHS] += 1
 
-    Returns (θ_new, the next output row, the index of the next corner).
+
+@inline_jit
+def _accept(pb, theta, h, theta_new, U, dense, ws, st, args, out, j_out, i_break):
+    """Take an accepted step (θ, θ_new]: its outputs and what the problem observes; ws.y and
+    ws.f0 become the end's. Returns (θ_new, the next output row, the index of the next corner).
     """
-    rhs(theta_new, ynew, P, tab[0], tab[1], tab[2], fnew, aux, work[3], work[4], work[5])
-    counts[COUNT.RHS] += 1
-    j_out = _rows_in_step(j_out, n_out, d_out, theta, h, theta_new, y, ynew, f0, fnew, U, dense, aux, P, tab,
-                          out_y, out_aux, extremes, counts, ydense, dy, work)  # fmt: skip
-    if knocks and (contact_prev[0] > 0.0 or aux[AUX.FC] != 0.0):
+    _end_rhs(pb, theta_new, ws, args, out)
+    j_out = _rows_in_step(pb, j_out, theta, h, theta_new, U, dense, ws, st, args, out)
+    if pb.in_contact(ws.aux, args, ws.contact):
         # in contact at either end: the force peaks inside the step; sample the dense output
-        _sample_inside(theta, h, y, ynew, f0, fnew, U, dense, P, tab, extremes, ydense, dy, work)
-        counts[COUNT.RHS] += N_INSIDE
-    i_break = _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts,
-                           events, contact_prev)  # fmt: skip
+        _sample_inside(pb, theta, h, U, dense, ws, args, out)
+        out.counts[COUNT.RHS] += N_INSIDE
+    i_break = _finish_step(pb, theta_new, ws, st, args, out, i_break)
     return theta_new, j_out, i_break
 
 
 @inline_jit
-def _finish_step(theta_new, y, ynew, f0, fnew, aux, P, knocks, breaks, i_break, d_out, extremes, counts, events,
-                 contact_prev):  # fmt: skip
-    """After an accepted step's outputs: y and f₀ become the end's, the corners passed are
-    counted off (returns the next one's index), and the step end's extremes and knock."""
+def _finish_step(pb, theta_new, ws, st, args, out, i_break):
+    """After an accepted step's outputs: ws.y and ws.f0 become the end's, the corners passed
+    are counted off (returns the next one's index), and what the problem observes at the end."""
+    y, f0, ynew, fnew = ws.y, ws.f0, ws.ynew, ws.fnew
     for i in range(y.shape[0]):
         y[i] = ynew[i]
         f0[i] = fnew[i]
-    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
+    breaks = st.breaks
+    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * st.d_out:
         i_break += 1
-    counts[COUNT.STEPS] += 1
-    _record_step_end(theta_new, y, aux, P, knocks, extremes, counts, events, contact_prev)
+    out.counts[COUNT.STEPS] += 1
+    pb.observe_end(theta_new, y, ws.aux, args, out.extremes, out.counts, out.events, ws.contact)
     return i_break
 
 
-@inline_jit
-def _hold_directions(y_aux, P, lock):
-    """Hold each port flow and the leakage in the direction its pressure difference has at the
-    step's start (outputs ``y_aux`` there): the stages of the step then see one smooth
-    right-hand side (kernel.rhs, ``lock``)."""
-    p_s, p_d = y_aux[AUX.PS], y_aux[AUX.PD]
-    lock[LOCK.INLET] = FLOW.FORWARD if P[PARAM.PIN] >= p_s else FLOW.BACKWARD
-    lock[LOCK.OUTLET] = FLOW.FORWARD if p_d >= P[PARAM.POUT] else FLOW.BACKWARD
-    lock[LOCK.LEAK] = FLOW.FORWARD if p_s >= p_d else FLOW.BACKWARD
+#: The problem a template is built for (problem.build sets it in the built copy's globals).
+PB = None
 
 
-@jit
-def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, breaks, hold, stop,
-              out_y, out_aux, events, counts, extremes, trace):  # fmt: skip
-    """Integrate dy/dθ from θ = 0 to ``theta_end`` (rad), writing n_out + 1 equally spaced rows.
+def _rosenbrock_loop(y0, settings, args, method, outputs):
+    """Integrate dy/dθ from θ = 0 to ``st.theta_end`` (rad), writing st.n_out + 1 equally
+    spaced rows (the template of :func:`make_integrate`).
 
     Parameters
     ----------
-    y0 : (N_STATE,) initial state             P : parameter vector (layout.PARAM)
-    tab : (grid, props, transport) of the fluid tables
-    rtol : relative tolerance                 floor : (N_DYN,) magnitude floors of the error scale
-    nd : leading states the right-hand side depends on (N_DYN_RIGID or N_DYN_CLEARANCE)
-    h_init : first step (rad)                 method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse)
-    breaks : sorted angles (rad) where the right-hand side has a corner: steps end there
-    hold : bool, hold the flows' directions over each step (the default; see the module
-        docstring, "Flow reversals"); False gives every stage the free right-hand side
-    stop : int64 array (1,), checked once per step: non-zero stops the run (status STOPPED)
-    out_y : (n_out + 1, N_STATE), out_aux : (n_out + 1, N_AUX) outputs
-    events : (max_events, 2) output: angle (rad) and approach speed (m/s) of each vane knock
-    counts : int64 (COUNT.N,) output: steps, rejected, Jacobians, right-hand sides, knocks
-    extremes : (EXTREME.N,) output: last step (rad), largest |contact force| (N), largest and
-        smallest load torque (N·m) at any step end or output row
-    trace : (max_tries, 4) output: start angle (rad), step (rad), error norm (inf: a stage
-        left the physical range) and the state with the largest scaled error (-1: none) of
-        every attempted step, as far as it has rows (may have none)
+    y0 : (n,) initial state
+    settings : the fields of problem.Settings (tolerances, output grid, corners ``breaks``,
+        ``hold``, ``stop``), a plain tuple (problem.settings)
+    args : the problem's own arguments, handed to its hooks (expander.args)
+    method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse) (:func:`method_args`)
+    outputs : the fields of problem.Outputs (problem.outputs): rows ``y``, ``aux``; ``events``
+        (the expander: angle, rad, and approach speed, m/s, of each vane knock); ``counts`` int64 (layout.COUNT): steps,
+        rejected, Jacobians, right-hand sides, events; ``extremes`` (layout.EXTREME): last
+        step (rad) and what the problem records (the expander: largest |contact force|, N,
+        largest and smallest load torque, N·m); ``trace`` (max_tries, 4): start (rad), step
+        (rad), error norm (inf: a stage left the physical range) and the state with the
+        largest scaled error (-1: none) of every attempted step, as far as it has rows
 
     Returns the status (layout.STATUS): OK, RANGE (a state left its physical range),
     STEP_UNDERFLOW, STOPPED.
     """
+    st, out = named_settings(settings), named_outputs(outputs)
     a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
     coeffs = (a, cm, c, d, b, e, gamma)
-    n = N_STATE
     s = c.shape[0]
-    y = y0.copy()
-    ynew = np.empty(n)
-    f0 = np.empty(n)
-    fnew = np.empty(n)
-    err_vec = np.empty(n)
-    ydense = np.empty(n)
-    U = np.empty((s, n))
-    aux = np.empty(N_AUX)
-    lock = FREE.copy()
-    work, jac, lu, piv = _workspace(n)
-    contact_prev = np.zeros(2)
-    knocks = nd > N_DYN_RIGID
-    d_out = theta_end / n_out
-
+    ws = make_workspace(PB, y0, st.nd)
+    U = np.empty((s, y0.shape[0]))
+    err_vec = np.empty(y0.shape[0])
     theta = 0.0
-    i_break = _begin(y, f0, aux, P, tab, knocks, breaks, d_out, out_y, out_aux, counts, extremes, contact_prev, work,
-                     hold, lock)  # fmt: skip
+    i_break = _begin(PB, ws, st, args, out)
     j_out = 1
-    h = min(h_init, d_out)
+    h = min(st.h_init, st.d_out)
     jac_age = jac_reuse
     h_lu = -1.0
     rejected = False
-    while theta < theta_end:
-        if stop[0] != 0:
+    while theta < st.theta_end:
+        if st.stop[0] != 0:
             return STATUS.STOPPED
-        h, t_next, hit = _clip_step(theta, h, breaks, i_break, theta_end, d_out)
+        h, t_next, hit = _clip_step(theta, h, st, i_break)
         if jac_age >= jac_reuse:
-            counts[COUNT.RHS] += _jacobian(theta, y, f0, nd, floor, d_out, P, tab, lock, jac, work)
-            counts[COUNT.JACOBIANS] += 1
+            out.counts[COUNT.RHS] += _jacobian(PB, theta, ws, st, args)
+            out.counts[COUNT.JACOBIANS] += 1
             jac_age = 0
             h_lu = -1.0
         if h != h_lu:
-            _iteration_matrix(jac, h, gamma, nd, lu, piv)
+            _iteration_matrix(ws.jac, h, gamma, st.nd, ws.lu, ws.piv)
             h_lu = h
-        ok = _rosenbrock_step(theta, h, y, f0, jac, lu, piv, nd, P, tab, lock, coeffs, U, ynew, err_vec, work)
-        counts[COUNT.RHS] += s - 1
-        err = _error_norm(err_vec, y, ynew, rtol, floor, nd) if ok else np.inf
-        n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
-        if n_try < trace.shape[0]:
-            trace[n_try, 0] = theta
-            trace[n_try, 1] = h
-            trace[n_try, 2] = err
-            trace[n_try, 3] = _worst_component(err_vec, y, ynew, rtol, floor, nd) if ok else -1.0
+        ok = _rosenbrock_step(PB, theta, h, ws, args, st.nd, coeffs, U, err_vec)
+        out.counts[COUNT.RHS] += s - 1
+        err = _error_norm(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else np.inf
+        worst = _worst_component(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else -1.0
+        _trace_row(out, theta, h, err, worst)
         if not (ok and err <= 1.0):
-            counts[COUNT.REJECTED] += 1
+            out.counts[COUNT.REJECTED] += 1
             h *= _step_factor(err, err_order, True) if ok else RANGE_FACTOR
             if jac_age > 0:  # a stale Jacobian may be the cause
                 jac_age = jac_reuse
@@ -625,23 +573,35 @@ def integrate(y0, theta_end, n_out, P, tab, rtol, floor, nd, h_init, method, bre
             if h < H_MIN:
                 return STATUS.RANGE if not ok else STATUS.STEP_UNDERFLOW
             continue
-        # accepted
-        theta, j_out, i_break = _accept(theta, h, t_next if hit else theta + h, y, ynew, f0, fnew, U, dense, aux, P,
-                                        tab, knocks, j_out, n_out, d_out, breaks, i_break, out_y, out_aux, extremes,
-                                        counts, events, contact_prev, ydense, err_vec, work)  # fmt: skip
-        if hold:
-            _hold_directions(aux, P, lock)
+        theta, j_out, i_break = _accept(PB, theta, h, t_next if hit else theta + h, U, dense, ws, st, args, out,
+                                        j_out, i_break)  # fmt: skip
+        if st.hold:
+            PB.hold(ws.aux, args, ws.lock)
         jac_age += 1
         h = h * _step_factor(err, err_order, rejected)
         rejected = False
-        extremes[EXTREME.H_LAST] = h
-    while j_out <= n_out:  # round-off at the end: the last row is the end state
-        _write_output(j_out, y, aux, out_y, out_aux)
-        j_out += 1
+        out.extremes[EXTREME.H_LAST] = h
+    _end_rows(ws, st, out, j_out)
     return STATUS.OK
 
 
+def make_integrate(problem, qualname: str):
+    """The compiled Rosenbrock loop for ``problem`` (problem.make_problem), named ``qualname``:
+    ``integrate(y0, settings, args, method, outputs) -> status`` (see :func:`_rosenbrock_loop`)."""
+    return build(_rosenbrock_loop, problem, qualname)
+
+
+def __getattr__(name):
+    # ``rosenbrock.integrate``: the expander's loop (built in numerics.expander, which imports
+    # this module), kept under its old name for the dashboard's warm-up and the tests
+    if name == "integrate":
+        from .expander import integrate
+
+        return integrate
+    raise AttributeError(name)
+
+
 def method_args(method: int):
-    """The tuple :func:`integrate` takes for ``method`` (METHOD_*)."""
+    """The tuple the loop takes as ``method`` for ``method`` (METHOD_*)."""
     t = TABLEAUS[method]
     return (t.a, t.c_mat, t.c, t.d, t.b, t.e, t.gamma, t.dense, t.err_order, t.jac_reuse)
