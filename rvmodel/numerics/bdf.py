@@ -244,9 +244,9 @@ def _peak_inside(pb, theta_new, h, z, q, args, d_start, ydense):
 
 
 @inline_jit
-def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise):
-    """Step ratios for orders q − 1, q and (if ``may_rise``) q + 1 from this step's error
-    (LSODE's estimates); returns (ratio, new order)."""
+def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise, max_order):
+    """Step ratios for orders q − 1, q and (if ``may_rise`` and q < ``max_order``) q + 1 from
+    this step's error (LSODE's estimates); returns (ratio, new order)."""
     r_same = 1.0 / (SAFETY_SAME * dsm ** (1.0 / (q + 1)) + 1.2e-6)
     r_down = 0.0
     if q > 1:
@@ -256,7 +256,7 @@ def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise):
         ddn = _norm(z[q], y, rtol, floor, nd) * fact  # error of order q − 1: h^q y^(q)/q = (q − 1)! z_q
         r_down = 1.0 / (SAFETY_DOWN * ddn ** (1.0 / q) + 1.3e-6)
     r_up = 0.0
-    if may_rise and q < MAX_ORDER:
+    if may_rise and q < max_order:
         l0 = EL[q, 0]
         acc = 0.0
         for i in range(nd):
@@ -380,7 +380,7 @@ def _error_test(ws, bw, st, out, ic, fc, rtol):
         ic[IC.RESTART] = 1
         ic[IC.FAILS] = 0
     else:
-        ratio, q = _order_change(q, dsm, bw.e, bw.e, bw.z, ws.y, rtol, st.floor, st.nd, False)
+        ratio, q = _order_change(q, dsm, bw.e, bw.e, bw.z, ws.y, rtol, st.floor, st.nd, False, 0)
         ratio = min(MAX_AFTER_REJECT, max(MIN_FACTOR, ratio))
         _rescale(bw.z, q, ratio, n)
         fc[FC.H] *= ratio
@@ -422,7 +422,8 @@ def _order_and_step(ws, bw, st, out, ic, fc, rtol):
     step, and that step (unless the gain is below MIN_CHANGE)."""
     z, e, q, n = bw.z, bw.e, ic[IC.Q], ws.y.shape[0]
     if ic[IC.STEPS_AT] > q:  # time to consider a new step and order
-        ratio, q_new = _order_change(q, fc[FC.DSM], e, bw.e_prev, z, ws.y, rtol, st.floor, st.nd, True)
+        ratio, q_new = _order_change(q, fc[FC.DSM], e, bw.e_prev, z, ws.y, rtol, st.floor, st.nd, True,
+                                     min(st.max_order, MAX_ORDER))  # fmt: skip
         if ratio >= MIN_CHANGE:
             ratio = min(ratio, MAX_GROWTH)
             if q_new > q:  # the new column from this step's correction: z_{q+1} ≈ l_q e/(q + 1)

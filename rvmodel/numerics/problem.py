@@ -80,8 +80,9 @@ def make_problem(name: str, **hooks) -> types.ModuleType:
 #: dynamic state), nd (leading states the Newton iteration and the Jacobian span; the others
 #: are integrals of them), h_init (first step), breaks (sorted abscissae where the
 #: right-hand side has a corner: steps end there), hold (bool: call ``problem.hold`` after
-#: each step), stop (int64 (1,), non-zero stops the run).
-Settings = namedtuple("Settings", "theta_end n_out d_out rtol floor nd h_init breaks hold stop")
+#: each step), stop (int64 (1,), non-zero stops the run), max_order (the highest order a
+#: multistep loop may take: BDF's 5, bdf.MAX_ORDER, unless a test holds it lower).
+Settings = namedtuple("Settings", "theta_end n_out d_out rtol floor nd h_init breaks hold stop max_order")
 
 #: y (n_out + 1, n), aux (n_out + 1, n_aux) the output rows; events (max_events, 2);
 #: counts int64 (layout.COUNT.N); extremes (layout.EXTREME.N); trace (max_tries, 4).
@@ -101,11 +102,11 @@ Workspace = namedtuple("Workspace", "y ynew f0 fnew ydense dy aux lock free ytmp
 # its class by reference, and rvmodel's check of the cache (_jit._check_index) unpickles the
 # keys while _jit is being imported, before this module can be: it would find every such
 # entry damaged and have it compiled again (seen: every process recompiled both loops).
-def settings(theta_end, n_out, rtol, floor, nd, h_init, breaks, hold, stop) -> tuple:
+def settings(theta_end, n_out, rtol, floor, nd, h_init, breaks, hold, stop, max_order=5) -> tuple:
     """The fields of :class:`Settings` as the loops take them (a plain tuple), with
     d_out = theta_end / n_out."""
     return tuple(Settings(float(theta_end), int(n_out), float(theta_end) / int(n_out), float(rtol), floor, int(nd),
-                          float(h_init), breaks, bool(hold), stop))  # fmt: skip
+                          float(h_init), breaks, bool(hold), stop, int(max_order)))  # fmt: skip
 
 
 def outputs(y, aux, events, counts, extremes, trace) -> tuple:
@@ -116,7 +117,7 @@ def outputs(y, aux, events, counts, extremes, trace) -> tuple:
 @inline_jit
 def named_settings(t):
     """:class:`Settings` from the plain tuple of :func:`settings`."""
-    return Settings(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9])
+    return Settings(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10])
 
 
 @inline_jit
