@@ -93,3 +93,64 @@ def test_an_unknown_method_is_refused_before_anything_runs(name, monkeypatch):
     with pytest.raises(ValueError, match=f"unknown integration method '{name}'"):
         rvmodel.simulate(rvmodel.Parameters(), method=name)
     assert not ran
+
+
+# --- the expander's numbers stay as they were before the loops took a problem ---------------
+#: (changes of Parameters, warm-up revolutions, revolutions, right-hand sides, steps) per point,
+#: as main gave them at 3ad008d, before the step loops were built per problem (issue 20): the
+#: loops' pieces and records must not change a single floating-point operation of the expander's
+PINNED = {
+    "default": ({}, 1, 3, 15057, 2125),
+    "type2": ({"variant": "II"}, 1, 3, 15367, 2189),
+    "flywheel": ({"flywheel_inertia_kgm2": 0.05}, 1, 14, 64574, 9399),
+    "clearance_20um": ({"slot_clearance_mm": 0.02, "speed_rpm": 120, "inlet_pressure_bar_g": 2.0}, 2, 3, 42811, 6935),
+    "constant_speed": ({"load": "constant_speed", "speed_rpm": 360, "inlet_pressure_bar_g": 3.0}, 0, 2, 7898, 1133),
+}
+
+
+@pytest.mark.parametrize("case", list(PINNED))
+def test_right_hand_sides_steps_and_revolutions_per_point_are_pinned(case):
+    changes, warm, revs, n_rhs, steps = PINNED[case]
+    s = rvmodel.simulate(rvmodel.Parameters(**changes)).summary
+    got = (s["warmup_revolutions"], s["revolutions"], s["rhs_evaluations"], s["steps"])
+    assert got == (warm, revs, n_rhs, steps)
+
+
+_TWICE = """
+import json
+from numba.core import event
+seen = []
+class L(event.Listener):
+    def on_start(self, ev):
+        seen.append(ev.data["dispatcher"].py_func.__qualname__)
+    def on_end(self, ev): pass
+event.register("numba:compile", L())
+import rvmodel
+from rvmodel.numerics import expander
+r = rvmodel.simulate(rvmodel.Parameters(), method="{method}")
+print(json.dumps({{"compiled": seen, "rhs": r.summary["rhs_evaluations"],
+                  "bdf_hits": sum(expander.integrate_bdf.stats.cache_hits.values()),
+                  "rb_hits": sum(expander.integrate.stats.cache_hits.values())}}))
+"""
+
+
+@pytest.mark.slow
+def test_the_loops_built_for_the_expander_load_from_the_disk_cache_in_a_new_process(tmp_path):
+    """numerics.problem.build: a second process with the same cache compiles neither loop
+    (a loop that took its problem as an argument, or closed over it, would be compiled again
+    in every process; so would one whose argument types name rvmodel's own classes)."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, RVMODEL_CACHE=str(tmp_path))
+    runs = []
+    for _ in range(2):
+        proc = subprocess.run([sys.executable, "-c", _TWICE.format(method="bdf")], env=env, capture_output=True,
+                              text=True, timeout=900)  # fmt: skip
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        assert "damaged" not in proc.stderr
+        runs.append(json.loads(proc.stdout.strip().splitlines()[-1]))
+    assert runs[1]["compiled"] == [] and runs[1]["bdf_hits"] == 1 and runs[1]["rb_hits"] == 1
+    assert runs[0]["rhs"] == runs[1]["rhs"]

@@ -114,52 +114,54 @@ def test_dahlquist_bdf_order_held_fixed(order):
 
 
 # --- stiff problems against a tight reference -------------------------------------------------
-def _max_scaled_error(rows, ref, rtol, floor):
-    return float(np.max(np.abs(rows - ref) / (rtol * (np.abs(ref) + np.asarray(floor)))))
+#: The tolerances of the stiff tests: each figure is the mean over them (one tolerance alone can
+#: land on a lucky or an unlucky step sequence).
+STIFF_RTOLS = (1e-5, 1e-6, 1e-7)
+
+
+def _reference(kind, y0, t_end, t_eval, atol):
+    """scipy's Radau at rtol 1e-10 on the same right-hand side (its plain-Python form)."""
+
+    def f(t, y):
+        dy = np.empty(len(y0))
+        textbook_rhs.py_func(t, y, (kind, 0.0), dy, None, None, None)
+        return dy
+
+    return solve_ivp(f, (0.0, t_end), y0, method="Radau", rtol=1e-10, atol=atol, t_eval=t_eval).y.T
+
+
+def _mean_scaled_error(method, kind, y0, t_end, floor, n_out, ref):
+    """Mean over STIFF_RTOLS of the largest error over the rows, each on rtol·(|y| + floor)."""
+    figures = []
+    for rtol in STIFF_RTOLS:
+        rows, counts = solve(method, kind, y0, t_end, rtol, floor, n_out=n_out)
+        figures.append(float(np.max(np.abs(rows - ref) / (rtol * (np.abs(ref) + np.asarray(floor))))))
+    print(f"{method}: largest error / (rtol scale) {np.round(figures, 3)}, mean {np.mean(figures):.3g}")
+    return np.mean(figures), rows
 
 
 ROBERTSON_Y0, ROBERTSON_FLOOR, ROBERTSON_T = [1.0, 0.0, 0.0], [1e-4, 1e-8, 1e-4], 40.0
-
-
-def _robertson_reference(t_eval):
-    def f(t, y):
-        dy = np.empty(3)
-        textbook_rhs.py_func(t, y, (ROBERTSON, 0.0), dy, None, None, None)
-        return dy
-
-    sol = solve_ivp(f, (0.0, ROBERTSON_T), ROBERTSON_Y0, method="Radau", rtol=1e-10, atol=1e-16, t_eval=t_eval)
-    return sol.y.T
-
-
-#: method: bound on the largest scaled error / rtol over the rows (measured figures in the test's print)
-ROBERTSON_BOUNDS = {"bdf": 2.5, "rodas4": 5.0, "rodas5p": 3.0, "ros2": 40.0}  # measured 1.17, 2.84, 1.58, 25.3
+#: method: bound on the mean figure, about 1.6 times the measured one (0.96, 3.27, 3.02, 38.7)
+ROBERTSON_BOUNDS = {"bdf": 1.6, "rodas4": 5.0, "rodas5p": 5.0, "ros2": 60.0}
 
 
 @pytest.mark.parametrize("method", list(ROBERTSON_BOUNDS))
 def test_robertson_against_radau(method):
-    rtol, n_out = 1e-6, 40
-    ref = _robertson_reference(np.linspace(0.0, ROBERTSON_T, n_out + 1))
-    rows, counts = solve(method, ROBERTSON, ROBERTSON_Y0, ROBERTSON_T, rtol, ROBERTSON_FLOOR, n_out=n_out)
-    err = _max_scaled_error(rows, ref, rtol, ROBERTSON_FLOOR)
-    print(f"{method}: Robertson largest error / (rtol scale) {err:.3g}, steps {counts[COUNT.STEPS]}")
-    assert err < ROBERTSON_BOUNDS[method]
+    n_out = 40
+    ref = _reference(ROBERTSON, ROBERTSON_Y0, ROBERTSON_T, np.linspace(0.0, ROBERTSON_T, n_out + 1), 1e-16)
+    figure, rows = _mean_scaled_error(method, ROBERTSON, ROBERTSON_Y0, ROBERTSON_T, ROBERTSON_FLOOR, n_out, ref)
+    assert figure < ROBERTSON_BOUNDS[method]
     assert abs(rows[-1].sum() - 1.0) < 1e-12  # the kinetics conserve y1 + y2 + y3 (a linear invariant)
 
 
 VDP_Y0, VDP_FLOOR, VDP_T = [2.0, -0.66], [1.0, 1.0], 2.0
-VDP_BOUNDS = {"bdf": 8.0, "rodas4": 0.3, "rodas5p": 0.8, "ros2": 5.0}  # measured 4.27, 0.108, 0.371, 2.42
+#: as ROBERTSON_BOUNDS (measured 4.43, 0.095, 0.46, 3.02)
+VDP_BOUNDS = {"bdf": 6.5, "rodas4": 0.16, "rodas5p": 0.75, "ros2": 4.5}
 
 
 @pytest.mark.parametrize("method", list(VDP_BOUNDS))
 def test_van_der_pol_stiff_against_radau(method):
-    def f(t, y):
-        dy = np.empty(2)
-        textbook_rhs.py_func(t, y, (VAN_DER_POL, 0.0), dy, None, None, None)
-        return dy
-
-    rtol = 1e-6
-    ref = solve_ivp(f, (0.0, VDP_T), VDP_Y0, method="Radau", rtol=1e-10, atol=1e-12).y[:, -1]
-    rows, counts = solve(method, VAN_DER_POL, VDP_Y0, VDP_T, rtol, VDP_FLOOR)
-    err = _max_scaled_error(rows[-1], ref, rtol, VDP_FLOOR)
-    print(f"{method}: Van der Pol end-state error / (rtol scale) {err:.3g}, steps {counts[COUNT.STEPS]}")
-    assert err < VDP_BOUNDS[method]
+    """The end state at t = 2 (after the first relaxation jump) of the scaled form, ε = 1e-6."""
+    ref = _reference(VAN_DER_POL, VDP_Y0, VDP_T, [0.0, VDP_T], 1e-12)
+    figure, _ = _mean_scaled_error(method, VAN_DER_POL, VDP_Y0, VDP_T, VDP_FLOOR, 1, ref)
+    assert figure < VDP_BOUNDS[method]
