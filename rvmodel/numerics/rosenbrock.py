@@ -512,27 +512,8 @@ PB = None
 
 
 def _rosenbrock_loop(y0, settings, args, method, outputs):
-    """Integrate dy/dθ from θ = 0 to ``st.theta_end`` (rad), writing st.n_out + 1 equally
-    spaced rows (the template of :func:`make_integrate`).
-
-    Parameters
-    ----------
-    y0 : (n,) initial state
-    settings : the fields of problem.Settings (tolerances, output grid, corners ``breaks``,
-        ``hold``, ``stop``), a plain tuple (problem.settings)
-    args : the problem's own arguments, handed to its hooks (expander.args)
-    method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse) (:func:`method_args`)
-    outputs : the fields of problem.Outputs (problem.outputs): rows ``y``, ``aux``; ``events``
-        (the expander: angle, rad, and approach speed, m/s, of each vane knock); ``counts`` int64 (layout.COUNT): steps,
-        rejected, Jacobians, right-hand sides, events; ``extremes`` (layout.EXTREME): last
-        step (rad) and what the problem records (the expander: largest |contact force|, N,
-        largest and smallest load torque, N·m); ``trace`` (max_tries, 4): start (rad), step
-        (rad), error norm (inf: a stage left the physical range) and the state with the
-        largest scaled error (-1: none) of every attempted step, as far as it has rows
-
-    Returns the status (layout.STATUS): OK, RANGE (a state left its physical range),
-    STEP_UNDERFLOW, STOPPED.
-    """
+    """Integrate dy/dθ from θ = 0 to the settings' end (rad), writing n_out + 1 equally spaced
+    rows: the template of :func:`make_integrate` (its arguments and status there)."""
     st, out = named_settings(settings), named_outputs(outputs)
     a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
     coeffs = (a, cm, c, d, b, e, gamma)
@@ -587,7 +568,26 @@ def _rosenbrock_loop(y0, settings, args, method, outputs):
 
 def make_integrate(problem, qualname: str):
     """The compiled Rosenbrock loop for ``problem`` (problem.make_problem), named ``qualname``:
-    ``integrate(y0, settings, args, method, outputs) -> status`` (see :func:`_rosenbrock_loop`)."""
+    ``integrate(y0, settings, args, method, outputs) -> status``.
+
+    Parameters
+    ----------
+    y0 : (n,) initial state
+    settings : the fields of problem.Settings (tolerances, output grid, corners ``breaks``,
+        ``hold``, ``stop``), a plain tuple (problem.settings)
+    args : the problem's own arguments, handed to its hooks (expander.args)
+    method : tuple (a, c_mat, c, d, b, e, γ, dense, q, reuse) (:func:`method_args`)
+    outputs : the fields of problem.Outputs (problem.outputs): rows ``y``, ``aux``; ``events``
+        (the expander: angle, rad, and approach speed, m/s, of each vane knock); ``counts``
+        int64 (layout.COUNT): steps, rejected, Jacobians, right-hand sides, events; ``extremes`` (layout.EXTREME): last
+        step (rad) and what the problem records (the expander: largest |contact force|, N,
+        largest and smallest load torque, N·m); ``trace`` (max_tries, 4): start (rad), step
+        (rad), error norm (inf: a stage left the physical range) and the state with the
+        largest scaled error (-1: none) of every attempted step, as far as it has rows
+
+    Returns the status (layout.STATUS): OK, RANGE (a state left its physical range),
+    STEP_UNDERFLOW, STOPPED.
+    """
     return build(_rosenbrock_loop, problem, qualname)
 
 
