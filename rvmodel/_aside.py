@@ -2,7 +2,7 @@
 
 A cold default run needs both integrators: the Rosenbrock one (``rosenbrock.integrate``)
 for the warm-up revolution and the BDF one (``bdf.integrate_bdf``) for the accurate
-revolutions, both built for the expander in ``numerics.expander``. Compiled in one
+revolutions, both built for the expander (``numerics.expander``). Compiled in one
 interpreter they come one after the other (numba compiles under one lock). When the BDF
 integrator is not in the disk cache, :func:`start` has a child process compile it into the
 cache, by one call with the argument types of a real run that stops at once, while this
@@ -25,7 +25,7 @@ import threading
 import time
 
 from . import _jit
-from .numerics.expander import integrate_bdf
+from .numerics.bdf import integrate_bdf
 from .numerics.kernel import rhs
 
 #: Longest wait for the child (s); after it the child is stopped and this process compiles.

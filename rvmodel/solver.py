@@ -21,6 +21,7 @@ from . import _aside
 from .cancel import CancelToken, RunCancelled, RunTimeout, timeout_message
 from .numerics import expander
 from .numerics import rosenbrock as I
+from .numerics.bdf import integrate_bdf
 from .numerics.layout import (
     AUX,
     COUNT,
@@ -252,9 +253,9 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     out = outputs(out_y, out_aux, events, counts, extremes, trace)
     args = expander.args(P, s.tab, s.n_dyn)
     if name == "bdf":
-        status = expander.integrate_bdf(y0, st, args, out)
+        status = integrate_bdf(y0, st, args, out)
     else:
-        status = expander.integrate(y0, st, args, I.method_args(I.METHOD_NAMES.get(name, I.METHOD_RODAS4)), out)
+        status = I.integrate(y0, st, args, I.method_args(I.METHOD_NAMES.get(name, I.METHOD_RODAS4)), out)
     if status == STATUS.STOPPED:
         raise RunStopped(f"stopped in revolution {revolution}")
     if status != STATUS.OK:

@@ -126,11 +126,11 @@ class L(event.Listener):
     def on_end(self, ev): pass
 event.register("numba:compile", L())
 import rvmodel
-from rvmodel.numerics import expander
+from rvmodel.numerics import bdf, rosenbrock
 r = rvmodel.simulate(rvmodel.Parameters(), method="{method}")
 print(json.dumps({{"compiled": seen, "rhs": r.summary["rhs_evaluations"],
-                  "bdf_hits": sum(expander.integrate_bdf.stats.cache_hits.values()),
-                  "rb_hits": sum(expander.integrate.stats.cache_hits.values())}}))
+                  "bdf_hits": sum(bdf.integrate_bdf.stats.cache_hits.values()),
+                  "rb_hits": sum(rosenbrock.integrate.stats.cache_hits.values())}}))
 """
 
 

@@ -41,6 +41,7 @@ from collections import namedtuple
 import numpy as np
 
 from .._jit import inline_jit
+from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS, slots
 from .problem import build, make_workspace, named_outputs, named_settings
 from .rosenbrock import (
@@ -477,11 +478,8 @@ def make_integrate_bdf(problem, qualname: str):
     return build(_bdf_loop, problem, qualname)
 
 
-def __getattr__(name):
-    # ``bdf.integrate_bdf``: the expander's loop (built in numerics.expander, which imports
-    # this module), kept under its old name for the dashboard's warm-up and the tests
-    if name == "integrate_bdf":
-        from .expander import integrate_bdf
-
-        return integrate_bdf
-    raise AttributeError(name)
+#: The expander's BDF loop (numerics.expander), under the name (and disk-cache file) it had
+#: before the loop took a problem: the dashboard's warm-up (app/warmup.py) and the second
+#: process of a cold start (rvmodel._aside) follow it by that name. The template above does
+#: not name the expander; only this line does.
+integrate_bdf = make_integrate_bdf(EXPANDER, "integrate_bdf")

@@ -1,4 +1,4 @@
-"""The expander as a problem of the step loops (problem.make_problem), and its built loops.
+"""The expander as a problem of the step loops (problem.make_problem).
 
 Its right-hand side is ``kernel.rhs`` with the parameter vector and the property tables
 (``args`` = (P, grid, props, transport, knocks): :func:`args`); its own parts reach the loops
@@ -9,8 +9,9 @@ torque's extremes, and with a slot clearance (``knocks``) the largest contact fo
 vane knocks (a contact that starts faster than contact.KNOCK_SPEED_MIN), where a step in
 contact is sampled inside.
 
-:data:`integrate` (Rosenbrock, the warm-up's) and :data:`integrate_bdf` (the default) are
-the loops built for it; the solver calls them (solver.run_revolution).
+``rosenbrock.integrate`` (the warm-up's) and ``bdf.integrate_bdf`` (the default) are the
+loops built for it, each at the end of its module; the solver calls them
+(solver.run_revolution).
 """
 
 from __future__ import annotations
@@ -21,10 +22,8 @@ from .._jit import inline_jit
 from ..physics import fluid
 from ..physics.contact import KNOCK_SPEED_MIN
 from . import kernel
-from .bdf import make_integrate_bdf
 from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN_RIGID, N_POSITIVE, PARAM
 from .problem import make_problem
-from .rosenbrock import make_integrate
 
 
 def args(P, tab, nd):
@@ -139,7 +138,3 @@ EXPANDER = make_problem("expander", rhs=rhs, physical=physical, hold=hold, scrat
                         observe_inside=observe_inside, observe_end=observe_end, in_contact=in_contact,
                         contact_depth=contact_depth)  # fmt: skip
 
-#: The expander's loops, under the names (and disk-cache files) they had before the loops
-#: took a problem: the dashboard's warm-up (app/warmup.py) follows their compilation by name.
-integrate = make_integrate(EXPANDER, "integrate")
-integrate_bdf = make_integrate_bdf(EXPANDER, "integrate_bdf")

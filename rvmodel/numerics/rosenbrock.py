@@ -57,6 +57,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._jit import inline_jit
+from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS
 from .problem import build, make_workspace, named_outputs, named_settings
 
@@ -591,14 +592,10 @@ def make_integrate(problem, qualname: str):
     return build(_rosenbrock_loop, problem, qualname)
 
 
-def __getattr__(name):
-    # ``rosenbrock.integrate``: the expander's loop (built in numerics.expander, which imports
-    # this module), kept under its old name for the dashboard's warm-up and the tests
-    if name == "integrate":
-        from .expander import integrate
-
-        return integrate
-    raise AttributeError(name)
+#: The expander's Rosenbrock loop (numerics.expander), under the name (and disk-cache file)
+#: it had before the loop took a problem (the dashboard's warm-up follows it by that name).
+#: The template above does not name the expander; only this line does.
+integrate = make_integrate(EXPANDER, "integrate")
 
 
 def method_args(method: int):
