@@ -56,10 +56,11 @@ _ONE_REV = """
 import json, time
 import rvmodel
 from rvmodel.numerics.layout import PARAM
-from rvmodel.solver import run_revolution
+from rvmodel.solver import Setup, run_revolution
 run = rvmodel.simulate(rvmodel.Parameters()).run  # compiles (or loads) and warms up
+s = Setup(run.parameters)
 t = time.perf_counter()
-run_revolution(run.setup, run.y0, run.P[PARAM.W0])
+run_revolution(s, run.y0, run.P[PARAM.W0])
 print(json.dumps({"revolution_s": time.perf_counter() - t}))
 """
 
@@ -74,45 +75,49 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[object, float
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
+def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None):
+    """The steady-state policy of a benchmark line (rvmodel.solver.SteadyPolicy).
+
+    ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver:
+    ``warmup_max`` and ``warmup_max_clearance`` 0); ``hold=False``: without holding the
+    flows' directions over each step (the solver before, ``hold_flows=False``, with the two
+    warm-up revolutions it had then); ``warmup_rtol``: the warm-up's tolerance instead of the
+    solver's, one warm-up revolution, with a clearance on the clearance model (1e-3: the
+    solver before the loose warm-up).
+    """
+    from dataclasses import replace
+
+    from rvmodel.solver import DEFAULT_POLICY
+
+    changes: dict = dict(hold_flows=hold)
+    if not warmup:
+        changes.update(warmup_max=0, warmup_max_clearance=0)
+    elif not hold:
+        changes.update(warmup_max=2, warmup_max_clearance=2)
+    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
+        changes.update(warmup_rtol=warmup_rtol, warmup_on_rigid_vane=False)
+        if hold and warmup:
+            changes.update(warmup_max=1, warmup_max_clearance=1)
+    return replace(DEFAULT_POLICY, **changes)
+
+
 def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
               warmup_rtol: float | None = None, **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
-    ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver
-    the warm-up: ``solver.WARMUP_MAX`` and ``WARMUP_MAX_CLEARANCE`` 0); ``hold=False``:
-    without holding the flows' directions over each step (the solver before,
-    ``solver.HOLD_FLOWS = False``, with the two warm-up revolutions it had then);
-    ``warmup_rtol``: the warm-up's tolerance instead of the solver's, one warm-up
-    revolution, with a clearance on the clearance model (1e-3: the solver before the loose
-    warm-up). Returns (times, summary of the
-    last call).
+    ``warmup``, ``hold``, ``warmup_rtol``: the solver's policy (:func:`bench_policy`).
+    Returns (times, summary of the last call).
     """
     import rvmodel
-    from rvmodel import solver
 
     p = rvmodel.Parameters(**changes)
-    names = ("WARMUP_MAX", "WARMUP_MAX_CLEARANCE", "HOLD_FLOWS", "WARMUP_RTOL", "WARMUP_ON_RIGID_VANE")
-    saved = {n: getattr(solver, n) for n in names}
-    if not warmup:
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 0
-    elif not hold:
-        solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 2
-    solver.HOLD_FLOWS = hold
-    if warmup_rtol is not None:  # the warm-up before: one revolution at this rtol, on the model itself
-        solver.WARMUP_RTOL = warmup_rtol
-        solver.WARMUP_ON_RIGID_VANE = False
-        if hold and warmup:
-            solver.WARMUP_MAX = solver.WARMUP_MAX_CLEARANCE = 1
-    try:
-        rvmodel.simulate(p, method=method, start=start)
-        times = []
-        for _ in range(repeats):
-            t = time.perf_counter()
-            res = rvmodel.simulate(p, method=method, start=start)
-            times.append(time.perf_counter() - t)
-    finally:
-        for n, v in saved.items():
-            setattr(solver, n, v)
+    policy = bench_policy(warmup, hold, warmup_rtol)
+    rvmodel.simulate(p, method=method, start=start, policy=policy)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        res = rvmodel.simulate(p, method=method, start=start, policy=policy)
+        times.append(time.perf_counter() - t)
     return times, res.summary
 
 
@@ -154,11 +159,11 @@ def lsoda_against_compiled(rtol: float = 1e-5, repeats: int = 5, method: str | N
     from rvmodel.numerics.kernel import FREE, rhs
     from rvmodel.numerics.layout import N_AUX, N_DYN_RIGID, N_STATE, PARAM, STATE
     from rvmodel.physics import fluid
-    from rvmodel.solver import run_revolution
+    from rvmodel.solver import Setup, run_revolution
 
     run = rvmodel.simulate(rvmodel.Parameters(**changes)).run
-    s, y0, P = run.setup, run.y0, run.P
-    tab = s.tab
+    s, y0, P = Setup(run.parameters), run.y0, run.P
+    tab = run.tables
     dy, aux = np.empty(N_STATE), np.empty(N_AUX)
     st_s, st_d = np.empty(fluid.NQ), np.empty(fluid.NQ)
 
@@ -206,12 +211,23 @@ def main(argv=None) -> int:
 
     load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""
     print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure)")
+    _print_cold(args.no_empty_cache)
+    _print_warm(repeats, args.processes)
+    _print_started_and_lsoda(repeats)
+    _print_validate()
+    if args.nojit:
+        _print_nojit()
+    return 0
+
+
+def _print_cold(no_empty_cache: bool):
+    """The cold lines: the first simulate in a fresh process, numba's cache warm and (unless told not) empty."""
     cold, wall = _subprocess(_COLD)
     print(
         f"cold, numba cache warm : first simulate {cold['first_simulate_s'] * 1e3:8.0f} ms "
         f"(import rvmodel {cold['import_s'] * 1e3:.0f} ms; whole process {wall * 1e3:.0f} ms)"
     )
-    if not args.no_empty_cache:
+    if not no_empty_cache:
         with tempfile.TemporaryDirectory(prefix="rvmodel-bench-") as tmp:
             env = {
                 "NUMBA_CACHE_DIR": os.path.join(tmp, "numba"),
@@ -222,6 +238,10 @@ def main(argv=None) -> int:
             f"cold, empty caches     : first simulate {cold0['first_simulate_s'] * 1e3:8.0f} ms "
             f"(import rvmodel {cold0['import_s'] * 1e3:.0f} ms; whole process {wall0 * 1e3:.0f} ms)"
         )
+
+
+def _print_warm(repeats: int, processes: int):
+    """The warm lines: each method and policy at the default point and the 20 µm clearance point."""
     from .solver import DEFAULT_METHOD
 
     methods = [DEFAULT_METHOD] + [m for m in ("rodas4", "bdf", "ros2", "rodas5p") if m != DEFAULT_METHOD]
@@ -237,7 +257,7 @@ def main(argv=None) -> int:
         for m, warmup, hold, w_rtol in runs + [(x, True, True, None) for x in methods[1:]]:
             if changes and m == "rodas5p":
                 continue
-            times, medians, summary = warm_time_fresh(repeats, args.processes, method=m, warmup=warmup, hold=hold,
+            times, medians, summary = warm_time_fresh(repeats, processes, method=m, warmup=warmup, hold=hold,
                                                       warmup_rtol=w_rtol, **changes)  # fmt: skip
             tag = (f"{m}{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
                    f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
@@ -246,7 +266,13 @@ def main(argv=None) -> int:
                 f"{len(medians)} x {repeats} (per process {min(medians) * 1e3:.1f}-{max(medians) * 1e3:.1f}; "
                 f"min {min(times) * 1e3:.1f}; {_revolutions(summary)})  target <= {target} ms"
             )
+
+
+def _print_started_and_lsoda(repeats: int):
+    """A warm start from the 250 rpm result; scipy's LSODA against the compiled integrators."""
     import rvmodel
+
+    from .solver import DEFAULT_METHOD
 
     near = rvmodel.simulate(rvmodel.Parameters(speed_rpm=250.0))
     times, summary = warm_time(repeats, start=near)
@@ -262,6 +288,10 @@ def main(argv=None) -> int:
             f"({cmp['compiled_rhs']} rhs): LSODA/compiled = {cmp['lsoda_s'] / cmp['compiled_s']:.1f}x; "
             f"indicated work differs by {cmp['compiled_work_J'] / cmp['lsoda_work_J'] - 1:+.1e}"
         )
+
+
+def _print_validate():
+    """rvmodel validate's wall time, in one thread and in one per core."""
     cores = os.cpu_count() or 1
     for workers in sorted({1, cores}):
         vt = validate_time(rigid_only=True, workers=workers)
@@ -274,14 +304,16 @@ def main(argv=None) -> int:
         f"validate, rigid + clearance model (12 runs, `rvmodel validate`, {cores} threads): median "
         f"{statistics.median(vt) * 1e3:.0f} ms"
     )
-    if args.nojit:
-        jit, _ = _subprocess(_ONE_REV)
-        nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})
-        print(
-            f"one revolution: compiled {jit['revolution_s'] * 1e3:.1f} ms, NUMBA_DISABLE_JIT=1 "
-            f"{nojit['revolution_s']:.2f} s: speed-up {nojit['revolution_s'] / jit['revolution_s']:.0f}x"
-        )
-    return 0
+
+
+def _print_nojit():
+    """One revolution compiled against NUMBA_DISABLE_JIT=1."""
+    jit, _ = _subprocess(_ONE_REV)
+    nojit, _ = _subprocess(_ONE_REV, {"NUMBA_DISABLE_JIT": "1"})
+    print(
+        f"one revolution: compiled {jit['revolution_s'] * 1e3:.1f} ms, NUMBA_DISABLE_JIT=1 "
+        f"{nojit['revolution_s']:.2f} s: speed-up {nojit['revolution_s'] / jit['revolution_s']:.0f}x"
+    )
 
 
 if __name__ == "__main__":
