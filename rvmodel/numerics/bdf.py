@@ -167,7 +167,10 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     as the dynamic states (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as
     the mass books hold to round-off whether or not the iteration has fully converged.
     """
+    # every array out of its record once, here: a field read inside the loop would be a
+    # reference count taken and dropped at each iteration
     z, e, y, f, f1, jac, floor, nd = bw.z, bw.e, ws.ynew, bw.fit, ws.f1, ws.jac, st.floor, st.nd
+    aux, scratch, lock, lu, piv = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -181,11 +184,11 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     for m in range(MAX_NEWTON):
         if not pb.physical(y):
             return False, np.inf
-        pb.rhs(theta1, y, args, f, ws.aux_tmp, ws.scratch, ws.lock)
+        pb.rhs(theta1, y, args, f, aux, scratch, lock)
         counts[COUNT.RHS] += 1
         for i in range(nd):
             f1[i] = (h * f[i] - z[1, i] - e[i]) / hl0  # (I/(h l0) − J) δ = r/(h l0)
-        _lu_solve(ws.lu, ws.piv, f1, nd)
+        _lu_solve(lu, piv, f1, nd)
         for i in range(nd):
             e[i] += f1[i]
             y[i] = z[0, i] + l0 * e[i]
@@ -435,8 +438,9 @@ def _order_and_step(ws, bw, st, out, ic, fc, rtol):
             _rescale(z, q_new, ratio, n)
             fc[FC.H] *= ratio
         ic[IC.STEPS_AT] = 0
+    e_prev = bw.e_prev
     for i in range(n):
-        bw.e_prev[i] = e[i]
+        e_prev[i] = e[i]
     out.extremes[EXTREME.H_LAST] = fc[FC.H]
 
 

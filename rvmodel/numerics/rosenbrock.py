@@ -224,6 +224,7 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
     iteration does not), with the held directions. Returns the number of right-hand sides
     it took."""
     ytmp, f1, y, f0, jac = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac
+    aux, scratch, lock, floor = ws.aux_tmp, ws.scratch, ws.lock, st.floor  # out of the records once
     nd = st.nd
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
@@ -231,12 +232,12 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
         for i in range(n):
             ytmp[i] = y[i]
         if c < nd:
-            dlt = JAC_EPS * max(abs(y[c]), st.floor[c])
+            dlt = JAC_EPS * max(abs(y[c]), floor[c])
             ytmp[c] += dlt
-            pb.rhs(theta, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
+            pb.rhs(theta, ytmp, args, f1, aux, scratch, lock)
         else:
             dlt = JAC_EPS * max(st.d_out, 1e-3)
-            pb.rhs(theta + dlt, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
+            pb.rhs(theta + dlt, ytmp, args, f1, aux, scratch, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
     return n_col
@@ -260,6 +261,7 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
     Returns False if a stage left the physical range (the step is then rejected).
     """
     ytmp, f1, y, f0, jac, ynew = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac, ws.ynew
+    aux, scratch, lock, lu, piv = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv  # out of the records once
     a, cm, c, d, b, e, gamma = m
     n = y.shape[0]
     s = c.shape[0]
@@ -276,7 +278,7 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
                 ytmp[k] = acc
             if not pb.physical(ytmp):
                 return False
-            pb.rhs(theta + c[i] * h, ytmp, args, f1, ws.aux_tmp, ws.scratch, ws.lock)
+            pb.rhs(theta + c[i] * h, ytmp, args, f1, aux, scratch, lock)
             fi = f1
         ui = U[i]
         for k in range(n):
@@ -284,7 +286,7 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
             for j in range(i):
                 acc += cm[i, j] * inv_h * U[j, k]
             ui[k] = acc
-        _lu_solve(ws.lu, ws.piv, ui, nd)
+        _lu_solve(lu, piv, ui, nd)
         for k in range(nd, n):  # integrals: no coupling back, U = hγ (r + J U_dyn)
             acc = ui[k]
             for j in range(nd):
@@ -369,10 +371,11 @@ def _dense_state(t, y0, y1, f0, f1, h, U, dense, out):
 
 @inline_jit
 def _write_output(j, ystate, aux, out):
+    out_y, out_aux = out.y, out.aux
     for i in range(ystate.shape[0]):  # loops, not slices: see problem.make_workspace
-        out.y[j, i] = ystate[i]
+        out_y[j, i] = ystate[i]
     for i in range(aux.shape[0]):
-        out.aux[j, i] = aux[i]
+        out_aux[j, i] = aux[i]
 
 
 @inline_jit
@@ -408,8 +411,9 @@ def _dense_row(pb, j_out, t_out, ws, args, out):
     one free right-hand side there, and what the problem observes at a row."""
     pb.rhs(t_out, ws.ydense, args, ws.dy, out.aux[j_out], ws.scratch, ws.free)
     out.counts[COUNT.RHS] += 1
-    for i in range(ws.ydense.shape[0]):
-        out.y[j_out, i] = ws.ydense[i]
+    ydense, out_y = ws.ydense, out.y
+    for i in range(ydense.shape[0]):
+        out_y[j_out, i] = ydense[i]
     pb.observe_row(out.aux[j_out], out.extremes)
 
 
