@@ -89,6 +89,8 @@ SUMMARY_FIELDS = (
     _F("indicated_work_J", "J", float, "gas work on the vane per revolution", "books"),
     _F("shaft_work_J", "J", float, "work delivered to the load per revolution", "books"),
     _F("friction_work_J", "J", float, "work lost to friction per revolution", "books"),
+    _F("impact_loss_J", "J", float, "work the vane-slot contact law dissipates per revolution (clearance)", "books"),
+    _F("squeeze_loss_J", "J", float, "work the slot's squeeze film dissipates per revolution (clearance)", "books"),
     _F("heat_J", "J", float, "heat from the walls into the gas per revolution", "books"),
     _F("energy_balance_error", "1", float, "first law of both chambers, ΔU + W − (H_in − H_out) − Q, over |W|",
        "books"),
@@ -386,6 +388,8 @@ def _books(rev, output_torque):
         indicated_work_J=float(w_ind),
         shaft_work_J=float(w_shaft),
         friction_work_J=float(end[STATE.W_FRIC]),
+        impact_loss_J=float(end[STATE.W_IMPACT]),  # the slot contact law's loss (clearance model)
+        squeeze_loss_J=float(end[STATE.W_SQUEEZE]),  # the slot's squeeze film's loss (clearance model)
         heat_J=float(q),
         energy_balance_error=float(energy_err),
         # work out over the isentropic work of the air through it; 0 where the machine takes
