@@ -36,14 +36,12 @@ their outputs from one free right-hand side there.
 
 from __future__ import annotations
 
-from collections import namedtuple
-
 import numpy as np
 
 from .._jit import inline_jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS, slots
-from .problem import build, make_workspace, named_outputs, named_settings
+from .problem import build, make_workspace, named_outputs, named_settings, record
 from .rosenbrock import (
     H_MIN,
     N_INSIDE,
@@ -287,7 +285,7 @@ FC = slots("FC", ["THETA", "H", "HL_LU", "THETA1", "DSM"])
 #: The BDF loop's own arrays: the Nordsieck array z (MAX_ORDER + 2, n) and its copy before a
 #: step, the step's correction e and the last accepted one's, the right-hand side of the
 #: Newton iteration.
-BdfWork = namedtuple("BdfWork", "z z_saved e e_prev fit")
+BdfWork, BdfWorkType = record("BdfWork", "z z_saved e e_prev fit", __name__)
 
 
 @inline_jit

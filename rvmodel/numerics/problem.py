@@ -38,7 +38,10 @@ from __future__ import annotations
 import types
 from collections import namedtuple
 
+import numba
 import numpy as np
+from numba.core import types as nbtypes
+from numba.experimental import structref
 
 from .._jit import inline_jit, jit
 
@@ -88,13 +91,35 @@ Settings = namedtuple("Settings", "theta_end n_out d_out rtol floor nd h_init br
 #: counts int64 (layout.COUNT.N); extremes (layout.EXTREME.N); trace (max_tries, 4).
 Outputs = namedtuple("Outputs", "y aux events counts extremes trace")
 
+def record(name: str, fields: str, module: str):
+    """A record of arrays that the loops hand from piece to piece: a numba structref (one
+    pointer), with the attributes ``fields`` (space-separated), built in jitted code as
+    ``name(*fields)``; the proxy class (its numba type is ``module.<name>Type``, which the
+    caller must bind under that name: the disk cache pickles it by name).
+
+    Why not a namedtuple (as at first): numba hands a tuple to an inlined helper by copying
+    it, an incref and a decref of every array in it; the loops' pieces get four records a
+    step (Workspace holds 17 arrays), and the BDF loop ran ×1.3 slower than with plain arrays
+    (2.68 against 2.04 ms a call at the default point; 421 NRT_incref in its IR against 151).
+    A structref is handed on as one reference. Without the compiler (NUMBA_DISABLE_JIT=1) a
+    namedtuple of the same fields."""
+    if numba.config.DISABLE_JIT:
+        return namedtuple(name, fields), None
+    typ = type(name + "Type", (nbtypes.StructRef,), {"__module__": module})
+    structref.register(typ)
+    proxy = type(name, (structref.StructRefProxy,), {"__module__": module})
+    structref.define_proxy(proxy, typ, fields.split())
+    return proxy, typ
+
+
 #: y, ynew, f0, fnew (n,): the state and dy at a step's start and end; ydense, dy (n,): an
 #: interpolated state and its dy; aux: the outputs at the step end; lock: the held
 #: directions; free: a lock that holds nothing; ytmp, f1, aux_tmp: a stage's state, dy and
 #: outputs; scratch: the right-hand side's work arrays; jac (n, nd + 1), lu (nd, nd), piv
 #: (nd,): the Jacobian (last column ∂f/∂t), the iteration matrix's factors and pivots;
 #: contact (2,): what ``observe_end`` keeps from one step end to the next.
-Workspace = namedtuple("Workspace", "y ynew f0 fnew ydense dy aux lock free ytmp f1 aux_tmp scratch jac lu piv contact")
+_WS_FIELDS = "y ynew f0 fnew ydense dy aux lock free ytmp f1 aux_tmp scratch jac lu piv contact"
+Workspace, WorkspaceType = record("Workspace", _WS_FIELDS, __name__)
 
 
 # A loop takes its settings and outputs as plain tuples and names them inside (named_settings,
@@ -114,16 +139,21 @@ def outputs(y, aux, events, counts, extremes, trace) -> tuple:
     return tuple(Outputs(y, aux, events, counts, extremes, trace))
 
 
+#: The loops' own forms of :class:`Settings` and :class:`Outputs` (records: see :func:`record`).
+SettingsRecord, SettingsRecordType = record("SettingsRecord", " ".join(Settings._fields), __name__)
+OutputsRecord, OutputsRecordType = record("OutputsRecord", " ".join(Outputs._fields), __name__)
+
+
 @inline_jit
 def named_settings(t):
-    """:class:`Settings` from the plain tuple of :func:`settings`."""
-    return Settings(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10])
+    """:class:`Settings` (as a record) from the plain tuple of :func:`settings`."""
+    return SettingsRecord(t[0], t[1], t[2], t[3], t[4], t[5], t[6], t[7], t[8], t[9], t[10])
 
 
 @inline_jit
 def named_outputs(t):
-    """:class:`Outputs` from the plain tuple of :func:`outputs`."""
-    return Outputs(t[0], t[1], t[2], t[3], t[4], t[5])
+    """:class:`Outputs` (as a record) from the plain tuple of :func:`outputs`."""
+    return OutputsRecord(t[0], t[1], t[2], t[3], t[4], t[5])
 
 
 @inline_jit
