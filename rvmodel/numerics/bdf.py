@@ -446,14 +446,14 @@ def _order_and_step(ws, bw, st, out, ic, fc, rtol):
 PB = None
 
 
-def _bdf_loop(y0, settings, args, outputs):
+def _bdf_loop(y0, settings, problem_args, outputs):
     """As rosenbrock's loop (same records and outputs, no tableau), by BDF: the template of
     :func:`make_integrate_bdf`.
 
     In ``out.trace`` an error of inf marks a step whose Newton iteration did not converge
     (or left the physical range); the worst-state column is -1 throughout.
     """
-    st, out = named_settings(settings), named_outputs(outputs)
+    st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     rtol = st.rtol * RTOL_FACTOR
     ws, bw, ic, fc = _start(PB, y0, st, args, out)
     while fc[FC.THETA] < st.theta_end:

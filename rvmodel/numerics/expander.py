@@ -1,7 +1,8 @@
 """The expander as a problem of the step loops (problem.make_problem).
 
 Its right-hand side is ``kernel.rhs`` with the parameter vector and the property tables
-(``args`` = (P, grid, props, transport, knocks): :func:`args`); its own parts reach the loops
+(``args`` = (P, grid, props, transport, knocks): :func:`args`; inside the loops the record
+:class:`Args` of the same fields, :func:`pack_args`); its own parts reach the loops
 through the hooks: a stage is physical while masses, temperatures and the speed are
 positive; each step holds the flows' directions of its start (rosenbrock, "Flow
 reversals"); the output rows, step ends and samples inside a step record the load
@@ -23,7 +24,7 @@ from ..physics import fluid
 from ..physics.contact import KNOCK_SPEED_MIN
 from . import kernel
 from .layout import AUX, COUNT, EXTREME, FLOW, LOCK, N_AUX, N_DYN_RIGID, N_POSITIVE, PARAM
-from .problem import make_problem
+from .problem import make_problem, record
 
 
 def args(P, tab, nd):
@@ -32,10 +33,21 @@ def args(P, tab, nd):
     return (P, tab.grid, tab.props, tab.transport, bool(nd > N_DYN_RIGID))
 
 
+#: The expander's arguments as the hooks get them (problem.record: one reference to hand on,
+#: where the tuple's four arrays would each be counted at every hook).
+Args, ArgsType = record("Args", "P grid props transport knocks", __name__)
+
+
+@inline_jit
+def pack_args(args):
+    """The record :class:`Args` from the tuple of :func:`args`."""
+    return Args(args[0], args[1], args[2], args[3], args[4])
+
+
 @inline_jit
 def rhs(theta, y, args, dy, aux, scratch, lock):
     """kernel.rhs at rotor angle θ (rad) with the loops' arguments (problem.make_problem)."""
-    kernel.rhs(theta, y, args[0], args[1], args[2], args[3], dy, aux, scratch[0], scratch[1], lock)
+    kernel.rhs(theta, y, args.P, args.grid, args.props, args.transport, dy, aux, scratch[0], scratch[1], lock)
 
 
 @inline_jit
@@ -52,7 +64,7 @@ def hold(y_aux, args, lock):
     """Hold each port flow and the leakage in the direction its pressure difference has at the
     step's start (outputs ``y_aux`` there): the stages of the step then see one smooth
     right-hand side (kernel.rhs, ``lock``)."""
-    P = args[0]
+    P = args.P
     p_s, p_d = y_aux[AUX.PS], y_aux[AUX.PD]
     lock[LOCK.INLET] = FLOW.FORWARD if P[PARAM.PIN] >= p_s else FLOW.BACKWARD
     lock[LOCK.OUTLET] = FLOW.FORWARD if p_d >= P[PARAM.POUT] else FLOW.BACKWARD
@@ -82,8 +94,8 @@ def observe_start(theta, y, aux, args, extremes, contact):
     extremes[EXTREME.F_MAX] = 0.0
     extremes[EXTREME.T_MAX] = aux[AUX.LOAD]
     extremes[EXTREME.T_MIN] = aux[AUX.LOAD]
-    if args[4]:
-        contact[0], contact[1] = kernel.contact_state(theta, y, args[0])
+    if args.knocks:
+        contact[0], contact[1] = kernel.contact_state(theta, y, args.P)
 
 
 @inline_jit
@@ -107,9 +119,9 @@ def observe_end(theta, y, aux, args, extremes, counts, events, contact):
     (events: angle, rad, and approach speed, m/s); ``contact`` (δ, dδ/dt) kept for the next."""
     extremes[EXTREME.T_MAX] = max(extremes[EXTREME.T_MAX], aux[AUX.LOAD])
     extremes[EXTREME.T_MIN] = min(extremes[EXTREME.T_MIN], aux[AUX.LOAD])
-    if args[4]:
+    if args.knocks:
         extremes[EXTREME.F_MAX] = max(extremes[EXTREME.F_MAX], abs(aux[AUX.FC]))
-        delta, v = kernel.contact_state(theta, y, args[0])
+        delta, v = kernel.contact_state(theta, y, args.P)
         if contact[0] <= 0.0 < delta and max(v, contact[1]) > KNOCK_SPEED_MIN:
             n_ev = counts[COUNT.EVENTS]
             if n_ev < events.shape[0]:
@@ -123,18 +135,18 @@ def observe_end(theta, y, aux, args, extremes, counts, events, contact):
 @inline_jit
 def in_contact(aux, args, contact):
     """In contact at either end of the step just taken (with knocks)."""
-    return args[4] and (contact[0] > 0.0 or aux[AUX.FC] != 0.0)
+    return args.knocks and (contact[0] > 0.0 or aux[AUX.FC] != 0.0)
 
 
 @inline_jit
 def contact_depth(theta, y, args):
     """The vane's penetration δ (m) into its slot wall at (θ, y)."""
-    delta, _ = kernel.contact_state(theta, y, args[0])
+    delta, _ = kernel.contact_state(theta, y, args.P)
     return delta
 
 
-EXPANDER = make_problem("expander", rhs=rhs, physical=physical, hold=hold, scratch=scratch, free_lock=free_lock,
-                        new_aux=new_aux, observe_start=observe_start, observe_row=observe_row,
+EXPANDER = make_problem("expander", pack_args=pack_args, rhs=rhs, physical=physical, hold=hold, scratch=scratch,
+                        free_lock=free_lock, new_aux=new_aux, observe_start=observe_start, observe_row=observe_row,
                         observe_inside=observe_inside, observe_end=observe_end, in_contact=in_contact,
                         contact_depth=contact_depth)  # fmt: skip
 

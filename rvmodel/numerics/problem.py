@@ -46,6 +46,8 @@ from numba.experimental import structref
 from .._jit import inline_jit, jit
 
 #: The hooks of a problem (all jitted; see the module docstring for ``rhs``):
+#: ``pack_args(args)`` the form of the problem's arguments that the loop hands to every hook
+#: (called once a loop call; the expander: a record, expander.Args);
 #: ``physical(y)`` whether a state may be passed to rhs (a stage that is not rejects the step);
 #: ``hold(aux, args, lock)`` fill ``lock`` for the next step from the outputs at its start;
 #: ``scratch()`` the work arrays of rhs; ``free_lock()`` a writable lock that holds nothing;
@@ -57,7 +59,7 @@ from .._jit import inline_jit, jit
 #: ``in_contact(aux, args, contact)`` whether the step just taken is to be sampled inside
 #: (the expander: in contact at either end); ``contact_depth(t, y, args)`` the quantity whose
 #: bulge over a step decides that for BDF (the expander: the vane's penetration, m).
-HOOKS = ("rhs", "physical", "hold", "scratch", "free_lock", "new_aux", "observe_start", "observe_row",
+HOOKS = ("pack_args", "rhs", "physical", "hold", "scratch", "free_lock", "new_aux", "observe_start", "observe_row",
          "observe_inside", "observe_end", "in_contact", "contact_depth")  # fmt: skip
 
 
@@ -237,10 +239,16 @@ def _zero_depth(t, y, args):
     return 0.0
 
 
+@inline_jit
+def _same(args):
+    return args
+
+
 def plain_problem(name: str, rhs, physical=_always_physical) -> types.ModuleType:
     """A problem y' = f(t, y) with nothing of its own: ``rhs(t, y, args, dy, aux, scratch,
     lock)`` jitted (aux has one slot, unused unless rhs writes it), optionally a positivity
     check ``physical(y)``; no held directions, nothing observed."""
-    return make_problem(name, rhs=rhs, physical=physical, hold=_no_hold, scratch=_no_scratch, free_lock=_one_lock,
-                        new_aux=_no_aux, observe_start=_no_start, observe_row=_no_row, observe_inside=_no_row,
-                        observe_end=_no_end, in_contact=_never, contact_depth=_zero_depth)  # fmt: skip
+    return make_problem(name, pack_args=_same, rhs=rhs, physical=physical, hold=_no_hold, scratch=_no_scratch,
+                        free_lock=_one_lock, new_aux=_no_aux, observe_start=_no_start, observe_row=_no_row,
+                        observe_inside=_no_row, observe_end=_no_end, in_contact=_never,
+                        contact_depth=_zero_depth)  # fmt: skip

@@ -516,10 +516,10 @@ def _finish_step(pb, theta_new, ws, st, args, out, i_break):
 PB = None
 
 
-def _rosenbrock_loop(y0, settings, args, method, outputs):
+def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     """Integrate dy/dθ from θ = 0 to the settings' end (rad), writing n_out + 1 equally spaced
     rows: the template of :func:`make_integrate` (its arguments and status there)."""
-    st, out = named_settings(settings), named_outputs(outputs)
+    st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
     coeffs = (a, cm, c, d, b, e, gamma)
     s = c.shape[0]
