@@ -33,9 +33,9 @@ EPS_VDP = 1e-6  # 1/μ², μ = 1000
 
 
 @numba.njit
-def textbook_rhs(t, y, args, dy, aux, scratch, lock):
-    """dy/dt of the problem args[0] (DAHLQUIST, ROBERTSON, VAN_DER_POL)."""
-    kind = args[0]
+def textbook_rhs(t, y, kind, unused, dy, aux, scratch, lock):
+    """dy/dt of the problem ``kind`` (DAHLQUIST, ROBERTSON, VAN_DER_POL): the loops call it with
+    the problem's arguments and work array spread (problem.plain_problem)."""
     if kind == DAHLQUIST:
         dy[0] = LAMBDA * y[0]
     elif kind == ROBERTSON:

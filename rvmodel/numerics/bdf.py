@@ -168,7 +168,7 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     # every array out of its record once, here: a field read inside the loop would be a
     # reference count taken and dropped at each iteration
     z, e, y, f, f1, jac, floor, nd = bw.z, bw.e, ws.ynew, bw.fit, ws.f1, ws.jac, st.floor, st.nd
-    aux, scratch, lock, lu, piv = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv
+    aux, scratch, lock, lu, piv, rhs_args = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv, ws.rhs_args
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -182,7 +182,7 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     for m in range(MAX_NEWTON):
         if not pb.physical(y):
             return False, np.inf
-        pb.rhs(theta1, y, args, f, aux, scratch, lock)
+        pb.rhs(theta1, y, *rhs_args, f, aux, *scratch, lock)
         counts[COUNT.RHS] += 1
         for i in range(nd):
             f1[i] = (h * f[i] - z[1, i] - e[i]) / hl0  # (I/(h l0) − J) δ = r/(h l0)
@@ -291,7 +291,7 @@ BdfWork, BdfWorkType = record("BdfWork", "z z_saved e e_prev fit", __name__)
 @inline_jit
 def _start(pb, y0, st, args, out):
     """The workspaces, the first row and the scalars of the first step."""
-    ws = make_workspace(pb, y0, st.nd)
+    ws = make_workspace(pb, y0, st.nd, args)
     n = y0.shape[0]
     bw = BdfWork(np.zeros((MAX_ORDER + 2, n)), np.zeros((MAX_ORDER + 2, n)), np.zeros(n), np.zeros(n), np.empty(n))
     ic = np.zeros(IC.N, dtype=np.int64)

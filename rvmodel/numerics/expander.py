@@ -45,9 +45,9 @@ def pack_args(args):
 
 
 @inline_jit
-def rhs(theta, y, args, dy, aux, scratch, lock):
-    """kernel.rhs at rotor angle θ (rad) with the loops' arguments (problem.make_problem)."""
-    kernel.rhs(theta, y, args.P, args.grid, args.props, args.transport, dy, aux, scratch[0], scratch[1], lock)
+def rhs_args(args):
+    """What kernel.rhs takes between the state and dy/dθ: (P, grid, props, transport)."""
+    return (args.P, args.grid, args.props, args.transport)
 
 
 @inline_jit
@@ -145,8 +145,9 @@ def contact_depth(theta, y, args):
     return delta
 
 
-EXPANDER = make_problem("expander", pack_args=pack_args, rhs=rhs, physical=physical, hold=hold, scratch=scratch,
-                        free_lock=free_lock, new_aux=new_aux, observe_start=observe_start, observe_row=observe_row,
-                        observe_inside=observe_inside, observe_end=observe_end, in_contact=in_contact,
+EXPANDER = make_problem("expander", pack_args=pack_args, rhs_args=rhs_args, rhs=kernel.rhs, physical=physical,
+                        hold=hold, scratch=scratch, free_lock=free_lock, new_aux=new_aux, observe_start=observe_start,
+                        observe_row=observe_row, observe_inside=observe_inside, observe_end=observe_end,
+                        in_contact=in_contact,
                         contact_depth=contact_depth)  # fmt: skip
 

@@ -15,11 +15,16 @@ A step loop is written once, as a template, and built for one problem by :func:`
 - **the workspace** (:class:`Workspace`, :func:`make_workspace`): the arrays every loop
   needs, set up in one place.
 
-The right-hand side's signature is ``rhs(t, y, args, dy, aux, scratch, lock)``: ``dy``
-receives dy/dt, ``aux`` the problem's outputs at (t, y) (layout.AUX for the expander; any
-length, the output rows hold them), ``scratch`` the problem's work arrays (a tuple from
+The right-hand side is called as ``rhs(t, y, *rhs_args, dy, aux, *scratch, lock)``:
+``rhs_args`` the tuple ``problem.rhs_args(args)`` (made once a loop call), ``dy`` receives
+dy/dt, ``aux`` the problem's outputs at (t, y) (layout.AUX for the expander; any length, the
+output rows hold them), ``scratch`` the problem's work arrays (the tuple of
 ``problem.scratch()``), ``lock`` an int64 array the loop passes back unchanged (filled by
-``problem.hold``; ``problem.free_lock()`` is the one that holds nothing).
+``problem.hold``; ``problem.free_lock()`` is the one that holds nothing). The tuples are
+spread into the call so that a problem's rhs can be its compiled function itself (the
+expander's: kernel.rhs), called as directly as before the loops took a problem: a wrapper
+inlined between them, which took the tuples and unpacked them, cost 13 reference counts
+taken and dropped at each call against 6 (counted in a Jacobian's column), ~30 ns a call.
 
 Why a factory and not an argument: a jitted function passed as an argument is its own
 numba type, and numba 0.68 writes such a specialization to the disk cache but never finds
@@ -48,6 +53,7 @@ from .._jit import inline_jit, jit
 #: The hooks of a problem (all jitted; see the module docstring for ``rhs``):
 #: ``pack_args(args)`` the form of the problem's arguments that the loop hands to every hook
 #: (called once a loop call; the expander: a record, expander.Args);
+#: ``rhs_args(args)`` the tuple of the problem's arguments that rhs takes (see above; once a call);
 #: ``physical(y)`` whether a state may be passed to rhs (a stage that is not rejects the step);
 #: ``hold(aux, args, lock)`` fill ``lock`` for the next step from the outputs at its start;
 #: ``scratch()`` the work arrays of rhs; ``free_lock()`` a writable lock that holds nothing;
@@ -59,8 +65,8 @@ from .._jit import inline_jit, jit
 #: ``in_contact(aux, args, contact)`` whether the step just taken is to be sampled inside
 #: (the expander: in contact at either end); ``contact_depth(t, y, args)`` the quantity whose
 #: bulge over a step decides that for BDF (the expander: the vane's penetration, m).
-HOOKS = ("pack_args", "rhs", "physical", "hold", "scratch", "free_lock", "new_aux", "observe_start", "observe_row",
-         "observe_inside", "observe_end", "in_contact", "contact_depth")  # fmt: skip
+HOOKS = ("pack_args", "rhs_args", "rhs", "physical", "hold", "scratch", "free_lock", "new_aux", "observe_start",
+         "observe_row", "observe_inside", "observe_end", "in_contact", "contact_depth")  # fmt: skip
 
 
 def make_problem(name: str, **hooks) -> types.ModuleType:
@@ -117,10 +123,10 @@ def record(name: str, fields: str, module: str):
 #: y, ynew, f0, fnew (n,): the state and dy at a step's start and end; ydense, dy (n,): an
 #: interpolated state and its dy; aux: the outputs at the step end; lock: the held
 #: directions; free: a lock that holds nothing; ytmp, f1, aux_tmp: a stage's state, dy and
-#: outputs; scratch: the right-hand side's work arrays; jac (n, nd + 1), lu (nd, nd), piv
-#: (nd,): the Jacobian (last column ∂f/∂t), the iteration matrix's factors and pivots;
+#: outputs; scratch: the right-hand side's work arrays; rhs_args: its arguments (pb.rhs_args);
+#: jac (n, nd + 1), lu (nd, nd), piv (nd,): the Jacobian (last column ∂f/∂t), the iteration matrix's factors and pivots;
 #: contact (2,): what ``observe_end`` keeps from one step end to the next.
-_WS_FIELDS = "y ynew f0 fnew ydense dy aux lock free ytmp f1 aux_tmp scratch jac lu piv contact"
+_WS_FIELDS = "y ynew f0 fnew ydense dy aux lock free ytmp f1 aux_tmp scratch rhs_args jac lu piv contact"
 Workspace, WorkspaceType = record("Workspace", _WS_FIELDS, __name__)
 
 
@@ -159,8 +165,9 @@ def named_outputs(t):
 
 
 @inline_jit
-def make_workspace(pb, y0, nd):
-    """The arrays of :class:`Workspace` for a loop on problem ``pb`` from ``y0``.
+def make_workspace(pb, y0, nd, args):
+    """The arrays of :class:`Workspace` for a loop on problem ``pb`` from ``y0`` (``args``: the
+    problem's arguments as the hooks get them, whose ``pb.rhs_args`` the workspace keeps).
 
     The free lock is a writable array made here (pb.free_lock), passed to rhs wherever it runs
     free: a global constant array is read-only to numba, a type of its own, and rhs would be
@@ -173,7 +180,8 @@ def make_workspace(pb, y0, nd):
     n = y0.shape[0]
     return Workspace(y0.copy(), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), pb.new_aux(),
                      pb.free_lock(), pb.free_lock(), np.empty(n), np.empty(n), pb.new_aux(), pb.scratch(),
-                     np.empty((n, nd + 1)), np.empty((nd, nd)), np.empty(nd, dtype=np.int64), np.zeros(2))  # fmt: skip
+                     pb.rhs_args(args), np.empty((n, nd + 1)), np.empty((nd, nd)), np.empty(nd, dtype=np.int64),
+                     np.zeros(2))  # fmt: skip
 
 
 def build(template, problem, qualname: str, **constants):
@@ -245,10 +253,11 @@ def _same(args):
 
 
 def plain_problem(name: str, rhs, physical=_always_physical) -> types.ModuleType:
-    """A problem y' = f(t, y) with nothing of its own: ``rhs(t, y, args, dy, aux, scratch,
-    lock)`` jitted (aux has one slot, unused unless rhs writes it), optionally a positivity
-    check ``physical(y)``; no held directions, nothing observed."""
-    return make_problem(name, pack_args=_same, rhs=rhs, physical=physical, hold=_no_hold, scratch=_no_scratch,
-                        free_lock=_one_lock, new_aux=_no_aux, observe_start=_no_start, observe_row=_no_row,
-                        observe_inside=_no_row, observe_end=_no_end, in_contact=_never,
+    """A problem y' = f(t, y) with nothing of its own: ``rhs(t, y, *args, dy, aux, scratch,
+    lock)`` jitted (``args`` the loop's tuple, spread; one work array; aux has one slot,
+    unused unless rhs writes it), optionally a positivity check ``physical(y)``; no held
+    directions, nothing observed."""
+    return make_problem(name, pack_args=_same, rhs_args=_same, rhs=rhs, physical=physical, hold=_no_hold,
+                        scratch=_no_scratch, free_lock=_one_lock, new_aux=_no_aux, observe_start=_no_start,
+                        observe_row=_no_row, observe_inside=_no_row, observe_end=_no_end, in_contact=_never,
                         contact_depth=_zero_depth)  # fmt: skip
