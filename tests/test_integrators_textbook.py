@@ -33,9 +33,10 @@ EPS_VDP = 1e-6  # 1/μ², μ = 1000
 
 
 @numba.njit
-def textbook_rhs(t, y, kind, unused, dy, aux, scratch, lock):
-    """dy/dt of the problem ``kind`` (DAHLQUIST, ROBERTSON, VAN_DER_POL): the loops call it with
-    the problem's arguments and work array spread (problem.plain_problem)."""
+def textbook_rhs(t, y, args, a2, a3, a4, dy, aux, w1, w2, lock):
+    """dy/dt of the problem args[0] (DAHLQUIST, ROBERTSON, VAN_DER_POL), in the loops' slots
+    (problem.plain_problem: a2-a4, w1, w2 unused)."""
+    kind = args[0]
     if kind == DAHLQUIST:
         dy[0] = LAMBDA * y[0]
     elif kind == ROBERTSON:
@@ -124,7 +125,7 @@ def _reference(kind, y0, t_end, t_eval, atol):
 
     def f(t, y):
         dy = np.empty(len(y0))
-        textbook_rhs.py_func(t, y, (kind, 0.0), dy, None, None, None)
+        textbook_rhs.py_func(t, y, (kind, 0.0), 0.0, 0.0, 0.0, dy, None, None, None, None)
         return dy
 
     return solve_ivp(f, (0.0, t_end), y0, method="Radau", rtol=1e-10, atol=atol, t_eval=t_eval).y.T

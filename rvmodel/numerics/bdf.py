@@ -168,7 +168,9 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     # every array out of its record once, here: a field read inside the loop would be a
     # reference count taken and dropped at each iteration
     z, e, y, f, f1, jac, floor, nd = bw.z, bw.e, ws.ynew, bw.fit, ws.f1, ws.jac, st.floor, st.nd
-    aux, scratch, lock, lu, piv, rhs_args = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv, ws.rhs_args
+    aux, lock, lu, piv = ws.aux_tmp, ws.lock, ws.lu, ws.piv
+    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py) out of the loop
+    w1, w2 = ws.scratch
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -182,7 +184,7 @@ def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
     for m in range(MAX_NEWTON):
         if not pb.physical(y):
             return False, np.inf
-        pb.rhs(theta1, y, *rhs_args, f, aux, *scratch, lock)
+        pb.rhs(theta1, y, a1, a2, a3, a4, f, aux, w1, w2, lock)
         counts[COUNT.RHS] += 1
         for i in range(nd):
             f1[i] = (h * f[i] - z[1, i] - e[i]) / hl0  # (I/(h l0) − J) δ = r/(h l0)

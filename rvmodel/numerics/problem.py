@@ -15,16 +15,20 @@ A step loop is written once, as a template, and built for one problem by :func:`
 - **the workspace** (:class:`Workspace`, :func:`make_workspace`): the arrays every loop
   needs, set up in one place.
 
-The right-hand side is called as ``rhs(t, y, *rhs_args, dy, aux, *scratch, lock)``:
-``rhs_args`` the tuple ``problem.rhs_args(args)`` (made once a loop call), ``dy`` receives
-dy/dt, ``aux`` the problem's outputs at (t, y) (layout.AUX for the expander; any length, the
-output rows hold them), ``scratch`` the problem's work arrays (the tuple of
-``problem.scratch()``), ``lock`` an int64 array the loop passes back unchanged (filled by
-``problem.hold``; ``problem.free_lock()`` is the one that holds nothing). The tuples are
-spread into the call so that a problem's rhs can be its compiled function itself (the
-expander's: kernel.rhs), called as directly as before the loops took a problem: a wrapper
-inlined between them, which took the tuples and unpacked them, cost 13 reference counts
-taken and dropped at each call against 6 (counted in a Jacobian's column), ~30 ns a call.
+The right-hand side is called as ``rhs(t, y, a1, a2, a3, a4, dy, aux, w1, w2, lock)``: four
+argument slots, the 4-tuple ``problem.rhs_args(args)`` (made once a loop call), ``dy``
+receives dy/dt, ``aux`` the problem's outputs at (t, y) (layout.AUX for the expander; any
+length, the output rows hold them), two work arrays (the 2-tuple ``problem.scratch()``),
+``lock`` an int64 array the loop passes back unchanged (filled by ``problem.hold``;
+``problem.free_lock()`` is the one that holds nothing). A problem that needs fewer slots
+ignores the rest (plain_problem). Why fixed slots (kernel.rhs's own signature) and not
+``rhs(t, y, args, dy, aux, scratch, lock)`` as at first: the expander's rhs is then kernel.rhs
+itself, called from the loops' inner loops (a Jacobian's columns, the Newton iterations,
+the stages) with arrays taken out of their tuples once, as directly as before the loops
+took a problem. A wrapper inlined between them took and dropped a reference count of each
+array it was handed or unpacked, around every call (numba keeps them across a call; counted
+with gdb: 26 NRT_incref/decref a Jacobian column against main's 12, 110k against 62k a
+BDF loop call); spreading the tuples into the call (``*rhs_args``) builds tuples, no cheaper.
 
 Why a factory and not an argument: a jitted function passed as an argument is its own
 numba type, and numba 0.68 writes such a specialization to the disk cache but never finds
@@ -209,7 +213,7 @@ def _no_hold(aux, args, lock):
 
 @inline_jit
 def _no_scratch():
-    return (np.empty(1),)
+    return (np.empty(1), np.empty(1))
 
 
 @inline_jit
@@ -252,12 +256,17 @@ def _same(args):
     return args
 
 
+@inline_jit
+def _first_slot(args):
+    return (args, 0.0, 0.0, 0.0)
+
+
 def plain_problem(name: str, rhs, physical=_always_physical) -> types.ModuleType:
-    """A problem y' = f(t, y) with nothing of its own: ``rhs(t, y, *args, dy, aux, scratch,
-    lock)`` jitted (``args`` the loop's tuple, spread; one work array; aux has one slot,
-    unused unless rhs writes it), optionally a positivity check ``physical(y)``; no held
-    directions, nothing observed."""
-    return make_problem(name, pack_args=_same, rhs_args=_same, rhs=rhs, physical=physical, hold=_no_hold,
+    """A problem y' = f(t, y) with nothing of its own: ``rhs(t, y, args, a2, a3, a4, dy, aux,
+    w1, w2, lock)`` jitted (``args`` the loop's, the other slots 0.0; two work arrays of one
+    slot; aux has one slot, unused unless rhs writes it), optionally a positivity check
+    ``physical(y)``; no held directions, nothing observed."""
+    return make_problem(name, pack_args=_same, rhs_args=_first_slot, rhs=rhs, physical=physical, hold=_no_hold,
                         scratch=_no_scratch, free_lock=_one_lock, new_aux=_no_aux, observe_start=_no_start,
                         observe_row=_no_row, observe_inside=_no_row, observe_end=_no_end, in_contact=_never,
                         contact_depth=_zero_depth)  # fmt: skip

@@ -224,7 +224,9 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
     iteration does not), with the held directions. Returns the number of right-hand sides
     it took."""
     ytmp, f1, y, f0, jac = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac
-    aux, scratch, lock, floor, rhs_args = ws.aux_tmp, ws.scratch, ws.lock, st.floor, ws.rhs_args  # out once
+    aux, lock, floor = ws.aux_tmp, ws.lock, st.floor  # out of the records once
+    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py)
+    w1, w2 = ws.scratch
     nd = st.nd
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
@@ -234,13 +236,20 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
         if c < nd:
             dlt = JAC_EPS * max(abs(y[c]), floor[c])
             ytmp[c] += dlt
-            pb.rhs(theta, ytmp, *rhs_args, f1, aux, *scratch, lock)
+            pb.rhs(theta, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         else:
             dlt = JAC_EPS * max(st.d_out, 1e-3)
-            pb.rhs(theta + dlt, ytmp, *rhs_args, f1, aux, *scratch, lock)
+            pb.rhs(theta + dlt, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
     return n_col
+
+
+@inline_jit
+def _free_rhs(pb, theta, y, ws, dy, aux):
+    """The right-hand side at (θ, y) into dy and aux with every flow free (ws.free)."""
+    a, w = ws.rhs_args, ws.scratch
+    pb.rhs(theta, y, a[0], a[1], a[2], a[3], dy, aux, w[0], w[1], ws.free)
 
 
 @inline_jit
@@ -261,7 +270,9 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
     Returns False if a stage left the physical range (the step is then rejected).
     """
     ytmp, f1, y, f0, jac, ynew = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac, ws.ynew
-    aux, scratch, lock, lu, piv, rhs_args = ws.aux_tmp, ws.scratch, ws.lock, ws.lu, ws.piv, ws.rhs_args  # out once
+    aux, lock, lu, piv = ws.aux_tmp, ws.lock, ws.lu, ws.piv  # out of the records once
+    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py)
+    w1, w2 = ws.scratch
     a, cm, c, d, b, e, gamma = m
     n = y.shape[0]
     s = c.shape[0]
@@ -278,7 +289,7 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
                 ytmp[k] = acc
             if not pb.physical(ytmp):
                 return False
-            pb.rhs(theta + c[i] * h, ytmp, *rhs_args, f1, aux, *scratch, lock)
+            pb.rhs(theta + c[i] * h, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
             fi = f1
         ui = U[i]
         for k in range(n):
@@ -409,7 +420,7 @@ def _rows_in_step(pb, j_out, theta, h, theta_new, U, dense, ws, st, args, out):
 def _dense_row(pb, j_out, t_out, ws, args, out):
     """Output row j_out at t_out (rad) from the interpolated state ws.ydense: its outputs from
     one free right-hand side there, and what the problem observes at a row."""
-    pb.rhs(t_out, ws.ydense, *ws.rhs_args, ws.dy, out.aux[j_out], *ws.scratch, ws.free)
+    _free_rhs(pb, t_out, ws.ydense, ws, ws.dy, out.aux[j_out])
     out.counts[COUNT.RHS] += 1
     ydense, out_y = ws.ydense, out.y
     for i in range(ydense.shape[0]):
@@ -435,7 +446,7 @@ def _sample_inside(pb, theta, h, U, dense, ws, args, out):
 def _sample_point(pb, theta, ws, args, out):
     """One free right-hand side at the interpolated state ws.ydense at θ, and what the
     problem observes there."""
-    pb.rhs(theta, ws.ydense, *ws.rhs_args, ws.dy, ws.aux_tmp, *ws.scratch, ws.free)
+    _free_rhs(pb, theta, ws.ydense, ws, ws.dy, ws.aux_tmp)
     pb.observe_inside(ws.aux_tmp, out.extremes)
 
 
@@ -462,7 +473,7 @@ def _begin(pb, ws, st, args, out):
     problem observes at the start and (if ``st.hold``) the first step's held directions;
     returns the index of the first corner after θ = 0."""
     out.counts[:] = 0
-    pb.rhs(0.0, ws.y, *ws.rhs_args, ws.f0, ws.aux, *ws.scratch, ws.free)
+    _free_rhs(pb, 0.0, ws.y, ws, ws.f0, ws.aux)
     out.counts[COUNT.RHS] += 1
     if st.hold:
         pb.hold(ws.aux, args, ws.lock)
@@ -477,7 +488,7 @@ def _begin(pb, ws, st, args, out):
 @inline_jit
 def _end_rhs(pb, theta_new, ws, args, out):
     """The free right-hand side at an accepted step's end (ws.ynew): ws.fnew and ws.aux."""
-    pb.rhs(theta_new, ws.ynew, *ws.rhs_args, ws.fnew, ws.aux, *ws.scratch, ws.free)
+    _free_rhs(pb, theta_new, ws.ynew, ws, ws.fnew, ws.aux)
     out.counts[COUNT.RHS] += 1
 
 
