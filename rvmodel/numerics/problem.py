@@ -51,6 +51,7 @@ import numba
 import numpy as np
 from numba.core import types as nbtypes
 from numba.experimental import structref
+from numba.extending import overload
 
 from .._jit import inline_jit, jit
 
@@ -120,8 +121,23 @@ def record(name: str, fields: str, module: str):
     typ = type(name + "Type", (nbtypes.StructRef,), {"__module__": module})
     structref.register(typ)
     proxy = type(name, (structref.StructRefProxy,), {"__module__": module})
-    structref.define_proxy(proxy, typ, fields.split())
+    _constructor(proxy, typ, fields.split(), module)
     return proxy, typ
+
+
+def _constructor(proxy, typ, fields, module):
+    """``proxy(*fields)`` in jitted code: a new ``typ`` with each field set, a small function
+    compiled once a record type (numba's own ``structref.define_constructor`` makes it in a
+    namespace without a module name, which the compile listeners of tests/test_first_start.py
+    cannot name; inlined (``inline="always"``) it left the expander's loops wrong: a revolution
+    failed, left the physical range)."""
+    params = ", ".join(fields)
+    body = "".join(f"\n        r.{k} = {k}" for k in fields)
+    source = (f"def make({params}):\n    t = typ(list(zip({list(fields)!r}, [{params}])))\n"
+              f"    def impl({params}):\n        r = new(t){body}\n        return r\n    return impl\n")  # fmt: skip
+    scope = {"typ": typ, "new": structref.new, "__name__": module}
+    exec(source, scope)  # noqa: S102 (the source is built here from the field names)
+    overload(proxy)(scope["make"])
 
 
 #: y, ynew, f0, fnew (n,): the state and dy at a step's start and end; ydense, dy (n,): an
