@@ -110,8 +110,14 @@ PINNED = {
 
 @pytest.mark.parametrize("case", list(PINNED))
 def test_right_hand_sides_steps_and_revolutions_per_point_are_pinned(case):
+    import dataclasses
+
+    from rvmodel.solver import DEFAULT_POLICY
+
     changes, warm, revs, n_rhs, steps = PINNED[case]
-    s = rvmodel.simulate(rvmodel.Parameters(**changes)).summary
+    # from the cold start and warm-up, as at 3ad008d (the table start, since, is pinned in test_solver)
+    cold = dataclasses.replace(DEFAULT_POLICY, table_start=False)
+    s = rvmodel.simulate(rvmodel.Parameters(**changes), policy=cold).summary
     got = (s["warmup_revolutions"], s["revolutions"], s["rhs_evaluations"], s["steps"])
     assert got == (warm, revs, n_rhs, steps)
 
@@ -125,9 +131,13 @@ class L(event.Listener):
         seen.append(ev.data["dispatcher"].py_func.__qualname__)
     def on_end(self, ev): pass
 event.register("numba:compile", L())
+import dataclasses
 import rvmodel
 from rvmodel.numerics import bdf, rosenbrock
-r = rvmodel.simulate(rvmodel.Parameters(), method="{method}")
+from rvmodel.solver import DEFAULT_POLICY
+# the cold start: its warm-up runs the Rosenbrock loop, the accurate revolutions the BDF one
+cold = dataclasses.replace(DEFAULT_POLICY, table_start=False)
+r = rvmodel.simulate(rvmodel.Parameters(), method="{method}", policy=cold)
 print(json.dumps({{"compiled": seen, "rhs": r.summary["rhs_evaluations"],
                   "bdf_hits": sum(bdf.integrate_bdf.stats.cache_hits.values()),
                   "rb_hits": sum(rosenbrock.integrate.stats.cache_hits.values())}}))
