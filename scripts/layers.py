@@ -80,12 +80,13 @@ def svg() -> str:
             font = 11 if box_w > 90 else 9
             out.append(f'<text x="{x + box_w / 2:.1f}" y="{y + 33}" text-anchor="middle" font-size="{font}">'
                        f'{html.escape(short)}</text>')  # fmt: skip
-    for i, rank in enumerate(order[:-1]):
+    for rank in order[:-1]:
         below = sum(n for (a, b), n in flows.items() if a >= rank and b < rank)
         if below:
             y0 = y_of[rank] + band_h
             x = 100
-            out.append(f'<line x1="{x}" y1="{y0 + 2}" x2="{x}" y2="{y0 + gap - 4}" stroke="#555" marker-end="url(#a)"/>')
+            out.append(f'<line x1="{x}" y1="{y0 + 2}" x2="{x}" y2="{y0 + gap - 4}" stroke="#555" '
+                       'marker-end="url(#a)"/>')  # fmt: skip
             out.append(f'<text x="{x + 8}" y="{y0 + gap / 2 + 4}" font-size="10" fill="#555">'
                        f'{below} imports cross down</text>')  # fmt: skip
     up = sum(n for (a, b), n in flows.items() if b > a)
