@@ -63,7 +63,7 @@ def press_on_slider(page, index, key="ArrowRight"):
 
 
 def release_to_plot_ms(page, index, key="ArrowRight", frames=None):
-    """ms from the key release on a slider to the repainted torque plot with new data.
+    """ms from a key step on a slider (the slider moves at the press) to the repainted torque plot with new data.
 
     Measured from Python: the frame after the page shows new torque data, seen through
     Playwright's polling, then one more animation frame (this includes Playwright's round
@@ -73,7 +73,9 @@ def release_to_plot_ms(page, index, key="ArrowRight", frames=None):
     """
     page.evaluate("""() => {
       window.__rv = {};
-      document.addEventListener('keyup', () => { window.__rv.t0 = performance.now() },
+      // from the key press: a key step moves the slider at keydown, and a run may start (and,
+      // on a busy machine, be drawn) before the keyup (seen: drawn 10-18 ms before it)
+      document.addEventListener('keydown', () => { window.__rv.t0 = performance.now() },
                                 {capture: true, once: true});
       const src = Bokeh.documents[0].get_model_by_name('torque');
       window.__rv.before = JSON.stringify(src.data.output_torque_Nm);
