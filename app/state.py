@@ -128,10 +128,10 @@ TABLE3_PRESETS = {
 }
 #: The paper does not give the flywheel of Fig. 11; 2e-3 kg m² (about the cylinder's inertia) is a choice.
 DESIGN_PRESETS = {
-    "Fig. 11: 600 rpm, 5 bar(g), Type-I, no flywheel": dict(
+    "Fig. 11: 600 rpm, 5 bar(g), no flywheel": dict(
         speed_rpm=600.0, inlet_pressure_bar_g=5.0, variant="I", flywheel_inertia_kgm2=0.0
     ),
-    "Fig. 11: 600 rpm, 5 bar(g), Type-I, flywheel 2e-3 kg m² (assumed)": dict(
+    "Fig. 11: flywheel 2e-3 kg m² (assumed)": dict(
         speed_rpm=600.0, inlet_pressure_bar_g=5.0, variant="I", flywheel_inertia_kgm2=2e-3
     ),
     "Fig. 12: 600 rpm, 5 bar(g), Type-II": dict(

@@ -85,7 +85,7 @@ def test_higher_inlet_pressure_raises_peak_torque(dash):
 
 def test_type_ii_moves_the_peak(dash):
     """Paper §5.3, Fig. 12: at 600 rpm, 5 bar(g) Type-II keeps the peak value but moves it earlier."""
-    dash.state.apply_preset("Fig. 11: 600 rpm, 5 bar(g), Type-I, no flywheel")
+    dash.state.apply_preset("Fig. 11: 600 rpm, 5 bar(g), no flywheel")
     d = dash.torque.source.data
     angle_i = d["crank_angle_deg"][np.argmax(d["output_torque_Nm"])]
     torque_i = np.array(d["output_torque_Nm"])

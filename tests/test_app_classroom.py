@@ -56,7 +56,7 @@ def test_no_measured_peak_away_from_table3(kw):
 
 def test_torque_plot_hides_the_table3_lines_at_600_rpm(dash):
     # on the old code the 360 rpm, 3 bar(g) peak was drawn as "measured" here
-    dash.state.apply_preset("Fig. 11: 600 rpm, 5 bar(g), Type-I, no flywheel")
+    dash.state.apply_preset("Fig. 11: 600 rpm, 5 bar(g), no flywheel")
     assert all(len(v) == 0 for v in dash.torque.ref_source.data.values())
     assert not any(item.visible for item in dash.torque._ref_items)
     assert "No measurement exists" in dash.torque.measurement.object

@@ -44,7 +44,19 @@ JS_LAYOUT = """() => {
     innerWidth: window.innerWidth, wrapperOverflow: Math.max(0, ...wrappers),
     torque: width('torque_figure'), contact: width('contact_figure'),
     sidebarHidden: document.getElementById('sidebar').classList.contains('hidden'),
+    presetCut: presetCut(),
   };
+  // px by which the longest preset name is wider than the preset box's text area (0: fits)
+  function presetCut() {
+    let m = null;
+    for (const x of doc.all_models) if (x.type.endsWith('Select') && (x.title || '').startsWith('Preset')) m = x;
+    const sel = Bokeh.index.find_one(m).shadow_el.querySelector('select');
+    if (!sel.clientWidth) return null;  // not on screen (the collapsed sidebar)
+    const cs = getComputedStyle(sel), ctx = document.createElement('canvas').getContext('2d');
+    ctx.font = cs.font;
+    const room = sel.clientWidth - parseFloat(cs.paddingLeft) - parseFloat(cs.paddingRight);
+    return Math.max(0, ...[...sel.options].map(o => Math.ceil(ctx.measureText(o.text).width - room)));
+  }
 }"""
 #: The labels of the legend entries a figure shows (visible ones only).
 JS_LEGEND = """name => {
@@ -111,6 +123,7 @@ def test_layout_fits_the_screen(app_server, new_page, shots, width, height, leas
     assert m["wrapperOverflow"] <= 1, m  # nor inside the main card
     assert m["torque"] >= least and m["contact"] >= least, m
     assert m["torque"] <= width, m
+    assert m["presetCut"] == (None if width <= NARROW_PX else 0), m  # every preset's name shows whole
     assert m["sidebarHidden"] == (width <= NARROW_PX), m  # the sidebar collapses on its own when narrow
     if width <= NARROW_PX:  # plots stack: the cross-section/summary column is below the torque plot
         top = page.evaluate("""() => { const d = Bokeh.documents[0];
