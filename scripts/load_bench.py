@@ -1,7 +1,7 @@
 """Load benchmark of the dashboard: the real `panel serve app` driven by websocket clients.
 
     python scripts/load_bench.py             # the full run (about 5-8 minutes on 2 cores)
-    python scripts/load_bench.py --quick     # a smoke run (tests/test_load_smoke.py, ~30 s)
+    python scripts/load_bench.py --quick     # a smoke run (tests/test_load_smoke.py, ~35 s)
 
 The clients are ``bokeh.client`` sessions (the same websocket protocol as a browser, without a
 browser's rendering, so they do not eat the server's cores), one thread each. A client
@@ -272,9 +272,12 @@ def main(argv=None) -> dict:
         out["server_cpu_with_slow_sessions"] = round((server.cpu_s() - cpu0) / (time.time() - t0), 2)
         print("server CPU (cores busy) while the slow sessions ran:", out["server_cpu_with_slow_sessions"])
         slow.close()
-        time.sleep(4.0)  # closed sessions are cleaned up (1 s check), their runs cancelled
+        # closed sessions are cleaned up (a 1 s check) and their runs cancelled; then the CPU is
+        # measured (a smoke run only checks that it is measured: shorter waits)
+        settle_s, measure_s = (2.0, 1.0) if args.quick else (4.0, 3.0)
+        time.sleep(settle_s)
         cpu0, t0 = server.cpu_s(), time.time()
-        time.sleep(3.0)
+        time.sleep(measure_s)
         out["server_cpu_after_slow_sessions_closed"] = round((server.cpu_s() - cpu0) / (time.time() - t0), 3)
         print("server CPU (cores busy) after the slow sessions closed:", out["server_cpu_after_slow_sessions_closed"])
         if not args.quick:
