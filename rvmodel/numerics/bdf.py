@@ -157,20 +157,19 @@ def _nordsieck_state(s, z, q, out):
 
 
 @inline_jit
-def _correct(pb, theta1, h, q, ws, bw, st, args, rtol, counts):
-    """The Newton iteration of one step; returns (converged, its last update's norm).
+def _correct(pb, theta1, h, q, z, e, y, f, f1, aux, lock, jac, lu, piv, a1, a2, a3, a4, w1, w2, floor, nd, rtol,
+             counts):  # fmt: skip
+    """The Newton iteration of one step from the predicted Nordsieck array ``z``; returns
+    (converged, its last update's norm).
 
-    On return ``ws.ynew`` = z₀ + l₀ e is the corrected state, ``bw.fit`` the right-hand side
-    at the iterate before the last correction. The integrals take the same linearised update
-    as the dynamic states (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as
-    the mass books hold to round-off whether or not the iteration has fully converged.
+    On return ``y`` = z₀ + l₀ e is the corrected state (ws.ynew), ``e`` (bw.e) the correction,
+    ``f`` (bw.fit) the right-hand side at the iterate before the last correction; ``f1`` and
+    ``aux`` are work arrays, ``lock`` the held directions, ``jac`` the Jacobian and ``lu``,
+    ``piv`` the iteration matrix's factors; a1..a4, w1, w2 the right-hand side's slots and
+    work arrays (problem.py). The integrals take the same linearised update as the dynamic
+    states (δ_k = r_k + h l₀ Σ_j J_kj δ_j), so that linear invariants such as the mass books
+    hold to round-off whether or not the iteration has fully converged.
     """
-    # every array out of its record once, here: a field read inside the loop would be a
-    # reference count taken and dropped at each iteration
-    z, e, y, f, f1, jac, floor, nd = bw.z, bw.e, ws.ynew, bw.fit, ws.f1, ws.jac, st.floor, st.nd
-    aux, lock, lu, piv = ws.aux_tmp, ws.lock, ws.lu, ws.piv
-    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py) out of the loop
-    w1, w2 = ws.scratch
     n = y.shape[0]
     l0 = EL[q, 0]
     hl0 = h * l0
@@ -309,39 +308,47 @@ def _start(pb, y0, st, args, out):
 
 
 @inline_jit
-def _attempt(pb, ws, bw, st, args, out, ic, fc, rtol):
+def _attempt(pb, z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux, lock, jac, lu, piv, a1, a2, a3, a4, w1, w2, floor,
+             breaks, counts, st, ic, fc, rtol):  # fmt: skip
     """One attempted step from θ: a restart at order 1 if due, the step clipped at the next
     corner, a fresh Jacobian if due, the iteration matrix, the prediction and the Newton
-    correction. Returns whether the iteration converged (fc[THETA1]: the step's end)."""
-    z, n = bw.z, ws.y.shape[0]
+    correction. Returns whether the iteration converged (fc[THETA1]: the step's end).
+
+    The arrays of the records (bw: z, z_saved, e, fit; ws: y, f0, ynew, ytmp, f1, aux (ws.aux_tmp),
+    lock, jac, lu, piv, the right-hand side's slots a1..a4 and work arrays w1, w2; st: floor,
+    breaks; out: counts) come unpacked (the driver's note); ``st`` for its scalars."""
+    n = y.shape[0]
+    nd = st.nd
     theta, h = fc[FC.THETA], fc[FC.H]
     if ic[IC.RESTART]:  # order 1 from the current state: z₀ = y, z₁ = h f
         ic[IC.Q] = 1
         for i in range(n):
-            z[0, i] = ws.y[i]
-            z[1, i] = h * ws.f0[i]
+            z[0, i] = y[i]
+            z[1, i] = h * f0[i]
         ic[IC.STEPS_AT] = 0
         ic[IC.RESTART] = 0
     q = ic[IC.Q]
-    h_clip, t_next, hit = _clip_step(theta, h, st, ic[IC.I_BREAK])
+    h_clip, t_next, hit = _clip_step(theta, h, breaks, st.theta_end, st.d_out, ic[IC.I_BREAK])
     if h_clip != h:
         _rescale(z, q, h_clip / h, n)
         h = h_clip
         ic[IC.STEPS_AT] = 0
     if ic[IC.JAC_AGE] >= JAC_AGE_MAX:
-        out.counts[COUNT.RHS] += _jacobian(pb, theta, ws, st, args, False)
-        out.counts[COUNT.JACOBIANS] += 1
+        counts[COUNT.RHS] += _jacobian(pb, theta, y, f0, ytmp, f1, jac, aux, lock, a1, a2, a3, a4, w1, w2, floor, nd,
+                                       st.d_out, False)  # fmt: skip
+        counts[COUNT.JACOBIANS] += 1
         ic[IC.JAC_AGE] = 0
         ic[IC.JAC_FRESH] = 1
         fc[FC.HL_LU] = -1.0
     if h * EL[q, 0] != fc[FC.HL_LU]:
-        _iteration_matrix(ws.jac, h, EL[q, 0], st.nd, ws.lu, ws.piv)
+        _iteration_matrix(jac, h, EL[q, 0], nd, lu, piv)
         fc[FC.HL_LU] = h * EL[q, 0]
-    _copy_rows(z, bw.z_saved, q + 1, n)
+    _copy_rows(z, z_saved, q + 1, n)
     _predict(z, q, n)
     fc[FC.H] = h
     fc[FC.THETA1] = t_next if hit else theta + h
-    ok, _ = _correct(pb, fc[FC.THETA1], h, q, ws, bw, st, args, rtol, out.counts)
+    ok, _ = _correct(pb, fc[FC.THETA1], h, q, z, e, ynew, fit, f1, aux, lock, jac, lu, piv, a1, a2, a3, a4, w1, w2,
+                     floor, nd, rtol, counts)  # fmt: skip
     return ok
 
 
@@ -458,10 +465,18 @@ def _bdf_loop(y0, settings, problem_args, outputs):
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     rtol = st.rtol * RTOL_FACTOR
     ws, bw, ic, fc = _start(PB, y0, st, args, out)
+    # the records' arrays out once a call, handed to the pieces as plain arrays: a record's
+    # array field read in the loop is an NRT incref and decref at every step
+    z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux_tmp, lock = bw.z, bw.z_saved, bw.e, bw.fit, ws.y, ws.f0, ws.ynew, \
+        ws.ytmp, ws.f1, ws.aux_tmp, ws.lock
+    jac, lu, piv, floor, breaks, counts = ws.jac, ws.lu, ws.piv, st.floor, st.breaks, out.counts
+    a1, a2, a3, a4 = ws.rhs_args
+    w1, w2 = ws.scratch
     while fc[FC.THETA] < st.theta_end:
         if st.stop[0] != 0:
             return STATUS.STOPPED
-        if not _attempt(PB, ws, bw, st, args, out, ic, fc, rtol):
+        if not _attempt(PB, z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux_tmp, lock, jac, lu, piv, a1, a2, a3, a4,
+                        w1, w2, floor, breaks, counts, st, ic, fc, rtol):  # fmt: skip
             status = _newton_failed(PB, ws, bw, out, ic, fc)
             if status != STATUS.OK:
                 return status

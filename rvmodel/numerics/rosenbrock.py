@@ -218,16 +218,15 @@ def _lu_solve(lu, piv, b, n):
 # ``args`` the problem's own arguments); the loop itself is a template built per problem
 # (problem.build), so none of them names the expander.
 @inline_jit
-def _jacobian(pb, theta, ws, st, args, with_theta=True):
-    """Forward differences at (θ, ws.y): jac[:, :nd] = ∂f/∂y over the nd dynamic states,
-    jac[:, nd] = ∂f/∂θ (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton
-    iteration does not), with the held directions. Returns the number of right-hand sides
-    it took."""
-    ytmp, f1, y, f0, jac = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac
-    aux, lock, floor = ws.aux_tmp, ws.lock, st.floor  # out of the records once
-    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py)
-    w1, w2 = ws.scratch
-    nd = st.nd
+def _jacobian(pb, theta, y, f0, ytmp, f1, jac, aux, lock, a1, a2, a3, a4, w1, w2, floor, nd, d_out, with_theta):
+    """Forward differences at (θ, y) (f0 = f(θ, y)): jac[:, :nd] = ∂f/∂y over the nd dynamic
+    states, jac[:, nd] = ∂f/∂θ (only ``with_theta``: a Rosenbrock method needs it, a BDF's
+    Newton iteration does not), with the held directions ``lock``; ``ytmp``, ``f1``, ``aux`` are
+    work arrays, a1..a4 and w1, w2 the right-hand side's slots and work arrays (problem.py).
+    Returns the number of right-hand sides it took.
+
+    Plain arrays, not the records: the loops unpack their records once a call and hand the
+    arrays on (a record's array field read is an NRT incref and decref, here at each Jacobian)."""
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
     for c in range(n_col):
@@ -238,7 +237,7 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
             ytmp[c] += dlt
             pb.rhs(theta, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         else:
-            dlt = JAC_EPS * max(st.d_out, 1e-3)
+            dlt = JAC_EPS * max(d_out, 1e-3)
             pb.rhs(theta + dlt, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
@@ -451,15 +450,14 @@ def _sample_point(pb, theta, ws, args, out):
 
 
 @inline_jit
-def _clip_step(theta, h, st, i_break):
-    """The step ends at the next corner of the right-hand side, or at the end.
+def _clip_step(theta, h, breaks, theta_end, d_out, i_break):
+    """The step ends at the next corner of the right-hand side (``breaks``, rad), or at the end.
 
     Returns (h, t_next, hit): the step, the next corner and whether the step reaches it;
     a step that would leave a sliver before the corner becomes the first of two even ones.
     """
-    breaks = st.breaks
-    t_next = breaks[i_break] if i_break < breaks.shape[0] else st.theta_end
-    hit = theta + h >= t_next - 1e-9 * st.d_out
+    t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
+    hit = theta + h >= t_next - 1e-9 * d_out
     if hit:
         h = t_next - theta
     elif theta + 1.5 * h > t_next:
@@ -535,6 +533,8 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     coeffs = (a, cm, c, d, b, e, gamma)
     s = c.shape[0]
     ws = make_workspace(PB, y0, st.nd, args)
+    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py), once a call
+    w1, w2 = ws.scratch
     U = np.empty((s, y0.shape[0]))
     err_vec = np.empty(y0.shape[0])
     theta = 0.0
@@ -547,9 +547,10 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     while theta < st.theta_end:
         if st.stop[0] != 0:
             return STATUS.STOPPED
-        h, t_next, hit = _clip_step(theta, h, st, i_break)
+        h, t_next, hit = _clip_step(theta, h, st.breaks, st.theta_end, st.d_out, i_break)
         if jac_age >= jac_reuse:
-            out.counts[COUNT.RHS] += _jacobian(PB, theta, ws, st, args)
+            out.counts[COUNT.RHS] += _jacobian(PB, theta, ws.y, ws.f0, ws.ytmp, ws.f1, ws.jac, ws.aux_tmp, ws.lock,
+                                               a1, a2, a3, a4, w1, w2, st.floor, st.nd, st.d_out, True)  # fmt: skip
             out.counts[COUNT.JACOBIANS] += 1
             jac_age = 0
             h_lu = -1.0
