@@ -48,7 +48,6 @@ from .rosenbrock import (
     _begin,
     _clip_step,
     _dense_row,
-    _end_rhs,
     _end_rows,
     _finish_step,
     _iteration_matrix,
@@ -353,47 +352,47 @@ def _attempt(pb, z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux, lock, jac, lu, 
 
 
 @inline_jit
-def _newton_failed(pb, ws, bw, out, ic, fc):
+def _newton_failed(pb, z, z_saved, ynew, counts, trace, ic, fc):
     """After an iteration that did not converge: back to z, first a fresh Jacobian at the same
     step, then a shorter step. Returns STATUS.OK to go on, else why the run ends."""
-    _trace_row(out, fc[FC.THETA], fc[FC.H], np.inf, -1.0)
-    q, n = ic[IC.Q], ws.y.shape[0]
-    _copy_rows(bw.z_saved, bw.z, q + 1, n)
-    out.counts[COUNT.REJECTED] += 1
+    _trace_row(counts, trace, fc[FC.THETA], fc[FC.H], np.inf, -1.0)
+    q, n = ic[IC.Q], ynew.shape[0]
+    _copy_rows(z_saved, z, q + 1, n)
+    counts[COUNT.REJECTED] += 1
     if not ic[IC.JAC_FRESH]:
         ic[IC.JAC_AGE] = JAC_AGE_MAX
     else:
-        _rescale(bw.z, q, NEWTON_FAIL_FACTOR, n)
+        _rescale(z, q, NEWTON_FAIL_FACTOR, n)
         fc[FC.H] *= NEWTON_FAIL_FACTOR
         ic[IC.STEPS_AT] = 0
     if fc[FC.H] < H_MIN:  # did not converge down to the smallest step
-        return STATUS.STEP_UNDERFLOW if pb.physical(ws.ynew) else STATUS.RANGE
+        return STATUS.STEP_UNDERFLOW if pb.physical(ynew) else STATUS.RANGE
     return STATUS.OK
 
 
 @inline_jit
-def _error_test(ws, bw, st, out, ic, fc, rtol):
+def _error_test(z, z_saved, e, y, ynew, floor, nd, counts, trace, ic, fc, rtol):
     """The local error estimate l₀ ‖e‖/(q + 1) of a converged step (fc[DSM]); whether it passes.
     A step that fails goes back to z with a shorter step and maybe a lower order, or after
     RESTART_AFTER failures in a row restarts at order 1 with a tenth of the step."""
     q = ic[IC.Q]
-    dsm = _norm(bw.e, ws.ynew, rtol, st.floor, st.nd) * EL[q, 0] / (q + 1)
+    dsm = _norm(e, ynew, rtol, floor, nd) * EL[q, 0] / (q + 1)
     fc[FC.DSM] = dsm
-    _trace_row(out, fc[FC.THETA], fc[FC.H], dsm, -1.0)
+    _trace_row(counts, trace, fc[FC.THETA], fc[FC.H], dsm, -1.0)
     if dsm <= 1.0:
         return True
-    n = ws.y.shape[0]
-    _copy_rows(bw.z_saved, bw.z, q + 1, n)
-    out.counts[COUNT.REJECTED] += 1
+    n = y.shape[0]
+    _copy_rows(z_saved, z, q + 1, n)
+    counts[COUNT.REJECTED] += 1
     ic[IC.FAILS] += 1
     if ic[IC.FAILS] >= RESTART_AFTER:
         fc[FC.H] *= 0.1
         ic[IC.RESTART] = 1
         ic[IC.FAILS] = 0
     else:
-        ratio, q = _order_change(q, dsm, bw.e, bw.e, bw.z, ws.y, rtol, st.floor, st.nd, False, 0)
+        ratio, q = _order_change(q, dsm, e, e, z, y, rtol, floor, nd, False, 0)
         ratio = min(MAX_AFTER_REJECT, max(MIN_FACTOR, ratio))
-        _rescale(bw.z, q, ratio, n)
+        _rescale(z, q, ratio, n)
         fc[FC.H] *= ratio
         ic[IC.Q] = q
     ic[IC.STEPS_AT] = 0
@@ -401,10 +400,15 @@ def _error_test(ws, bw, st, out, ic, fc, rtol):
 
 
 @inline_jit
-def _accept_step(pb, ws, bw, st, args, out, ic, fc):
+def _accept_step(pb, z, e, y, f0, ynew, fnew, aux, lock, free, contact, a1, a2, a3, a4, w1, w2, breaks, counts,
+                 extremes, events, args, ws, st, out, ic, fc):  # fmt: skip
     """A step that passed: z ← z + l e, the end's right-hand side, the output rows, the samples
-    inside (if the problem is in contact and its depth bulges), the step's end recorded."""
-    z, e, q, n = bw.z, bw.e, ic[IC.Q], ws.y.shape[0]
+    inside (if the problem is in contact and its depth bulges), the step's end recorded.
+
+    The arrays of every step come unpacked (the driver's note: bw z, e; ws y, f0, ynew, fnew,
+    aux, lock, free, contact, the right-hand side's slots and work arrays; st breaks; out
+    counts, extremes, events); the records for the output rows and the samples inside."""
+    q, n = ic[IC.Q], y.shape[0]
     h = fc[FC.H]
     ic[IC.FAILS] = 0
     for j in range(q + 1):
@@ -412,29 +416,29 @@ def _accept_step(pb, ws, bw, st, args, out, ic, fc):
         for i in range(n):
             z[j, i] += lj * e[i]
     theta_new = fc[FC.THETA1]
-    _end_rhs(pb, theta_new, ws, args, out)
+    pb.rhs(theta_new, ynew, a1, a2, a3, a4, fnew, aux, w1, w2, free)  # the end's, free (as _end_rhs)
+    counts[COUNT.RHS] += 1
     ic[IC.J_OUT] = _accept_rows(pb, ic[IC.J_OUT], theta_new, h, z, q, ws, st, args, out)
-    if pb.in_contact(ws.aux, args, ws.contact) and _peak_inside(pb, theta_new, h, z, q, args, ws.contact[0],
-                                                                 ws.ydense):  # fmt: skip
+    if pb.in_contact(aux, args, contact) and _peak_inside(pb, theta_new, h, z, q, args, contact[0], ws.ydense):
         _sample_inside(pb, theta_new, h, z, q, ws, args, out)
-        out.counts[COUNT.RHS] += N_INSIDE
-    ic[IC.I_BREAK] = _finish_step(pb, theta_new, ws, st, args, out, ic[IC.I_BREAK])
+        counts[COUNT.RHS] += N_INSIDE
+    ic[IC.I_BREAK] = _finish_step(pb, theta_new, y, f0, ynew, fnew, aux, contact, breaks, st.d_out, args, counts,
+                                  extremes, events, ic[IC.I_BREAK])  # fmt: skip
     fc[FC.THETA] = theta_new
     ic[IC.JAC_AGE] += 1
     ic[IC.JAC_FRESH] = 0
     if st.hold:
-        pb.hold(ws.aux, args, ws.lock)
+        pb.hold(aux, args, lock)
     ic[IC.STEPS_AT] += 1
 
 
 @inline_jit
-def _order_and_step(ws, bw, st, out, ic, fc, rtol):
-    """After q + 1 steps at one (h, q): the order among q − 1, q, q + 1 that allows the longest
-    step, and that step (unless the gain is below MIN_CHANGE)."""
-    z, e, q, n = bw.z, bw.e, ic[IC.Q], ws.y.shape[0]
+def _order_and_step(z, e, e_prev, y, floor, nd, max_order, extremes, ic, fc, rtol):
+    """After q + 1 steps at one (h, q): the order among q − 1, q, q + 1 (at most ``max_order``)
+    that allows the longest step, and that step (unless the gain is below MIN_CHANGE)."""
+    q, n = ic[IC.Q], y.shape[0]
     if ic[IC.STEPS_AT] > q:  # time to consider a new step and order
-        ratio, q_new = _order_change(q, fc[FC.DSM], e, bw.e_prev, z, ws.y, rtol, st.floor, st.nd, True,
-                                     min(st.max_order, MAX_ORDER))  # fmt: skip
+        ratio, q_new = _order_change(q, fc[FC.DSM], e, e_prev, z, y, rtol, floor, nd, True, max_order)
         if ratio >= MIN_CHANGE:
             ratio = min(ratio, MAX_GROWTH)
             if q_new > q:  # the new column from this step's correction: z_{q+1} ≈ l_q e/(q + 1)
@@ -445,10 +449,9 @@ def _order_and_step(ws, bw, st, out, ic, fc, rtol):
             _rescale(z, q_new, ratio, n)
             fc[FC.H] *= ratio
         ic[IC.STEPS_AT] = 0
-    e_prev = bw.e_prev
     for i in range(n):
         e_prev[i] = e[i]
-    out.extremes[EXTREME.H_LAST] = fc[FC.H]
+    extremes[EXTREME.H_LAST] = fc[FC.H]
 
 
 #: The problem a template is built for (problem.build sets it in the built copy's globals).
@@ -463,30 +466,33 @@ def _bdf_loop(y0, settings, problem_args, outputs):
     (or left the physical range); the worst-state column is -1 throughout.
     """
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
-    rtol = st.rtol * RTOL_FACTOR
+    rtol, nd, max_order = st.rtol * RTOL_FACTOR, st.nd, min(st.max_order, MAX_ORDER)
     ws, bw, ic, fc = _start(PB, y0, st, args, out)
-    # the records' arrays out once a call, handed to the pieces as plain arrays: a record's
-    # array field read in the loop is an NRT incref and decref at every step
-    z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux_tmp, lock = bw.z, bw.z_saved, bw.e, bw.fit, ws.y, ws.f0, ws.ynew, \
-        ws.ytmp, ws.f1, ws.aux_tmp, ws.lock
-    jac, lu, piv, floor, breaks, counts = ws.jac, ws.lu, ws.piv, st.floor, st.breaks, out.counts
+    # the records' arrays taken out once a call and handed to the pieces as plain arrays: a
+    # record's array field read in the loop is an NRT incref and decref at every step
+    z, z_saved, e, e_prev, fit = bw.z, bw.z_saved, bw.e, bw.e_prev, bw.fit
+    y, f0, ynew, fnew, aux, lock, free, contact = ws.y, ws.f0, ws.ynew, ws.fnew, ws.aux, ws.lock, ws.free, ws.contact
+    ytmp, f1, aux_tmp, jac, lu, piv = ws.ytmp, ws.f1, ws.aux_tmp, ws.jac, ws.lu, ws.piv
     a1, a2, a3, a4 = ws.rhs_args
     w1, w2 = ws.scratch
+    floor, breaks, stop, counts, trace, extremes, events = st.floor, st.breaks, st.stop, out.counts, out.trace, \
+        out.extremes, out.events
     while fc[FC.THETA] < st.theta_end:
-        if st.stop[0] != 0:
+        if stop[0] != 0:
             return STATUS.STOPPED
         if not _attempt(PB, z, z_saved, e, fit, y, f0, ynew, ytmp, f1, aux_tmp, lock, jac, lu, piv, a1, a2, a3, a4,
                         w1, w2, floor, breaks, counts, st, ic, fc, rtol):  # fmt: skip
-            status = _newton_failed(PB, ws, bw, out, ic, fc)
+            status = _newton_failed(PB, z, z_saved, ynew, counts, trace, ic, fc)
             if status != STATUS.OK:
                 return status
             continue
-        if not _error_test(ws, bw, st, out, ic, fc, rtol):
+        if not _error_test(z, z_saved, e, y, ynew, floor, nd, counts, trace, ic, fc, rtol):
             if fc[FC.H] < H_MIN:
                 return STATUS.STEP_UNDERFLOW
             continue
-        _accept_step(PB, ws, bw, st, args, out, ic, fc)
-        _order_and_step(ws, bw, st, out, ic, fc, rtol)
+        _accept_step(PB, z, e, y, f0, ynew, fnew, aux, lock, free, contact, a1, a2, a3, a4, w1, w2, breaks, counts,
+                     extremes, events, args, ws, st, out, ic, fc)  # fmt: skip
+        _order_and_step(z, e, e_prev, y, floor, nd, max_order, extremes, ic, fc, rtol)
     _end_rows(ws, st, out, ic[IC.J_OUT])
     return STATUS.OK
 

@@ -348,10 +348,10 @@ def _step_factor(err, err_order, rejected):
 
 
 @inline_jit
-def _trace_row(out, theta, h, err, worst):
-    """Record an attempted step (before its counts change) in out.trace, as far as it has rows."""
-    n_try = out.counts[COUNT.STEPS] + out.counts[COUNT.REJECTED]
-    trace = out.trace
+def _trace_row(counts, trace, theta, h, err, worst):
+    """Record an attempted step (before its counts change) in the trace (out.trace), as far as
+    it has rows (plain arrays: see _jacobian)."""
+    n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
     if n_try < trace.shape[0]:
         trace[n_try, 0] = theta
         trace[n_try, 1] = h
@@ -484,7 +484,7 @@ def _begin(pb, ws, st, args, out):
 
 
 @inline_jit
-def _end_rhs(pb, theta_new, ws, args, out):
+def _end_rhs(pb, theta_new, ws, out):
     """The free right-hand side at an accepted step's end (ws.ynew): ws.fnew and ws.aux."""
     _free_rhs(pb, theta_new, ws.ynew, ws, ws.fnew, ws.aux)
     out.counts[COUNT.RHS] += 1
@@ -495,29 +495,30 @@ def _accept(pb, theta, h, theta_new, U, dense, ws, st, args, out, j_out, i_break
     """Take an accepted step (θ, θ_new]: its outputs and what the problem observes; ws.y and
     ws.f0 become the end's. Returns (θ_new, the next output row, the index of the next corner).
     """
-    _end_rhs(pb, theta_new, ws, args, out)
+    _end_rhs(pb, theta_new, ws, out)
     j_out = _rows_in_step(pb, j_out, theta, h, theta_new, U, dense, ws, st, args, out)
     if pb.in_contact(ws.aux, args, ws.contact):
         # in contact at either end: the force peaks inside the step; sample the dense output
         _sample_inside(pb, theta, h, U, dense, ws, args, out)
         out.counts[COUNT.RHS] += N_INSIDE
-    i_break = _finish_step(pb, theta_new, ws, st, args, out, i_break)
+    i_break = _finish_step(pb, theta_new, ws.y, ws.f0, ws.ynew, ws.fnew, ws.aux, ws.contact, st.breaks, st.d_out, args,
+                           out.counts, out.extremes, out.events, i_break)  # fmt: skip
     return theta_new, j_out, i_break
 
 
 @inline_jit
-def _finish_step(pb, theta_new, ws, st, args, out, i_break):
-    """After an accepted step's outputs: ws.y and ws.f0 become the end's, the corners passed
-    are counted off (returns the next one's index), and what the problem observes at the end."""
-    y, f0, ynew, fnew = ws.y, ws.f0, ws.ynew, ws.fnew
+def _finish_step(pb, theta_new, y, f0, ynew, fnew, aux, contact, breaks, d_out, args, counts, extremes, events,
+                 i_break):  # fmt: skip
+    """After an accepted step's outputs: y and f0 (ws) become the end's (ynew, fnew), the
+    corners passed are counted off (returns the next one's index), and what the problem
+    observes at the end (plain arrays: see _jacobian)."""
     for i in range(y.shape[0]):
         y[i] = ynew[i]
         f0[i] = fnew[i]
-    breaks = st.breaks
-    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * st.d_out:
+    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
         i_break += 1
-    out.counts[COUNT.STEPS] += 1
-    pb.observe_end(theta_new, y, ws.aux, args, out.extremes, out.counts, out.events, ws.contact)
+    counts[COUNT.STEPS] += 1
+    pb.observe_end(theta_new, y, aux, args, extremes, counts, events, contact)
     return i_break
 
 
@@ -561,7 +562,7 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
         out.counts[COUNT.RHS] += s - 1
         err = _error_norm(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else np.inf
         worst = _worst_component(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else -1.0
-        _trace_row(out, theta, h, err, worst)
+        _trace_row(out.counts, out.trace, theta, h, err, worst)
         if not (ok and err <= 1.0):
             out.counts[COUNT.REJECTED] += 1
             h *= _step_factor(err, err_order, True) if ok else RANGE_FACTOR
