@@ -218,16 +218,15 @@ def _lu_solve(lu, piv, b, n):
 # ``args`` the problem's own arguments); the loop itself is a template built per problem
 # (problem.build), so none of them names the expander.
 @inline_jit
-def _jacobian(pb, theta, ws, st, args, with_theta=True):
-    """Forward differences at (θ, ws.y): jac[:, :nd] = ∂f/∂y over the nd dynamic states,
-    jac[:, nd] = ∂f/∂θ (only ``with_theta``: a Rosenbrock method needs it, a BDF's Newton
-    iteration does not), with the held directions. Returns the number of right-hand sides
-    it took."""
-    ytmp, f1, y, f0, jac = ws.ytmp, ws.f1, ws.y, ws.f0, ws.jac
-    aux, lock, floor = ws.aux_tmp, ws.lock, st.floor  # out of the records once
-    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py)
-    w1, w2 = ws.scratch
-    nd = st.nd
+def _jacobian(pb, theta, y, f0, ytmp, f1, jac, aux, lock, a1, a2, a3, a4, w1, w2, floor, nd, d_out, with_theta):
+    """Forward differences at (θ, y) (f0 = f(θ, y)): jac[:, :nd] = ∂f/∂y over the nd dynamic
+    states, jac[:, nd] = ∂f/∂θ (only ``with_theta``: a Rosenbrock method needs it, a BDF's
+    Newton iteration does not), with the held directions ``lock``; ``ytmp``, ``f1``, ``aux`` are
+    work arrays, a1..a4 and w1, w2 the right-hand side's slots and work arrays (problem.py).
+    Returns the number of right-hand sides it took.
+
+    Plain arrays, not the records: the loops unpack their records once a call and hand the
+    arrays on (a record's array field read is an NRT incref and decref, here at each Jacobian)."""
     n = y.shape[0]
     n_col = nd + 1 if with_theta else nd
     for c in range(n_col):
@@ -238,7 +237,7 @@ def _jacobian(pb, theta, ws, st, args, with_theta=True):
             ytmp[c] += dlt
             pb.rhs(theta, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         else:
-            dlt = JAC_EPS * max(st.d_out, 1e-3)
+            dlt = JAC_EPS * max(d_out, 1e-3)
             pb.rhs(theta + dlt, ytmp, a1, a2, a3, a4, f1, aux, w1, w2, lock)
         for i in range(n):
             jac[i, c] = (f1[i] - f0[i]) / dlt
@@ -349,10 +348,10 @@ def _step_factor(err, err_order, rejected):
 
 
 @inline_jit
-def _trace_row(out, theta, h, err, worst):
-    """Record an attempted step (before its counts change) in out.trace, as far as it has rows."""
-    n_try = out.counts[COUNT.STEPS] + out.counts[COUNT.REJECTED]
-    trace = out.trace
+def _trace_row(counts, trace, theta, h, err, worst):
+    """Record an attempted step (before its counts change) in the trace (out.trace), as far as
+    it has rows (plain arrays: see _jacobian)."""
+    n_try = counts[COUNT.STEPS] + counts[COUNT.REJECTED]
     if n_try < trace.shape[0]:
         trace[n_try, 0] = theta
         trace[n_try, 1] = h
@@ -451,15 +450,14 @@ def _sample_point(pb, theta, ws, args, out):
 
 
 @inline_jit
-def _clip_step(theta, h, st, i_break):
-    """The step ends at the next corner of the right-hand side, or at the end.
+def _clip_step(theta, h, breaks, theta_end, d_out, i_break):
+    """The step ends at the next corner of the right-hand side (``breaks``, rad), or at the end.
 
     Returns (h, t_next, hit): the step, the next corner and whether the step reaches it;
     a step that would leave a sliver before the corner becomes the first of two even ones.
     """
-    breaks = st.breaks
-    t_next = breaks[i_break] if i_break < breaks.shape[0] else st.theta_end
-    hit = theta + h >= t_next - 1e-9 * st.d_out
+    t_next = breaks[i_break] if i_break < breaks.shape[0] else theta_end
+    hit = theta + h >= t_next - 1e-9 * d_out
     if hit:
         h = t_next - theta
     elif theta + 1.5 * h > t_next:
@@ -486,7 +484,7 @@ def _begin(pb, ws, st, args, out):
 
 
 @inline_jit
-def _end_rhs(pb, theta_new, ws, args, out):
+def _end_rhs(pb, theta_new, ws, out):
     """The free right-hand side at an accepted step's end (ws.ynew): ws.fnew and ws.aux."""
     _free_rhs(pb, theta_new, ws.ynew, ws, ws.fnew, ws.aux)
     out.counts[COUNT.RHS] += 1
@@ -497,29 +495,30 @@ def _accept(pb, theta, h, theta_new, U, dense, ws, st, args, out, j_out, i_break
     """Take an accepted step (θ, θ_new]: its outputs and what the problem observes; ws.y and
     ws.f0 become the end's. Returns (θ_new, the next output row, the index of the next corner).
     """
-    _end_rhs(pb, theta_new, ws, args, out)
+    _end_rhs(pb, theta_new, ws, out)
     j_out = _rows_in_step(pb, j_out, theta, h, theta_new, U, dense, ws, st, args, out)
     if pb.in_contact(ws.aux, args, ws.contact):
         # in contact at either end: the force peaks inside the step; sample the dense output
         _sample_inside(pb, theta, h, U, dense, ws, args, out)
         out.counts[COUNT.RHS] += N_INSIDE
-    i_break = _finish_step(pb, theta_new, ws, st, args, out, i_break)
+    i_break = _finish_step(pb, theta_new, ws.y, ws.f0, ws.ynew, ws.fnew, ws.aux, ws.contact, st.breaks, st.d_out, args,
+                           out.counts, out.extremes, out.events, i_break)  # fmt: skip
     return theta_new, j_out, i_break
 
 
 @inline_jit
-def _finish_step(pb, theta_new, ws, st, args, out, i_break):
-    """After an accepted step's outputs: ws.y and ws.f0 become the end's, the corners passed
-    are counted off (returns the next one's index), and what the problem observes at the end."""
-    y, f0, ynew, fnew = ws.y, ws.f0, ws.ynew, ws.fnew
+def _finish_step(pb, theta_new, y, f0, ynew, fnew, aux, contact, breaks, d_out, args, counts, extremes, events,
+                 i_break):  # fmt: skip
+    """After an accepted step's outputs: y and f0 (ws) become the end's (ynew, fnew), the
+    corners passed are counted off (returns the next one's index), and what the problem
+    observes at the end (plain arrays: see _jacobian)."""
     for i in range(y.shape[0]):
         y[i] = ynew[i]
         f0[i] = fnew[i]
-    breaks = st.breaks
-    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * st.d_out:
+    while i_break < breaks.shape[0] and breaks[i_break] <= theta_new + 1e-9 * d_out:
         i_break += 1
-    out.counts[COUNT.STEPS] += 1
-    pb.observe_end(theta_new, y, ws.aux, args, out.extremes, out.counts, out.events, ws.contact)
+    counts[COUNT.STEPS] += 1
+    pb.observe_end(theta_new, y, aux, args, extremes, counts, events, contact)
     return i_break
 
 
@@ -535,6 +534,8 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     coeffs = (a, cm, c, d, b, e, gamma)
     s = c.shape[0]
     ws = make_workspace(PB, y0, st.nd, args)
+    a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py), once a call
+    w1, w2 = ws.scratch
     U = np.empty((s, y0.shape[0]))
     err_vec = np.empty(y0.shape[0])
     theta = 0.0
@@ -547,9 +548,10 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     while theta < st.theta_end:
         if st.stop[0] != 0:
             return STATUS.STOPPED
-        h, t_next, hit = _clip_step(theta, h, st, i_break)
+        h, t_next, hit = _clip_step(theta, h, st.breaks, st.theta_end, st.d_out, i_break)
         if jac_age >= jac_reuse:
-            out.counts[COUNT.RHS] += _jacobian(PB, theta, ws, st, args)
+            out.counts[COUNT.RHS] += _jacobian(PB, theta, ws.y, ws.f0, ws.ytmp, ws.f1, ws.jac, ws.aux_tmp, ws.lock,
+                                               a1, a2, a3, a4, w1, w2, st.floor, st.nd, st.d_out, True)  # fmt: skip
             out.counts[COUNT.JACOBIANS] += 1
             jac_age = 0
             h_lu = -1.0
@@ -560,7 +562,7 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
         out.counts[COUNT.RHS] += s - 1
         err = _error_norm(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else np.inf
         worst = _worst_component(err_vec, ws.y, ws.ynew, st.rtol, st.floor, st.nd) if ok else -1.0
-        _trace_row(out, theta, h, err, worst)
+        _trace_row(out.counts, out.trace, theta, h, err, worst)
         if not (ok and err <= 1.0):
             out.counts[COUNT.REJECTED] += 1
             h *= _step_factor(err, err_order, True) if ok else RANGE_FACTOR
