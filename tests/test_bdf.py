@@ -145,16 +145,19 @@ print(json.dumps({{"compiled": seen, "rhs": r.summary["rhs_evaluations"],
 
 
 @pytest.mark.slow
-def test_the_loops_built_for_the_expander_load_from_the_disk_cache_in_a_new_process(tmp_path):
+def test_the_loops_built_for_the_expander_load_from_the_disk_cache_in_a_new_process():
     """numerics.problem.build: a second process with the same cache compiles neither loop
     (a loop that took its problem as an argument, or closed over it, would be compiled again
-    in every process; so would one whose argument types name rvmodel's own classes)."""
+    in every process; so would one whose argument types name rvmodel's own classes).
+
+    On the suite's own cache: the first process fills what is missing (or compiles nothing
+    when the suite has filled it already), the second must compile nothing at all."""
     import json
     import os
     import subprocess
     import sys
 
-    env = dict(os.environ, RVMODEL_CACHE=str(tmp_path))
+    env = dict(os.environ)
     runs = []
     for _ in range(2):
         proc = subprocess.run([sys.executable, "-c", _TWICE.format(method="bdf")], env=env, capture_output=True,
