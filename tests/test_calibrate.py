@@ -65,20 +65,23 @@ def test_leave_one_out_on_synthetic_data_predicts_the_left_out_case(recovery):
 
 
 @pytest.mark.slow
-def test_leave_one_out_in_a_process_pool_gives_the_same_table(synthetic):
-    """Each left-out fit has a problem of its own (cache, warm starts): in a pool or not, the same table.
+def test_leave_one_out_in_threads_gives_the_same_table(synthetic):
+    """Each left-out fit has a problem of its own (a fork of the full fit's: cache and warm starts
+    copied before any fit runs): in threads or not, the same table.
 
     (Four cases and one parameter keep it cheap. The fits are sensitive: a start that differs
     in the last digit moves a prediction by up to 1 %, so only equal starts compare.)"""
     data = synthetic.subset([0, 1, 2, 3])
     prob = calibrate._Problem(Parameters(), ["inlet_cutoff_deg"], data, {}, calibrate.DATA_SD, None)
     u_opt = np.array([0.5])
+    prob.residuals(u_opt)  # the full fit's runs at u_opt, which every fork starts from
+    before = prob.runs
     serial, rms_serial = calibrate._leave_one_out(prob, data, u_opt, workers=1)
-    runs = prob.runs
-    pooled, rms_pooled = calibrate._leave_one_out(prob, data, u_opt, workers=2)
+    runs = prob.runs - before
+    threaded, rms_threaded = calibrate._leave_one_out(prob, data, u_opt, workers=2)
     pd_testing = pytest.importorskip("pandas.testing")
-    pd_testing.assert_frame_equal(pooled, serial)
-    assert rms_pooled == rms_serial and runs > 0 and prob.runs == 2 * runs
+    pd_testing.assert_frame_equal(threaded, serial)
+    assert rms_threaded == rms_serial and runs > 0 and prob.runs == before + 2 * runs
 
 
 @pytest.mark.slow

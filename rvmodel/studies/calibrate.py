@@ -20,10 +20,11 @@ Method (docs/model.md §8)
   output torque is negative adds a penalty row (the rig ran with the motor braking).
 - **Bounds** are each field's physically plausible range (``Parameters.plausible_range``,
   with its provenance, listed by ``rvmodel params``); a fitted value on a bound is flagged.
-- **Optimiser** (deterministic): a fixed grid (5 points for one parameter, 3 per parameter
-  otherwise) in variables scaled to [0, 1], then ``scipy.optimize.least_squares``
-  (trust-region reflective, bounds) from the two best grid points and from the starting
-  set's own values (clipped to the bounds).
+- **Optimiser** (deterministic): ``scipy.optimize.least_squares`` (trust-region reflective,
+  bounds, step tolerance :data:`FIT_XTOL`) in variables scaled to [0, 1], from the starting
+  set's own values (clipped to the bounds); where that fit ends on a bound or does not
+  converge, also from the two best points of a fixed grid (5 points for one parameter, 3 per
+  parameter otherwise), and the best of the fits is kept.
 - **Uncertainty**: covariance (JᵀJ)⁻¹ from the Jacobian at the optimum, multiplied by the
   reduced χ² where that is above 1 (the model misfits by more than ``data_sd``); the
   correlation matrix and the condition number of the scaled Jacobian. Where J is near
@@ -31,8 +32,9 @@ Method (docs/model.md §8)
   is taken from a profile instead: the parameter is stepped over its range with the others
   re-fitted, and σ is half the width where χ² stays within one (scaled) unit of the
   minimum ("> range" if it never leaves it).
-- **Leave-one-out** (Table 3): fit on five cases, predict the sixth, for each case; the RMS
-  of those prediction errors measures how well the fit predicts, not only how well it fits.
+- **Leave-one-out** (Table 3): fit on five cases (from the full fit's optimum), predict the
+  sixth, for each case; the RMS of those prediction errors measures how well the fit
+  predicts, not only how well it fits.
 
 The package defaults are the result of ``rvmodel calibrate`` (docs/validation.md shows its
 section is its output); fields it does not fit come from physics or a catalogue
@@ -43,7 +45,6 @@ I_c from a mass estimate).
 from __future__ import annotations
 
 import contextlib
-import functools
 import itertools
 import math
 import re
@@ -79,6 +80,12 @@ FAIL_RESIDUAL = 100.0
 PROFILE_CONDITION = 1.0e3
 #: Points of a profile over a parameter's range.
 PROFILE_POINTS = 9
+#: Step tolerance of every fit, in the scaled variables u ∈ [0, 1] (least_squares' ``xtol``):
+#: a fit stops once its step is below about 1e-3 of the range. Its default, 1e-8, asks for
+#: far less than the model resolves: two runs of one parameter set from different warm
+#: starts differ by about 1e-4 of χ² (steady_tol), and past a step of ~1e-3 the fits only
+#: wandered in that noise (about half of their evaluations, for steps worth < 0.03 σ).
+FIT_XTOL = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -187,6 +194,13 @@ class _Problem:
         # steady_tol, and the fit stays deterministic: the order of the calls is fixed)
         self._last = {}
 
+    def fork(self) -> _Problem:
+        """A problem of its own (no runs yet, no progress bar, cases in the calling thread)
+        that starts from copies of this one's cached runs and warm starts."""
+        new = _Problem(self.base, self.names, self.data, self.priors, self.data_sd, None)
+        new._cache, new._last = dict(self._cache), dict(self._last)
+        return new
+
     def values(self, u) -> dict:
         x = self.lo + np.clip(u, 0.0, 1.0) * (self.hi - self.lo)
         return {n: float(v) for n, v in zip(self.names, x, strict=True)}
@@ -248,15 +262,37 @@ def _bounds(names, priors):
     return np.array(lo, float), np.array(hi, float)
 
 
-def _fit(prob: _Problem, data: Data, starts: Sequence[np.ndarray], max_nfev=60):
-    """Best least-squares fit over ``starts`` (scaled variables). Returns (u, cost, fun)."""
-    best = None
+def _fit(prob: _Problem, data: Data, starts: Sequence[np.ndarray], max_nfev=60, best=None):
+    """Best least-squares fit over ``starts`` (scaled variables) and ``best`` (an earlier
+    outcome, or None). Returns (u, cost, fun, converged), or None without starts and best."""
     for u0 in starts:
         sol = least_squares(lambda u: prob.residuals(u, data), u0, bounds=(0.0, 1.0), diff_step=0.01,
-                            x_scale=1.0, max_nfev=max_nfev, method="trf")  # fmt: skip
+                            x_scale=1.0, max_nfev=max_nfev, method="trf", xtol=FIT_XTOL)  # fmt: skip
         if best is None or sol.cost < best[1]:
-            best = (np.clip(sol.x, 0.0, 1.0), float(sol.cost), sol.fun)
+            best = (np.clip(sol.x, 0.0, 1.0), float(sol.cost), sol.fun, sol.status > 0)
     return best
+
+
+def _on_bound(u: np.ndarray) -> np.ndarray:
+    """Which scaled variables are on a bound (within 1e-3 of the range)."""
+    return (u < 1e-3) | (u > 1 - 1e-3)
+
+
+def _fit_from_starts(prob: _Problem, data: Data):
+    """The fit of :func:`_calibrate`: from the starting set's own values first, and from the
+    two best points of the fixed grid only where that fit ends on a bound or does not converge.
+
+    Departs from the earlier order (grid, then all three starts, always): a fit from the base
+    that converges inside the bounds is a minimum of χ² there, and the grid's starts (~60 % of
+    the runs of the defaults' fit) ended on the same minimum to within the model's noise
+    (the two grid starts and the base one: 0.02 σ apart). The grid remains for what it was
+    for: a base on or beyond a bound, or far enough off that its fit stops on one or fails.
+    """
+    best = _fit(prob, data, _base_start(prob))
+    if best is not None and best[3] and not _on_bound(best[0]).any():
+        return best
+    scored = sorted(_grid(len(prob.names)), key=lambda u: float(np.sum(prob.residuals(u, data) ** 2)))
+    return _fit(prob, data, scored[:2], best=best)
 
 
 def _base_start(prob: _Problem) -> list[np.ndarray]:
@@ -429,9 +465,9 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
     ``priors``: {name: Prior or (mean, sd)}; by default :data:`DEFAULT_PRIORS` for the fitted
     names among them (pass ``{}`` for none). ``progress``: an object with ``update(n)``
     (e.g. a tqdm bar), called once per model run (for the leave-one-out fits once per fit,
-    with its runs). ``workers``: cores to use: the cases of one evaluation run in that many
-    threads (the compiled integrator releases the GIL) and the leave-one-out fits in that
-    many processes (1: all in this thread; the report is the same either way).
+    with its runs). ``workers``: cores to use: the cases of one evaluation of the fit, then the
+    leave-one-out fits, run in that many threads (the compiled integrator releases the GIL;
+    1: all in this thread; the report is the same either way).
     Deterministic. See the module docstring.
     """
     t0 = time.perf_counter()
@@ -457,9 +493,7 @@ def calibrate(base: Parameters | None = None, fit: Sequence[str] = DEFAULT_FIT, 
 
 def _calibrate(prob: _Problem, fit, data: Data, priors, loo, workers, t0) -> CalibrationReport:
     """The body of :func:`calibrate`: the fit, its uncertainty and the per-case tables."""
-    grid = _grid(len(fit))
-    scored = sorted(grid, key=lambda u: float(np.sum(prob.residuals(u) ** 2)))
-    u_opt, cost, fun = _fit(prob, data, scored[:2] + _base_start(prob))
+    u_opt, cost, fun, _ = _fit_from_starts(prob, data)
     n_res = sum(m.size for m in data.measured)
     dof = max(1, n_res + len(priors) - len(fit))
     chi2_red = float(np.sum(fun**2) / dof)
@@ -483,7 +517,7 @@ def _calibrate(prob: _Problem, fit, data: Data, priors, loo, workers, t0) -> Cal
     sigma = {n: float(sig_u[j] * width[j]) for j, n in enumerate(fit)}
     bounds = {n: (float(prob.lo[j]), float(prob.hi[j]),
                   (Parameters.plausible_range(n) or (0, 0, "prior ± 4 SD"))[2]) for j, n in enumerate(fit)}  # fmt: skip
-    on_bound = [n for j, n in enumerate(fit) if u_opt[j] < 1e-3 or u_opt[j] > 1 - 1e-3]
+    on_bound = [n for j, n in enumerate(fit) if _on_bound(u_opt)[j]]
     params = prob.params(u_opt)
     pred, _ = prob.predict(params)
     cases = _case_table(data, pred)
@@ -514,15 +548,14 @@ def _case_table(data: Data, pred) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _loo_fit(base, names, data: Data, priors, data_sd, u_opt, i):
+def _loo_fit(prob: _Problem, data: Data, u_opt, i):
     """Leave case i out: fit on the others from u_opt, predict case i. Returns (row, model runs).
 
-    Each case gets a problem of its own (its own cache and warm starts), so the table is the
-    same whether the cases run one after the other or in a process pool.
+    ``prob``: a problem of this case's own (:meth:`_Problem.fork` of the full fit's), so the
+    table is the same whether the cases run one after the other or in threads.
     """
-    prob = _Problem(base, names, data, priors, data_sd, None)
     keep = [j for j in range(len(data)) if j != i]
-    u_i, _, _ = _fit(prob, data.subset(keep), [u_opt])
+    u_i, _, _, _ = _fit(prob, data.subset(keep), [u_opt])
     pred, _ = prob.predict(prob.params(u_i), data.subset([i]))
     model = float(pred[0][0]) if pred[0] is not None else math.nan
     meas = float(data.measured[i][0])
@@ -533,14 +566,21 @@ def _loo_fit(base, names, data: Data, priors, data_sd, u_opt, i):
 
 
 def _leave_one_out(prob: _Problem, data: Data, u_opt: np.ndarray, workers: int = 1):
-    """The leave-one-out table and its RMS error (%); ``workers`` > 1: the fits in a process pool."""
-    from .sweeps import process_pool
+    """The leave-one-out table and its RMS error (%); ``workers`` > 1: the fits in that many threads.
 
-    fit_case = functools.partial(_loo_fit, prob.base, prob.names, data, prob.priors, prob.data_sd, u_opt)
+    Each fit starts from u_opt with a copy of the full fit's cached runs and warm starts
+    (:meth:`_Problem.fork`, all taken before any fit runs): its first evaluation and Jacobian
+    at u_opt are the full fit's own, and its runs start from the full fit's periodic states.
+    Departs from the earlier process pool: a spawned process paid the import and the load of
+    the compiled model (≈ 1.7 s of a ≈ 3 s calibration) and started each case cold; the
+    threads share both, and the compiled integrator releases the GIL.
+    """
+    forks = [prob.fork() for _ in range(len(data))]
     rows = []
-    with process_pool(min(workers, len(data))) if workers > 1 else contextlib.nullcontext() as pool:
+    with ThreadPoolExecutor(min(workers, len(data))) if workers > 1 else contextlib.nullcontext() as pool:
         # in case order; the progress bar moves as each fit ends
-        for row, runs in (pool.map if pool is not None else map)(fit_case, range(len(data))):
+        for row, runs in (pool.map if pool is not None else map)(_loo_fit, forks, itertools.repeat(data),
+                                                                  itertools.repeat(u_opt), range(len(data))):
             rows.append(row)
             prob.runs += runs
             if prob.progress is not None:
