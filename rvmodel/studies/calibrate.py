@@ -86,6 +86,11 @@ PROFILE_POINTS = 9
 #: starts differ by about 1e-4 of χ² (steady_tol), and past a step of ~1e-3 the fits only
 #: wandered in that noise (about half of their evaluations, for steps worth < 0.03 σ).
 FIT_XTOL = 1.0e-3
+#: Cost tolerance of every fit (least_squares' ``ftol``, default 1e-8): a fit also stops once a
+#: good step lowers χ² by less than 0.1 % (≈ 0.01 of the unit that sets σ, at the defaults'
+#: χ² ≈ 11). Past that the leave-one-out fits took 1-3 more trial steps, each inside the
+#: noise, without moving any prediction by 0.01 percentage point (measured).
+FIT_FTOL = 1.0e-3
 
 
 @dataclass(frozen=True)
@@ -267,7 +272,7 @@ def _fit(prob: _Problem, data: Data, starts: Sequence[np.ndarray], max_nfev=60, 
     outcome, or None). Returns (u, cost, fun, converged), or None without starts and best."""
     for u0 in starts:
         sol = least_squares(lambda u: prob.residuals(u, data), u0, bounds=(0.0, 1.0), diff_step=0.01,
-                            x_scale=1.0, max_nfev=max_nfev, method="trf", xtol=FIT_XTOL)  # fmt: skip
+                            x_scale=1.0, max_nfev=max_nfev, method="trf", xtol=FIT_XTOL, ftol=FIT_FTOL)  # fmt: skip
         if best is None or sol.cost < best[1]:
             best = (np.clip(sol.x, 0.0, 1.0), float(sol.cost), sol.fun, sol.status > 0)
     return best
@@ -315,13 +320,21 @@ def _grid(n: int) -> list[np.ndarray]:
 
 
 def _jacobian(prob: _Problem, u: np.ndarray, data: Data, step=0.01) -> np.ndarray:
-    """Central-difference Jacobian of the residuals in scaled variables (one-sided at a bound)."""
+    """Central-difference Jacobian of the residuals in scaled variables (one-sided at a bound).
+
+    The step of variable j is ``step`` × u_j where that is at least ``step`` / 2, else
+    ``step`` / 2. Departs from the earlier fixed step ``step``: least_squares' own
+    finite differences (``diff_step``) took u_j + ``step`` × u_j at the optimum, so those
+    runs come from the cache and the Jacobian costs half the runs; σ moved by 0.1 %
+    (measured on the defaults' fit; steps of 0.005 … 0.02 agree within 0.7 %).
+    """
     f0 = prob.residuals(u, data)
     jac = np.empty((f0.size, u.size))
     for j in range(u.size):
+        h = max(step * abs(u[j]), 0.5 * step)
         up, dn = u.copy(), u.copy()
-        up[j] = min(1.0, u[j] + step)
-        dn[j] = max(0.0, u[j] - step)
+        up[j] = min(1.0, u[j] + h)
+        dn[j] = max(0.0, u[j] - h)
         jac[:, j] = (prob.residuals(up, data) - prob.residuals(dn, data)) / (up[j] - dn[j])
     return jac
 
