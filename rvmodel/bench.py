@@ -26,6 +26,9 @@ Prints
 - validate: the wall time of :func:`rvmodel.studies.validation.validate`, warm: the rigid model's six
   Table-3 cases in one thread and in one per core, and the whole ``rvmodel validate`` (rigid
   and clearance model, one thread per core);
+- calibrate: the whole ``rvmodel calibrate`` process (the defaults' fit to Table 3 and its six
+  leave-one-out refits, one thread per core), from interpreter start to exit, numba's cache
+  warm, in fresh processes one after the other, with the number of model runs it made;
 - with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
   (the same code as plain Python) against the compiled one — the reason numba is a
   dependency.
@@ -217,6 +220,7 @@ def main(argv=None) -> int:
     _print_warm(repeats, args.processes)
     _print_started_and_lsoda(repeats)
     _print_validate()
+    _print_calibrate()
     if args.nojit:
         _print_nojit()
     return 0
@@ -307,6 +311,30 @@ def _print_validate():
     print(
         f"validate, rigid + clearance model (12 runs, `rvmodel validate`, {cores} threads): median "
         f"{statistics.median(vt) * 1e3:.0f} ms"
+    )
+
+
+def calibrate_time(repeats: int = 3) -> tuple[list[float], int]:
+    """Wall times (s) of ``repeats`` whole ``rvmodel calibrate`` processes, and its model runs."""
+    times, runs = [], 0
+    with tempfile.TemporaryDirectory(prefix="rvmodel-bench-") as tmp:
+        report = os.path.join(tmp, "calibrate.json")
+        for _ in range(repeats):
+            t = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "rvmodel", "calibrate", "--json", report], capture_output=True,
+                           check=True)  # fmt: skip
+            times.append(time.perf_counter() - t)
+            with open(report, encoding="utf-8") as f:
+                runs = json.load(f)["runs"]
+    return times, runs
+
+
+def _print_calibrate():
+    """The whole `rvmodel calibrate` process (interpreter start to exit), with its model runs."""
+    ct, runs = calibrate_time()
+    print(
+        f"calibrate, whole process (`rvmodel calibrate`, {runs} model runs, {os.cpu_count() or 1} threads): "
+        f"median {statistics.median(ct):.2f} s over {len(ct)} (min {min(ct):.2f})  target <= 4 s"
     )
 
 
