@@ -197,7 +197,7 @@ def _add_calibrate_parser(sub) -> None:
                      help="change a fixed field of the base set, e.g. --set chamber_length_mm=25")  # fmt: skip
     cal.add_argument("--no-loo", action="store_true", help="skip the leave-one-out table")
     cal.add_argument("--workers", type=int, metavar="N",
-                     help="cores: the cases of an evaluation in N threads, the leave-one-out fits in N processes "
+                     help="cores: the cases of an evaluation and the leave-one-out fits in N threads "
                           "(default: all cores; 1 = all in this process)")  # fmt: skip
     cal.add_argument("--out", metavar="FILE.toml", help="write the fitted parameter set (read it with --params)")
     cal.add_argument("--json", metavar="FILE", help="write the full report as JSON")

@@ -167,7 +167,7 @@ def leave_one_out_rms_pct(params: Parameters | None = None, workers: int = 1) ->
     Each of the six cases is predicted by the calibration (``rvmodel calibrate``'s default
     fit: the inlet cut-off and the motor slope, with their priors) refitted on the other
     five; the RMS of the six prediction errors judges the fit better than its in-sample
-    error. Costs a whole calibration (about 1 200 model runs, 10-30 s on two cores).
+    error. Costs a whole calibration (about 230 model runs, 2-4 s on two cores).
     """
     from .calibrate import calibrate  # calibrate imports this module's neighbours; import on use
 
