@@ -236,26 +236,33 @@ def test_browser_study_heat_map_and_click(app_server, new_page, screenshot_dir):
 @pytest.mark.browser
 def test_browser_other_sessions_keep_working_and_cancel_stops(app_server, new_page):
     from test_browser import open_dashboard, release_to_plot_ms
+    from test_browser_classroom import choose, wait_title
 
     a, errors_a = new_page()
     b, errors_b = new_page()
     open_dashboard(a, app_server.url)
     open_dashboard(b, app_server.url)
+    # points slow enough that the study is still running at the cancel: 400 points (the most a
+    # study takes) around a 0.02 mm slot clearance, 25-60 ms each; rigid points from the table
+    # start cost 5-10 ms, and a 180-point rigid study was seen to end before the cancel
+    choose(a, "Slot clearance, mm", 0.02, type_="Slider")
+    wait_title(a, "clearance 0.02 mm")
     a.locator(".bk-tab", has_text="Studies").click()
-    a.locator(".study-n1 input").fill("60")
+    a.locator(".study-n1 input").fill("200")
     a.locator(".study-n1 input").press("Enter")
-    a.locator(".study-n2 input").fill("3")
+    a.locator(".study-n2 input").fill("2")
     a.locator(".study-n2 input").press("Enter")
     a.get_by_role("button", name="Run study").click()
-    a.get_by_text(re.compile(r"^[1-9]\d* / 180$")).wait_for(timeout=60_000)  # points are arriving
+    a.get_by_text(re.compile(r"^[1-9]\d* / 400$")).wait_for(timeout=60_000)  # points are arriving
     # meanwhile another session's single run answers a slider as usual
     ms = release_to_plot_ms(b, 1)
     print(f"slider release to plot in another session while a study runs: {ms:.0f} ms")
     assert ms < 10_000
     a.get_by_role("button", name="Cancel").click()
-    a.get_by_text(re.compile(r"Cancelled: \d+ of 180 points run")).wait_for(timeout=30_000)
+    a.get_by_text(re.compile(r"Cancelled: \d+ of 400 points run")).wait_for(timeout=30_000)
     done = a.evaluate("() => Bokeh.documents[0].get_model_by_name('study').data.status.filter(s => s === 'ok').length")
-    assert 0 < done < 180
+    print(f"cancelled after {done} of 400 points")
+    assert 0 < done < 400
     a.wait_for_timeout(1500)
     again = a.evaluate("() => Bokeh.documents[0].get_model_by_name('study').data.status.filter(s => s === 'ok').length")
     assert again == done  # nothing more arrives after the cancel
