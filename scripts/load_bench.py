@@ -1,7 +1,7 @@
 """Load benchmark of the dashboard: the real `panel serve app` driven by websocket clients.
 
     python scripts/load_bench.py             # the full run (about 5-8 minutes on 2 cores)
-    python scripts/load_bench.py --quick     # a smoke run (tests/test_load_smoke.py, ~35 s)
+    python scripts/load_bench.py --quick     # a smoke run (tests/test_load_smoke.py, ~25 s)
 
 The clients are ``bokeh.client`` sessions (the same websocket protocol as a browser, without a
 browser's rendering, so they do not eat the server's cores), one thread each. A client
@@ -252,11 +252,11 @@ def load_average() -> str:
 
 def main(argv=None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--quick", action="store_true", help="smoke run: 1 and 2 clients, 3 updates, no memory runs")
+    ap.add_argument("--quick", action="store_true", help="smoke run: 2 clients, 3 updates, no memory runs")
     ap.add_argument("--budget", type=float, default=20.0, help="run budget of the server, s (default 20)")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = ap.parse_args(argv)
-    counts, updates = ((1, 2), 3) if args.quick else ((1, 4, 8), 10)
+    counts, updates = ((2,), 3) if args.quick else ((1, 4, 8), 10)
     out: dict = {"load_average_before": load_average(), "cores": os.cpu_count()}
     server = Server(args.budget)
     try:

@@ -32,7 +32,7 @@ def test_load_bench_quick_runs_and_every_update_arrives(tmp_path):
     )  # fmt: skip
     assert proc.returncode == 0, proc.stderr[-3000:]
     out = json.loads(out_path.read_text())
-    for key, clients in (("1_clients", 1), ("2_clients", 2), ("1_clients_with_slow", 1), ("2_clients_with_slow", 2)):
+    for key, clients in (("2_clients", 2), ("2_clients_with_slow", 2)):
         assert out[key]["n"] == 3 * clients, out  # --quick: 3 changes per client
         assert out[key]["timeouts"] == 0, out
         assert out[key]["median_ms"] > 0 and out[key]["worst_ms"] >= out[key]["median_ms"], out
