@@ -39,10 +39,10 @@ CHILD_NICENESS = 5
 #: Longest wait for the compiling process (s); after it the server compiles itself.
 CHILD_TIMEOUT_S = 900.0
 #: Progress (0..1) at the end of each large piece of the compilation (from the per-function
-#: compile costs in docs/first-start.md). The child compiles the Rosenbrock integrator of the
-#: warm-up revolution while a process of its own compiles the right-hand side and the BDF
-#: integrator into the cache (rvmodel._aside), which the child then loads: its last compile
-#: ends about three quarters into the first start. The other two are seen only where the
+#: compile costs in docs/first-start.md). A default run starts from the table of periodic
+#: states: the child compiles none of these itself (two processes of its own compile the
+#: right-hand side and the BDF integrator into the cache, rvmodel._aside, and the child then
+#: loads them), so its progress follows the expected time; they are seen only where the
 #: child compiles everything itself.
 MILESTONES = {
     "rvmodel.numerics.kernel.rhs": 0.25,

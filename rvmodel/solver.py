@@ -416,11 +416,11 @@ def run_revolution(s: Setup, y0, omega_zero=None, h_init=1e-3, revolution=0, rto
     trace = np.full((MAX_TRACE, 4), np.nan)
     stop = np.zeros(1, dtype=np.int64) if stop is None else stop
     y0 = np.array(y0, dtype=float)
-    if name == "bdf":  # on a cold start compiled by a second process (rvmodel._aside)
+    if name == "bdf":  # on a cold start compiled by a child process (rvmodel._aside)
         if not _aside.wait(stop):
             raise RunStopped(f"stopped in revolution {revolution}")
     else:
-        _aside.wait_rhs(stop)  # the right-hand side that process compiled first
+        _aside.wait_rhs(stop)  # the right-hand side, which another child compiles
     st = settings(TWO_PI, N_OUT, rtol, s.floor, s.n_dyn, h_init, s.breaks(), hold_flows, stop)
     out = outputs(out_y, out_aux, events, counts, extremes, trace)
     args = expander.args(P, s.tab, s.n_dyn)
@@ -830,8 +830,9 @@ def _begin(p: Parameters, method, stop, start, policy: SteadyPolicy) -> tuple[Se
     every pair tried), so ``start`` is used only where the table does not apply.
     """
     if start is None and _method_name(method) == "bdf" and _warms_up(p, policy):
-        # a cold process: the BDF loop compiles in a second process while this one builds the
-        # property tables (and, for a warm-up, compiles the Rosenbrock loop) (rvmodel._aside)
+        # a cold process: the right-hand side and the BDF loop compile in two more processes
+        # (rvmodel._aside) while this one builds the property tables (and, for a warm-up,
+        # compiles the Rosenbrock loop)
         _aside.start()
     s = Setup(p)
     table = periodic_start.table_start(s) if policy.table_start else None

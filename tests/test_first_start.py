@@ -263,7 +263,7 @@ def test_an_empty_results_cache_is_still_the_session_simulate():
     assert DashboardState(simulate=cache)._simulate is cache
 
 
-# --- a cold simulate compiles the BDF integrator in a second process (rvmodel._aside) -------
+# --- a cold simulate compiles the BDF integrator in two more processes (rvmodel._aside) -----
 _COLD_SIMULATE = """
 import json
 from numba.core import event
@@ -292,7 +292,7 @@ def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     # a default run starts from the table of periodic states (docs/numerics.md NR-14), without
     # the warm-up: this process compiled neither the warm-up's Rosenbrock integrator nor the BDF
-    # one nor the right-hand side: both came from the cache the second process filled
+    # one nor the right-hand side: the two child processes put them in the cache (rvmodel._aside)
     assert "rvmodel.numerics.rosenbrock.integrate" not in out["compiled"]
     assert "rvmodel.numerics.bdf.integrate_bdf" not in out["compiled"]
     assert "rvmodel.numerics.kernel.rhs" not in out["compiled"]
@@ -307,16 +307,89 @@ def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp
 def test_waiting_for_the_second_compile_honours_stop(monkeypatch):
     from rvmodel import _aside
 
-    class Running:  # a second process that never ends
+    class Running:  # a child process that never ends
         def poll(self):
             return None
 
     monkeypatch.setattr(_aside, "_child", Running())
+    monkeypatch.setattr(_aside, "_rhs_child", Running())
+    monkeypatch.setattr(_aside.rhs, "overloads", {})  # (as in a process that has not compiled it)
     stop = np.ones(1, dtype=np.int64)
-    assert _aside.wait(stop) is False  # returns at once, the process left to fill the cache
+    assert _aside.wait(stop) is False  # returns at once, the processes left to fill the cache
     assert _aside.wait_rhs(stop) is None
+    assert _aside._rhs_child is not None  # not waited for: the next wait still waits
     monkeypatch.setattr(_aside, "_child", None)
+    monkeypatch.setattr(_aside, "_rhs_child", None)
     assert _aside.wait(stop) is True  # nothing to wait for
+
+
+def test_the_bdf_child_looks_up_the_rhs_only_after_the_first_child_is_done(tmp_path, monkeypatch):
+    """The second child's typing of the BDF loop reaches the right-hand side; numba then looks
+    it up in the disk cache before compiling it. That lookup must wait for the first child's
+    "done" file (written when its compile ended), or the child would compile a second copy."""
+    import threading
+
+    from rvmodel import _aside, _aside_child
+
+    done = tmp_path / "rhs-done"
+    looked_up = []
+
+    class Cache:
+        def load_overload(self, sig, target_context):
+            looked_up.append((sig, done.exists()))
+            return None
+
+    monkeypatch.setenv(_aside.RHS_DONE_ENV, str(done))
+    monkeypatch.setenv(_aside.RHS_PID_ENV, str(os.getpid()))  # a first child that runs
+    monkeypatch.setattr(_aside_child.rhs, "_cache", Cache())
+    _aside_child._load_rhs_after_first_child()
+    writer = threading.Timer(0.3, done.write_text, args=("",))
+    writer.start()
+    assert _aside_child.rhs._cache.load_overload("sig", None) is None
+    writer.join()
+    assert looked_up == [("sig", True)]  # looked up once, and only after the file was there
+
+
+def test_the_bdf_child_does_not_wait_for_a_first_child_that_died(tmp_path, monkeypatch):
+    """A first child that ended without its "done" file (killed, crashed): the second goes on
+    at once (and compiles the right-hand side itself), not after WAIT_S."""
+    from rvmodel import _aside, _aside_child
+
+    dead = subprocess.Popen([sys.executable, "-c", "import os; os.kill(os.getpid(), 9)"])
+    dead.wait()
+    assert not _aside.alive(dead.pid)
+    zombie = subprocess.Popen([sys.executable, "-c", "pass"])
+    while not os.path.exists(f"/proc/{zombie.pid}/stat") or _aside.alive(zombie.pid):
+        time.sleep(0.02)  # ends, not reaped: a zombie counts as ended
+    looked_up = []
+
+    class Cache:
+        def load_overload(self, sig, target_context):
+            looked_up.append(sig)
+
+    monkeypatch.setenv(_aside.RHS_DONE_ENV, str(tmp_path / "rhs-done"))
+    monkeypatch.setenv(_aside.RHS_PID_ENV, str(dead.pid))
+    monkeypatch.setattr(_aside, "WAIT_S", 3600.0)
+    monkeypatch.setattr(_aside_child.rhs, "_cache", Cache())
+    _aside_child._load_rhs_after_first_child()
+    _aside_child.rhs._cache.load_overload("sig", None)
+    assert looked_up == ["sig"]
+    zombie.wait()
+
+
+def test_the_first_child_says_it_is_done_also_when_its_compile_fails(tmp_path, monkeypatch):
+    from rvmodel import _aside, _aside_child
+
+    done = tmp_path / "rhs-done"
+
+    def fails(sig):
+        raise RuntimeError("no compiler")
+
+    monkeypatch.setenv(_aside.RHS_DONE_ENV, str(done))
+    monkeypatch.setattr(_aside_child.rhs, "compile", fails)
+    with pytest.raises(RuntimeError):
+        _aside_child.compile_rhs()
+    assert done.exists()  # the second child does not wait for WAIT_S
 
 
 def test_the_key_cache_indexes_name_functions_that_exist():

@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_jit
+from .._jit import inline_jit, jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS, slots
 from .problem import build, make_workspace, named_outputs, named_settings, record
@@ -107,7 +107,7 @@ def _coefficients():
 EL = _coefficients()
 
 
-@inline_jit
+@jit
 def _copy_rows(src, dst, rows, n):
     """dst[:rows, :n] = src[:rows, :n] (a loop: see rosenbrock._workspace)."""
     for j in range(rows):
@@ -115,7 +115,7 @@ def _copy_rows(src, dst, rows, n):
             dst[j, i] = src[j, i]
 
 
-@inline_jit
+@jit
 def _norm(v, y, rtol, floor, nd):
     """RMS of v over the dynamic states, each on rtol·(|y| + floor)."""
     acc = 0.0
@@ -125,7 +125,7 @@ def _norm(v, y, rtol, floor, nd):
     return np.sqrt(acc / nd)
 
 
-@inline_jit
+@jit
 def _predict(z, q, n):
     """z ← z·A (Pascal): the Nordsieck array advanced by one step of the polynomial."""
     for k in range(q):
@@ -134,7 +134,7 @@ def _predict(z, q, n):
                 z[j - 1, i] += z[j, i]
 
 
-@inline_jit
+@jit
 def _rescale(z, q, ratio, n):
     """The history for a step ``ratio`` times as long: z_j ← ratio^j z_j."""
     r = 1.0
@@ -144,7 +144,7 @@ def _rescale(z, q, ratio, n):
             z[j, i] *= r
 
 
-@inline_jit
+@jit
 def _nordsieck_state(s, z, q, out):
     """y at the fraction s ∈ [−1, 0] of the step back from its end: Σ_j z_j s^j."""
     n = out.shape[0]
@@ -245,7 +245,7 @@ def _peak_inside(pb, theta_new, h, z, q, args, d_start, ydense):
     return abs(d_mid - 0.5 * (d_start + d_end)) > PEAK_BULGE * scale
 
 
-@inline_jit
+@jit
 def _order_change(q, dsm, e, e_prev, z, y, rtol, floor, nd, may_rise, max_order):
     """Step ratios for orders q − 1, q and (if ``may_rise`` and q < ``max_order``) q + 1 from
     this step's error (LSODE's estimates); returns (ratio, new order)."""

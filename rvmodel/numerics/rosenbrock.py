@@ -56,7 +56,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_jit
+from .._jit import inline_jit, jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS
 from .problem import build, make_workspace, named_outputs, named_settings
@@ -168,7 +168,7 @@ TABLEAUS = {METHOD_ROS2: _ros2(), METHOD_RODAS4: _rodas4(), METHOD_RODAS5P: _rod
 
 
 # --- linear algebra -----------------------------------------------------------------------
-@inline_jit
+@jit
 def _lu_factor(a, piv, n):
     """LU factorisation of a[:n, :n] in place with partial pivoting (row swaps in ``piv``)."""
     for c in range(n):
@@ -193,7 +193,7 @@ def _lu_factor(a, piv, n):
                     a[r, j] -= f * a[c, j]
 
 
-@inline_jit
+@jit
 def _lu_solve(lu, piv, b, n):
     """Solve (LU) x = b in place for the factorisation of :func:`_lu_factor`."""
     for c in range(n):  # the row swaps first (the factors were swapped with their rows)
@@ -313,7 +313,7 @@ def _rosenbrock_step(pb, theta, h, ws, args, nd, m, U, err_vec):
     return pb.physical(ynew)
 
 
-@inline_jit
+@jit
 def _error_norm(err_vec, y, ynew, rtol, floor, nd):
     """RMS of the error estimate over the dynamic states, each on rtol·(|y| + floor)."""
     acc = 0.0
@@ -324,7 +324,7 @@ def _error_norm(err_vec, y, ynew, rtol, floor, nd):
     return np.sqrt(acc / nd)
 
 
-@inline_jit
+@jit
 def _worst_component(err_vec, y, ynew, rtol, floor, nd):
     """Index of the state with the largest scaled error (for the trace)."""
     worst = 0
@@ -337,7 +337,7 @@ def _worst_component(err_vec, y, ynew, rtol, floor, nd):
     return worst
 
 
-@inline_jit
+@jit
 def _step_factor(err, err_order, rejected):
     """Ratio of the next step to this one: SAFETY·err^(−1/(q+1)), clipped; no growth after a rejection."""
     if not np.isfinite(err):
@@ -347,7 +347,7 @@ def _step_factor(err, err_order, rejected):
     return min(hi, max(MIN_FACTOR, fac))
 
 
-@inline_jit
+@jit
 def _trace_row(counts, trace, theta, h, err, worst):
     """Record an attempted step (before its counts change) in the trace (out.trace), as far as
     it has rows (plain arrays: see _jacobian)."""
@@ -449,7 +449,7 @@ def _sample_point(pb, theta, ws, args, out):
     pb.observe_inside(ws.aux_tmp, out.extremes)
 
 
-@inline_jit
+@jit
 def _clip_step(theta, h, breaks, theta_end, d_out, i_break):
     """The step ends at the next corner of the right-hand side (``breaks``, rad), or at the end.
 
