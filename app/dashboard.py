@@ -721,9 +721,11 @@ class Dashboard(pn.viewable.Viewer):
             self.section.help_pane(),
             self.section.download,
             width=SIDE_PX,
-            sizing_mode="fixed",
+            width_policy="fixed",
+            height_policy="fit",  # (not sizing_mode "fixed": Bokeh wants a height for it, W-1005)
         )
-        side = pn.Column(section, self.summary, width=SIDE_PX, sizing_mode="fixed", name="section_and_summary")
+        side = pn.Column(section, self.summary, width=SIDE_PX, width_policy="fixed", height_policy="fit",
+                         name="section_and_summary")  # fmt: skip
         self.plot_area = pn.Column(
             pn.FlexBox(self.torque, side, gap="8px", sizing_mode="stretch_width"),
             pn.FlexBox(self.components, self.speeds, self.pressures, self.contact, self.pv, gap="8px",

@@ -559,6 +559,7 @@ class StudiesView:
             self.status,
             self.download,
             width=380,
-            sizing_mode="fixed",
+            width_policy="fixed",
+            height_policy="fit",  # (not sizing_mode "fixed": Bokeh wants a height for it, W-1005)
         )
         return pn.Row(controls, self.plots, sizing_mode="stretch_width")

@@ -8,7 +8,8 @@ and the BDF integrator cannot be lowered before the right-hand side it calls is 
 When the BDF integrator is not in the disk cache, :func:`start` therefore starts two child
 processes:
 
-- the first compiles the right-hand side alone into the cache (one call of it);
+- the first compiles the right-hand side alone into the cache (for the argument types of a
+  run, without running it);
 - the second compiles the BDF integrator (one call with the argument types of a real run
   that stops at once). Its first passes (the bytecode, the inlining of the loop's pieces,
   about a quarter of its compile) do not need the right-hand side; where its typing reaches
