@@ -139,6 +139,25 @@ class Slider(pn.widgets.FloatSlider):
         super()._process_events(events)
 
 
+def fill_when_first_shown(holder, make_objects, watched, name: str, shown) -> None:
+    """Put ``make_objects()`` into the empty layout ``holder`` the first time ``watched.<name>``
+    takes a value for which ``shown(value)`` is true (a card opened, a tab chosen).
+
+    Every session builds, themes and serialises a Bokeh model for each thing in its page
+    before the page is sent; a collapsed card or a hidden tab would cost that too although
+    most visitors never open them (the Advanced card and the Studies tab were 14 % of a
+    first page's work). Their Panel objects exist from the start, linked to the state as
+    usual; only the models wait. Once filled, the holder stays filled.
+    """
+
+    def fill(event) -> None:
+        if shown(event.new) and not holder.objects:
+            watched.param.unwatch(watcher)
+            holder.objects = list(make_objects())
+
+    watcher = watched.param.watch(fill, name)
+
+
 class Controls(pn.viewable.Viewer):
     """Sliders, presets, the advanced section, pin, upload and the whole-run download.
 
@@ -246,7 +265,7 @@ class Controls(pn.viewable.Viewer):
         # plain text (never markup): the message quotes the file's name and content
         self.params_text = pn.pane.Str("", name="params_message", styles={"font-size": "85%"}, margin=(0, 10))
         self.state.param.watch(self._show_params, ["params_message", "params_ok"])
-        self.advanced = pn.Card(
+        items = [
             pn.pane.Markdown("**Parameter file**", margin=(6, 10, 0, 10)),
             self.params_upload,
             self.params_text,
@@ -258,10 +277,12 @@ class Controls(pn.viewable.Viewer):
                     *(self.advanced_widgets[n] for n in names),
                 )
             ],
-            title="Advanced: parameters the paper does not give",
-            collapsed=True,
-            sizing_mode="stretch_width",
+        ]
+        self.advanced = pn.Card(
+            title="Advanced: parameters the paper does not give", collapsed=True, sizing_mode="stretch_width"
         )
+        # its fields go into the page when the card is first opened
+        fill_when_first_shown(self.advanced, lambda: items, self.advanced, "collapsed", lambda c: not c)
 
     def _build_compare(self) -> None:
         state = self.state
@@ -537,15 +558,18 @@ class Dashboard(pn.viewable.Viewer):
         self._stale_shown = False
         self.controls.busy_hooks.append(self._set_stale)  # shown and hidden with the busy indicator
         self.studies = StudiesView(s, on_open=self.open_point)
+        # an explicit least width: the Studies controls (380 px) would otherwise set the least
+        # width of the whole tab set and make a phone scroll sideways on the single-run tab too
+        studies_tab = pn.Column(sizing_mode="stretch_width", min_width=280, styles={"overflow-x": "auto"})
         self.tabs = pn.Tabs(
             ("Single run", pn.Column(*self.main_area(), sizing_mode="stretch_width")),
-            # an explicit least width: the Studies controls (380 px) would otherwise set the least
-            # width of the whole tab set and make a phone scroll sideways on the single-run tab too
-            ("Studies", pn.Column(self.studies.panel(), sizing_mode="stretch_width", min_width=280,
-                                  styles={"overflow-x": "auto"})),  # fmt: skip
+            ("Studies", studies_tab),
+            # static tabs: dynamic ones would re-create the single-run plots at every switch
             dynamic=False,
             sizing_mode="stretch_width",
         )
+        # the Studies view goes into the page when its tab is first chosen
+        fill_when_first_shown(studies_tab, lambda: [self.studies.panel()], self.tabs, "active", lambda a: a == 1)
 
     def _build_views(self) -> None:
         """The plots on one crank-angle range, the cross-section, the summary and the controls."""

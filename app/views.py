@@ -21,6 +21,7 @@ from bokeh.models import (
     ColumnDataSource,
     CustomJS,
     DataRange1d,
+    GlyphRenderer,
     HoverTool,
     Label,
     LinearColorMapper,
@@ -56,6 +57,21 @@ def _browser_only_autorange(fig) -> None:
     for rng in (fig.x_range, fig.y_range):
         if isinstance(rng, DataRange1d):
             rng.syncable = False
+
+
+def drop_unused_glyph_copies(fig) -> None:
+    """Let BokehJS derive the not-selected and muted looks of ``fig``'s glyphs instead of sending copies.
+
+    ``figure.line`` and its kin make two extra glyph models a renderer, drawn only when some
+    points are selected or the renderer is muted. The single-run plots have no selection tool
+    and their legends hide rather than mute, so the copies are never drawn; they were a
+    twelfth of a page's Bokeh models, each of which every new session builds, themes and
+    serialises. ``"auto"`` is Bokeh's own default for both.
+    """
+    for r in fig.renderers:
+        if isinstance(r, GlyphRenderer):
+            r.nonselection_glyph = "auto"
+            r.muted_glyph = "auto"
 
 
 def _legend_item(fig, renderer):
@@ -395,6 +411,7 @@ class CrankPlot(PlotView):
                 setattr(self, name, getattr(self.overlays, name))
         self.add_extras()
         self._finish_legend()
+        drop_unused_glyph_copies(self.figure)
         state.param.watch(self._update, ["result"])
         self._update()
 
@@ -723,6 +740,7 @@ class PVPlot(PlotView):
             )
         )
         legend_outside(self.figure, 2)
+        drop_unused_glyph_copies(self.figure)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_cursor, ["crank_angle_deg"])
         self._update()
@@ -778,6 +796,7 @@ class SectionView(PlotView):
         self._make_sources()
         self._draw()
         self._add_scale_and_labels()
+        drop_unused_glyph_copies(self.figure)
         state.param.watch(self._update, ["result"])
         state.param.watch(self._update_angle, ["crank_angle_deg"])
         self._update()

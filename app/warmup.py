@@ -34,8 +34,13 @@ log = logging.getLogger(__name__)
 #: Expected duration of a first start (s) when no earlier one was recorded: a cold default
 #: ``rvmodel.simulate`` measured on an idle 2-core machine (docs/first-start.md), rounded up.
 EXPECTED_S = 20.0
-#: CPU niceness of the compiling process: the server's own threads come first.
-CHILD_NICENESS = 5
+#: CPU niceness of the compiling process (and of the two it starts, rvmodel._aside): the
+#: server's own threads come first. Against a niceness-0 server on a shared core, Linux gives
+#: a niceness-10 process about a tenth of the core (a quarter at 5). A new session's page
+#: during a first start on two cores (tests/test_first_start.py, four pages a run): 0.81-1.36 s
+#: at 5 (two runs), 0.61-1.19 s at 10 (three runs), the first plot after 25-33 s either way.
+#: The cost is on a machine that other full-priority work keeps busy: the compile takes longer.
+CHILD_NICENESS = 10
 #: Longest wait for the compiling process (s); after it the server compiles itself.
 CHILD_TIMEOUT_S = 900.0
 #: Progress (0..1) at the end of each large piece of the compilation (from the per-function

@@ -104,6 +104,7 @@ class Client:
         self.doc = self.session.document
         self._watch_results()
         self._document_ready()
+        self._open_card_and_tab()
 
     def _document_ready(self):
         """Send the "document_ready" event a browser sends once the page is rendered (Panel
@@ -112,6 +113,29 @@ class Client:
         from bokeh.events import DocumentReady
 
         self.doc.callbacks.trigger_on_change(MessageSentEvent(self.doc, "bokeh_event", DocumentReady()))
+
+    def _open_card_and_tab(self, timeout: float = 60.0):
+        """Open the Advanced card and the Studies tab once, as a visitor does before using their
+        controls: the dashboard sends those controls only then (app.dashboard.fill_when_first_shown).
+        Back on the single-run tab afterwards."""
+
+        def first(type_name):
+            return next(m for m in self.doc.models if type(m).__name__ == type_name)
+
+        def has(type_name):
+            return any(type(m).__name__ == type_name for m in self.doc.models)
+
+        tabs, card = first("Tabs"), first("Card")
+        card.collapsed = False
+        tabs.active = 1
+
+        def filled():
+            return len(card.children) > 1 and has("MultiChoice")  # (a card's first child is its header)
+
+        self.run_until(filled, timeout)
+        if not filled():
+            raise RuntimeError("the Advanced card or the Studies tab did not fill")
+        tabs.active = 0
 
     def model(self, type_name: str, title_start: str):
         for m in self.doc.models:

@@ -394,3 +394,61 @@ def test_bad_parameter_file_changes_nothing():
     assert not st.load_params(b"speed_rpm = 120\nmotor_a1 = 4\n", "<b>bad</b>.toml")
     assert not st.params_ok and ":2:" in st.params_message and "motor_a1" in st.params_message
     assert st.speed_rpm == rvmodel.Parameters().speed_rpm and st.result is before
+
+
+# --- what a first page sends (every new session builds, themes and serialises it) -------------
+def _page_models(dash) -> set:
+    """The Bokeh models of the served page (the template's document) of ``dash``."""
+    from bokeh.document import Document
+    from panel.io.state import set_curdoc
+
+    doc = Document()
+    with set_curdoc(doc):
+        dash.template().server_doc(doc)
+    return set(doc.models)
+
+
+def _widget_models(widget, models) -> set:
+    return {m for m in models if m in {v[0] for v in widget._models.values()}}
+
+
+def test_the_advanced_fields_and_the_studies_controls_are_sent_when_first_opened(dash):
+    # before: the collapsed card's 30 fields and the hidden Studies tab were in every first
+    # page (97 and 21 Bokeh models, 14 % of the page's work)
+    c = dash.controls
+    first = _page_models(dash)
+    advanced = [*c.advanced_widgets.values(), c.params_upload]
+    assert c.advanced.collapsed and not c.advanced.objects
+    assert all(not _widget_models(w, first) for w in advanced)
+    assert not _widget_models(dash.studies.run_button, first)
+    # the widgets exist and follow the state meanwhile
+    dash.state.radial_gap_um = 30.0
+    assert c.advanced_widgets["radial_gap_um"].value == 30.0
+
+    c.advanced.collapsed = False  # the card opened in the page
+    assert set(c.advanced.objects) >= set(advanced)
+    dash.tabs.active = 1  # the Studies tab chosen
+    studies_tab = dash.tabs.objects[1]
+    assert dash.studies.run_button in list(studies_tab.select(type(dash.studies.run_button)))
+    opened = _page_models(dash)
+    assert all(_widget_models(w, opened) for w in advanced) and _widget_models(dash.studies.run_button, opened)
+    # filled once: closing and opening again keeps the same objects
+    objs = list(c.advanced.objects)
+    c.advanced.collapsed = True
+    c.advanced.collapsed = False
+    dash.tabs.active = 0
+    dash.tabs.active = 1
+    assert list(c.advanced.objects) == objs and len(dash.tabs.objects[1].objects) == 1
+
+
+def test_single_run_plots_send_no_unused_glyph_copies(dash):
+    # figure.line and its kin add a not-selected and a muted copy of each glyph; no single-run
+    # plot selects or mutes (legends hide), so Bokeh's "auto" stands for both
+    from bokeh.models import GlyphRenderer
+
+    renderers = [r for v in dash.plots.values() for r in v.figure.renderers if isinstance(r, GlyphRenderer)]
+    assert len(renderers) >= 20
+    assert all(r.nonselection_glyph == "auto" and r.muted_glyph == "auto" for r in renderers)
+    assert all(v.figure.legend[0].click_policy == "hide" for v in dash.plots.values() if v.figure.legend)
+    assert not any(t.__class__.__name__ in ("TapTool", "BoxSelectTool", "LassoSelectTool", "PolySelectTool")
+                   for v in dash.plots.values() for t in v.figure.tools)  # fmt: skip

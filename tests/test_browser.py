@@ -47,6 +47,13 @@ def open_dashboard(page, url):
     return page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
 
 
+def open_advanced(page):
+    """Open the Advanced card, as a user does to reach its fields: the dashboard sends them
+    when the card is first opened (app.dashboard.fill_when_first_shown)."""
+    page.get_by_text("Advanced: parameters the paper does not give").click()
+    page.locator('input[type=file][accept^=".toml"]').wait_for(state="attached")
+
+
 def data(page, name):
     return page.evaluate(JS_DATA, name)
 
@@ -234,7 +241,7 @@ def test_parameter_file_loads_and_bad_file_is_reported(app_server, new_page, tmp
     a bad one is reported (file, line, field) as plain text and changes nothing."""
     page, errors = new_page()
     open_dashboard(page, app_server.url)
-    page.get_by_text("Advanced: parameters the paper does not give").click()
+    open_advanced(page)
     before = peak(page)
     good = tmp_path / "fit.toml"
     good.write_text("# from rvmodel calibrate\ninlet_cutoff_deg = 150.0\n")
@@ -276,7 +283,7 @@ def test_refused_parameters_notify_and_keep_plots(app_server, new_page):
     page, errors = new_page()
     open_dashboard(page, app_server.url)
     before = data(page, "torque")
-    page.get_by_text("Advanced: parameters the paper does not give").click()
+    open_advanced(page)
     field = page.get_by_label("Rotor radius, mm")
     field.fill("36")
     field.press("Enter")

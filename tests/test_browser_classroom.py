@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from test_browser import JS_DATA, JS_SLIDER, open_dashboard
+from test_browser import JS_DATA, JS_SLIDER, open_advanced, open_dashboard
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -333,7 +333,7 @@ def test_parameter_file_download_loads_back(app_server, new_page, tmp_path):
     open_dashboard(page, app_server.url)
     choose(page, "Preset (paper's cases)", "Fig. 12: 600 rpm, 5 bar(g), Type-II")
     wait_title(page, "Type-II, 600 rpm, 5 bar(g)")
-    page.get_by_text("Advanced: parameters the paper does not give").click()
+    open_advanced(page)
     choose(page, label("inlet_cutoff_deg"), 170.0, "")  # a FloatInput
     page.wait_for_function(
         "() => Bokeh.documents[0].get_model_by_name('torque_figure').title.text.includes('Type-II')"

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_browser import data, open_dashboard
+from test_browser import data, open_advanced, open_dashboard
 
 pytestmark = pytest.mark.browser
 
@@ -16,6 +16,7 @@ def test_bad_parameter_files_replace_the_message_and_the_session_lives(app_serve
     # file's message stayed; a 32 kB dotted key blocked the event loop 3.5 s (and took 1 GB)
     page, errors = new_page()
     open_dashboard(page, app_server.url)
+    open_advanced(page)
     upload = page.locator("input[type=file][accept*='.toml']")
     good = tmp_path / "good.toml"
     good.write_text("speed_rpm = 150\n")
@@ -50,6 +51,8 @@ def test_a_100_mb_upload_gets_a_message_and_the_session_lives(app_server, new_pa
     with open(big, "wb") as f:
         f.truncate(100 * 2**20)  # sparse: 100 MB without writing them
     accept = ".csv" if kind == "trace" else ".toml"
+    if kind == "params":
+        open_advanced(page)
     page.locator(f"input[type=file][accept*='{accept}']").set_input_files(str(big))
     expected = "larger than the 5 MB limit" if kind == "trace" else "Not loaded: big.toml: larger than 65536 bytes"
     page.get_by_text(expected).wait_for(state="attached", timeout=60_000)
