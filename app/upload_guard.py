@@ -56,6 +56,9 @@ _JS = """
   }
   scan(document)
   setInterval(() => scan(document), 400)  // inputs rendered later (a card opened)
+  // and at once before any press or key (capture, at the document: these cross shadow roots),
+  // so that an input shown since the last scan is guarded before its file dialog opens
+  for (const type of ["pointerdown", "keydown"]) document.addEventListener(type, () => scan(document), true)
 })()
 """
 

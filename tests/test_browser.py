@@ -47,11 +47,29 @@ def open_dashboard(page, url):
     return page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
 
 
+#: Whether the page's upload size guard watches the file input accepting ``accept``.
+JS_GUARDED = """accept => {
+  const find = root => {
+    for (const el of root.querySelectorAll("*")) {
+      if (el.tagName === "INPUT" && el.type === "file" && (el.accept || "").includes(accept)) return el
+      const inner = el.shadowRoot && find(el.shadowRoot)
+      if (inner) return inner
+    }
+    return null
+  }
+  const input = find(document)
+  return !!(input && input.rvmodelGuard)
+}"""
+
+
 def open_advanced(page):
     """Open the Advanced card, as a user does to reach its fields: the dashboard sends them
     when the card is first opened (app.dashboard.fill_when_first_shown)."""
     page.get_by_text("Advanced: parameters the paper does not give").click()
     page.locator('input[type=file][accept^=".toml"]').wait_for(state="attached")
+    # Playwright sets files without the press that opens a file dialog: wait for the size
+    # guard (app/upload_guard.py) to have found the new input, as a user's click would
+    page.wait_for_function(JS_GUARDED, arg=".toml")
 
 
 def data(page, name):

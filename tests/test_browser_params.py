@@ -67,3 +67,28 @@ def test_a_100_mb_upload_gets_a_message_and_the_session_lives(app_server, new_pa
         timeout=30_000,
     )
     assert [e for e in errors if "websocket" in e.lower()] == [], errors
+
+
+def test_a_file_input_shown_later_is_guarded_from_the_first_press(app_server, new_page):
+    # the Advanced card's upload is rendered when the card opens: the size guard must watch it
+    # before its file dialog can open, not only at its next 400 ms scan
+    page, errors = new_page()
+    open_dashboard(page, app_server.url)
+    open_advanced(page)
+    guarded_by_press = page.evaluate(
+        """() => {
+      const find = root => {
+        for (const el of root.querySelectorAll("*")) {
+          if (el.tagName === "INPUT" && el.type === "file" && el.accept.includes(".toml")) return el
+          const inner = el.shadowRoot && find(el.shadowRoot)
+          if (inner) return inner
+        }
+      }
+      const input = find(document)
+      delete input.rvmodelGuard  // as if the periodic scan had not reached it yet
+      document.body.dispatchEvent(new PointerEvent("pointerdown", {bubbles: true, composed: true}))
+      return input.rvmodelGuard === true
+    }"""
+    )
+    assert guarded_by_press
+    assert errors == [], errors
