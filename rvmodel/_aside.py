@@ -65,25 +65,21 @@ _aside_child.{work}()
 """
 
 
+def _in_cache(f) -> bool:
+    """True if the compiled function ``f`` is compiled here or has an index in the disk cache
+    (or is not jitted: nothing to compile)."""
+    if not hasattr(f, "overloads") or f.overloads:
+        return True
+    try:
+        return os.path.exists(f._cache._cache_file._index_path)
+    except AttributeError:
+        return True
+
+
 def _cached() -> bool:
-    """True if the BDF integrator is compiled here or has an index in the disk cache (or
-    cannot be compiled elsewhere: no disk cache, or not jitted)."""
-    if _jit.CACHE_DIR is None or not hasattr(integrate_bdf, "overloads") or integrate_bdf.overloads:
-        return True
-    try:
-        return os.path.exists(integrate_bdf._cache._cache_file._index_path)
-    except AttributeError:
-        return True
-
-
-def rhs_cached() -> bool:
-    """True if the right-hand side is compiled here or has an index in the disk cache."""
-    if not hasattr(rhs, "overloads") or rhs.overloads:
-        return True
-    try:
-        return os.path.exists(rhs._cache._cache_file._index_path)
-    except AttributeError:
-        return True
+    """True if the BDF integrator needs no child (see :func:`_in_cache`; or there is no disk
+    cache for a child to fill)."""
+    return _jit.CACHE_DIR is None or _in_cache(integrate_bdf)
 
 
 def _spawn(work: str, env: dict) -> subprocess.Popen | None:
@@ -108,7 +104,7 @@ def start() -> None:
         if _cached():
             return
         env = dict(os.environ, RVMODEL_CACHE=os.path.dirname(_jit.CACHE_DIR))
-        if not rhs_cached():
+        if not _in_cache(rhs):
             _done_dir = tempfile.mkdtemp(prefix="rvmodel-aside-")
             done = os.path.join(_done_dir, "rhs-done")
             _rhs_child = _spawn("compile_rhs", dict(env, **{RHS_DONE_ENV: done}))

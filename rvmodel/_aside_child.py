@@ -18,14 +18,19 @@ from .numerics.kernel import FREE, rhs
 from .physics import fluid
 
 
+def _ideal_tables():
+    """(grid, props, transport, entropy) of the ideal gas with a placeholder for the transport
+    properties: the same array types as the real tables, without CoolProp."""
+    return fluid._build_ideal(np.ones((3, fluid.N_T)))
+
+
 def _setup():
-    """The second child's set-up: a default one on the ideal gas's tables with a placeholder
-    for the transport properties (the same array types as the real tables, without CoolProp).
-    The solver is imported here: the first child does not need it."""
+    """The second child's set-up: a default one on :func:`_ideal_tables`. The solver is
+    imported here: the first child does not need it."""
     from . import solver
     from .parameters import Parameters
 
-    grid, props, transport, entropy = fluid._build_ideal(np.ones((3, fluid.N_T)))
+    grid, props, transport, entropy = _ideal_tables()
     tab = fluid.FluidTables(grid, props, transport, "ideal", entropy)
     fluid.tables = lambda kind="real": tab
     s = solver.Setup(Parameters())
@@ -34,11 +39,11 @@ def _setup():
 
 def compile_rhs() -> None:
     """The first child's work: compile the right-hand side for the argument types of a run
-    (without running it, so without a set-up: the ideal gas's tables give the table arrays'
+    (without running it, so without a set-up: :func:`_ideal_tables` give the table arrays'
     types); then (compiled or not) the file named by ``_aside.RHS_DONE_ENV``, for which the
     second child waits."""
     try:
-        grid, props, transport, _ = fluid._build_ideal(np.ones((3, fluid.N_T)))
+        grid, props, transport, _ = _ideal_tables()
         vector = np.empty(1)
         rhs.compile((numba.float64, numba.typeof(vector), numba.typeof(vector), numba.typeof(grid),
                      numba.typeof(props), numba.typeof(transport), numba.typeof(vector), numba.typeof(vector),

@@ -47,8 +47,8 @@ def open_dashboard(page, url):
     return page.evaluate("() => new Promise(r => requestAnimationFrame(() => r(performance.now())))")
 
 
-#: Whether the page's upload size guard watches the file input accepting ``accept``.
-JS_GUARDED = """accept => {
+#: JS: ``findFileInput(accept)``, the page's file input accepting ``accept`` (through shadow roots), or null.
+JS_FIND_FILE_INPUT = """const findFileInput = accept => {
   const find = root => {
     for (const el of root.querySelectorAll("*")) {
       if (el.tagName === "INPUT" && el.type === "file" && (el.accept || "").includes(accept)) return el
@@ -57,9 +57,14 @@ JS_GUARDED = """accept => {
     }
     return null
   }
-  const input = find(document)
-  return !!(input && input.rvmodelGuard)
+  return find(document)
 }"""
+#: Whether the page's upload size guard watches the file input accepting ``accept``.
+JS_GUARDED = f"""accept => {{
+  {JS_FIND_FILE_INPUT}
+  const input = findFileInput(accept)
+  return !!(input && input.rvmodelGuard)
+}}"""
 
 
 def open_advanced(page):

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_browser import data, open_advanced, open_dashboard
+from test_browser import JS_FIND_FILE_INPUT, data, open_advanced, open_dashboard
 
 pytestmark = pytest.mark.browser
 
@@ -76,19 +76,13 @@ def test_a_file_input_shown_later_is_guarded_from_the_first_press(app_server, ne
     open_dashboard(page, app_server.url)
     open_advanced(page)
     guarded_by_press = page.evaluate(
-        """() => {
-      const find = root => {
-        for (const el of root.querySelectorAll("*")) {
-          if (el.tagName === "INPUT" && el.type === "file" && el.accept.includes(".toml")) return el
-          const inner = el.shadowRoot && find(el.shadowRoot)
-          if (inner) return inner
-        }
-      }
-      const input = find(document)
+        f"""() => {{
+      {JS_FIND_FILE_INPUT}
+      const input = findFileInput(".toml")
       delete input.rvmodelGuard  // as if the periodic scan had not reached it yet
-      document.body.dispatchEvent(new PointerEvent("pointerdown", {bubbles: true, composed: true}))
+      document.body.dispatchEvent(new PointerEvent("pointerdown", {{bubbles: true, composed: true}}))
       return input.rvmodelGuard === true
-    }"""
+    }}"""
     )
     assert guarded_by_press
     assert errors == [], errors
