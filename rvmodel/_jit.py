@@ -272,12 +272,8 @@ jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy")
 #: array argument of rhs is reference-counted (an atomic increment and decrement, ~5 ns each,
 #: ~10 arrays) unless numba's pruning pass can pair them up, and it cannot across a call that
 #: may raise (its error exit skips the decrements); inlined, nothing is left to raise. The
-#: functions stay ordinary dispatchers when called from Python. The step loops' pieces that
-#: call the right-hand side (or a problem's hooks) are inlined too, so that each loop is one
-#: compiled unit over one copy of rhs; their purely numerical helpers (norms, the Nordsieck
-#: array's updates, the LU factors, the step-size rules) are plain ``jit`` functions,
-#: compiled once each where numba would copy their IR into every call site (a cold BDF
-#: compile about 2 s shorter, the warm run time unchanged: docs/first-start.md).
+#: functions stay ordinary dispatchers when called from Python. The step loops inline their
+#: pieces and their per-step helpers the same way (numerics.problem.make_workspace says which).
 inline_jit = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy", inline="always")
 
 

@@ -107,7 +107,7 @@ def _coefficients():
 EL = _coefficients()
 
 
-@jit
+@inline_jit
 def _copy_rows(src, dst, rows, n):
     """dst[:rows, :n] = src[:rows, :n] (a loop: see rosenbrock._workspace)."""
     for j in range(rows):
@@ -115,7 +115,7 @@ def _copy_rows(src, dst, rows, n):
             dst[j, i] = src[j, i]
 
 
-@jit
+@inline_jit
 def _norm(v, y, rtol, floor, nd):
     """RMS of v over the dynamic states, each on rtol·(|y| + floor)."""
     acc = 0.0
@@ -125,7 +125,7 @@ def _norm(v, y, rtol, floor, nd):
     return np.sqrt(acc / nd)
 
 
-@jit
+@inline_jit
 def _predict(z, q, n):
     """z ← z·A (Pascal): the Nordsieck array advanced by one step of the polynomial."""
     for k in range(q):
@@ -134,7 +134,7 @@ def _predict(z, q, n):
                 z[j - 1, i] += z[j, i]
 
 
-@jit
+@inline_jit
 def _rescale(z, q, ratio, n):
     """The history for a step ``ratio`` times as long: z_j ← ratio^j z_j."""
     r = 1.0

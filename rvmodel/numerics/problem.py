@@ -193,10 +193,14 @@ def make_workspace(pb, y0, nd, args):
     free: a global constant array is read-only to numba, a type of its own, and rhs would be
     compiled twice (once for each lock type; ~20 s of a cold start). For the same reason of
     compile cost the loops copy arrays with loops rather than slice assignments (whose shape
-    check compiles numba's error-message formatting), and their helpers that reach rhs are
-    inlined (``inline_jit``): each separately compiled one would link, optimise and emit a
-    copy of rhs again (measured: docs/first-start.md); the purely numerical ones are plain
-    ``jit`` functions (_jit.inline_jit's note).
+    check compiles numba's error-message formatting), and their helpers are inlined
+    (``inline_jit``): each separately compiled helper would link, optimise and emit a copy of
+    rhs again (measured: docs/first-start.md). So are the purely numerical helpers that run
+    at every step or Newton iteration (norms, the prediction and rescaling of the Nordsieck
+    array, the LU solve, the step clipping): compiled apart they made every warm run about
+    10 % slower. Those called less often (the order change, the dense-output state, the
+    Rosenbrock method's own step rules) are plain ``jit`` functions, compiled once each
+    (docs/first-start.md, "What the first compile costs").
     """
     n = y0.shape[0]
     return Workspace(y0.copy(), np.empty(n), np.empty(n), np.empty(n), np.empty(n), np.empty(n), pb.new_aux(),

@@ -168,7 +168,7 @@ TABLEAUS = {METHOD_ROS2: _ros2(), METHOD_RODAS4: _rodas4(), METHOD_RODAS5P: _rod
 
 
 # --- linear algebra -----------------------------------------------------------------------
-@jit
+@inline_jit
 def _lu_factor(a, piv, n):
     """LU factorisation of a[:n, :n] in place with partial pivoting (row swaps in ``piv``)."""
     for c in range(n):
@@ -193,7 +193,7 @@ def _lu_factor(a, piv, n):
                     a[r, j] -= f * a[c, j]
 
 
-@jit
+@inline_jit
 def _lu_solve(lu, piv, b, n):
     """Solve (LU) x = b in place for the factorisation of :func:`_lu_factor`."""
     for c in range(n):  # the row swaps first (the factors were swapped with their rows)
@@ -347,7 +347,7 @@ def _step_factor(err, err_order, rejected):
     return min(hi, max(MIN_FACTOR, fac))
 
 
-@jit
+@inline_jit
 def _trace_row(counts, trace, theta, h, err, worst):
     """Record an attempted step (before its counts change) in the trace (out.trace), as far as
     it has rows (plain arrays: see _jacobian)."""
@@ -449,7 +449,7 @@ def _sample_point(pb, theta, ws, args, out):
     pb.observe_inside(ws.aux_tmp, out.extremes)
 
 
-@jit
+@inline_jit
 def _clip_step(theta, h, breaks, theta_end, d_out, i_break):
     """The step ends at the next corner of the right-hand side (``breaks``, rad), or at the end.
 
