@@ -9,7 +9,7 @@ notifications. Nothing here is created at import time: every session gets its ow
 from __future__ import annotations
 
 import io
-from functools import partial
+from functools import cached_property, partial
 
 import panel as pn
 import param
@@ -570,20 +570,71 @@ class Dashboard(pn.viewable.Viewer):
         )
         # the Studies view goes into the page when its tab is first chosen
         fill_when_first_shown(studies_tab, lambda: [self.studies.panel()], self.tabs, "active", lambda a: a == 1)
+        # the views after the output-torque plot: in a served page once the browser has shown
+        # the rest (see above _fill_deferred); elsewhere at once
+        doc = pn.state.curdoc
+        if doc is not None and doc.session_context is not None:
+            pn.state.onload(self._fill_deferred)
+        else:
+            self._fill_deferred()
 
     def _build_views(self) -> None:
-        """The plots on one crank-angle range, the cross-section, the summary and the controls."""
+        """The output-torque plot on the crank-angle range the plots share, and the controls.
+        The other views are built at their first use (the properties below)."""
         s = self.state
         self.x_range = Range1d(0, 360, bounds=(0, 360))
         self.torque = TorquePlot(s, self.x_range)
-        self.components = ComponentsPlot(s, self.x_range)
-        self.speeds = SpeedPlot(s, self.x_range)
-        self.pressures = PressurePlot(s, self.x_range)
-        self.contact = ContactPlot(s, self.x_range)
-        self.pv = PVPlot(s)
-        self.section = SectionView(s)
-        self.summary = SummaryView(s)
         self.controls = Controls(s)
+
+    # The views after the output-torque plot. Bokeh answers a new visitor's first request
+    # only once it has built a model for everything in the page, and the server answers no
+    # one else meanwhile; a served page therefore gets these views when the browser has shown
+    # the rest (_fill_deferred): its first answer builds 219 models instead of 494. Each view
+    # starts from the state's current result.
+    @cached_property
+    def section(self) -> SectionView:
+        return SectionView(self.state)
+
+    @cached_property
+    def summary(self) -> SummaryView:
+        return SummaryView(self.state)
+
+    @cached_property
+    def components(self) -> ComponentsPlot:
+        return ComponentsPlot(self.state, self.x_range)
+
+    @cached_property
+    def speeds(self) -> SpeedPlot:
+        return SpeedPlot(self.state, self.x_range)
+
+    @cached_property
+    def pressures(self) -> PressurePlot:
+        return PressurePlot(self.state, self.x_range)
+
+    @cached_property
+    def contact(self) -> ContactPlot:
+        return ContactPlot(self.state, self.x_range)
+
+    @cached_property
+    def pv(self) -> PVPlot:
+        return PVPlot(self.state)
+
+    def _fill_deferred(self) -> None:
+        """Put the views after the output-torque plot into the page (once): the cross-section
+        with its player and the summary beside it, the other plots below."""
+        if self.side.objects:
+            return
+        section = pn.Column(
+            pn.pane.Bokeh(self.section.figure),
+            self.player,
+            self.section.help_pane(),
+            self.section.download,
+            width=SIDE_PX,
+            width_policy="fixed",
+            height_policy="fit",  # (not sizing_mode "fixed": Bokeh wants a height for it, W-1005)
+        )
+        self.side.objects = [section, self.summary]
+        self.lower_row.objects = [self.components, self.speeds, self.pressures, self.contact, self.pv]
 
     def _build_player(self) -> None:
         """The player that turns the crank angle (the cross-section and the plots' cursor)."""
@@ -739,21 +790,12 @@ class Dashboard(pn.viewable.Viewer):
         Each plot is at least 480 px wide where the page has room (300 px on a phone), so on a
         narrow page they stack in one column; the cross-section and the summary keep their size.
         """
-        section = pn.Column(
-            pn.pane.Bokeh(self.section.figure),
-            self.player,
-            self.section.help_pane(),
-            self.section.download,
-            width=SIDE_PX,
-            width_policy="fixed",
-            height_policy="fit",  # (not sizing_mode "fixed": Bokeh wants a height for it, W-1005)
-        )
-        side = pn.Column(section, self.summary, width=SIDE_PX, width_policy="fixed", height_policy="fit",
-                         name="section_and_summary")  # fmt: skip
+        # the cross-section and summary column and the lower plots, filled by _fill_deferred
+        self.side = pn.Column(width=SIDE_PX, width_policy="fixed", height_policy="fit", name="section_and_summary")
+        self.lower_row = pn.FlexBox(gap="8px", sizing_mode="stretch_width", name="lower_plots")
         self.plot_area = pn.Column(
-            pn.FlexBox(self.torque, side, gap="8px", sizing_mode="stretch_width"),
-            pn.FlexBox(self.components, self.speeds, self.pressures, self.contact, self.pv, gap="8px",
-                       sizing_mode="stretch_width"),  # fmt: skip
+            pn.FlexBox(self.torque, self.side, gap="8px", sizing_mode="stretch_width"),
+            self.lower_row,
             sizing_mode="stretch_width",
             name="plot_area",
         )

@@ -65,7 +65,14 @@ def _machine_share(request, tmp_path_factory):
     test and exclusively by an ``alone`` one; a second "gate" lock, held by the ``alone`` test
     while it waits, keeps the other worker from starting new tests meanwhile. In a single
     process (no workers) nothing is locked.
+
+    ``request.node.share_the_machine()`` lets the other workers go on before the ``alone``
+    test ends: once it has measured what must be measured alone (the latencies during the
+    compile), the rest of it (the wait for the compile's end, the reference latencies after
+    it) can share the machine; a reference measured under more load only widens a bound
+    that is relative to it.
     """
+    request.node.share_the_machine = lambda: None
     if not os.environ.get("PYTEST_XDIST_WORKER"):
         yield
         return
@@ -76,7 +83,9 @@ def _machine_share(request, tmp_path_factory):
     with open(root / "rvmodel-tests.gate", "a") as gate, open(root / "rvmodel-tests.share", "a") as share:
         fcntl.flock(gate, fcntl.LOCK_EX)
         fcntl.flock(share, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
-        if not alone:
+        if alone:
+            request.node.share_the_machine = lambda: [fcntl.flock(f, fcntl.LOCK_UN) for f in (share, gate)]
+        else:
             fcntl.flock(gate, fcntl.LOCK_UN)
         yield  # the files' closing releases both locks
 

@@ -27,11 +27,15 @@ FIRST_LOAD_TIMEOUT_MS = 120_000  # the first page of a fresh server waits for nu
 STEPS = 7  # slider steps timed (the median is the figure quoted)
 
 JS_DATA = "name => { const m = Bokeh.documents[0].get_model_by_name(name); return m ? m.data : null }"
+#: JS: whether the page shows a run: the output torque drawn and the plots below it arrived
+#: (the dashboard sends those once the browser has shown the rest: app.dashboard._LowerPlot).
 JS_HAS_PLOT = """() => {
   const d = window.Bokeh && Bokeh.documents && Bokeh.documents[0];
   if (!d) return false;
   const s = d.get_model_by_name('torque');
-  return !!(s && s.data.output_torque_Nm && s.data.output_torque_Nm.length === 361);
+  const pv = d.get_model_by_name('pv');
+  return !!(s && s.data.output_torque_Nm && s.data.output_torque_Nm.length === 361
+            && pv && pv.data.volume_cm3 && pv.data.volume_cm3.length > 0);
 }"""
 JS_SLIDER = """title => {
   for (const m of Bokeh.documents[0].all_models)

@@ -7,14 +7,15 @@ plot arrives by itself, without a reload; the run time shown is the run's, not t
 compile's. Before app/warmup.py the compile ran on a thread of the server: its first page
 came 60 s after the start and other requests timed out meanwhile.
 
-Latency margin: the issue asks for answers within 1 s. On a machine that others load
-(these tests share two cores with other work) a page can take longer than that with no
-compile at all (measured: 1.1-2 s for a whole new session's page at load 8, 3-6 s at load
-12, during the compile and after it alike), so a second page passes if it answers within
-1 s, or within 3 x (+ 1 s) of the median of the same request after the model is ready; a
-static file must answer within 1 s (the event loop is free: 0.01-0.1 s measured). The
-figures are printed. A stalled server (the old behaviour: the first answer after the
-whole compile, 60-200 s) fails either way.
+Latency margin: the issue asks for answers within 1 s. A new session's first answer takes
+0.25-0.45 s on a quiet machine once the model is ready (the median of 25, app.dashboard
+defers the lower plots), 0.3-0.8 s during the compile; on a machine that other work loads
+it takes longer, compile or not. So a second page passes if it answers within 1 s, or
+within 2 x (+ 0.4 s) of the median of the same request after the model is ready (1 s on a
+quiet machine): the compile may not slow a page more than that. A static file must answer
+within 1 s (the event loop is free: 0.01-0.1 s measured). The figures are printed. A stalled
+server (the old behaviour: the first answer after the whole compile, 60-200 s) fails either
+way.
 
 Also here: unit tests of the pieces that keep the page from compiling in the server
 (rvmodel._jit.plain and its users).
@@ -117,7 +118,7 @@ def _shown_run_time_s(page) -> float:
 @pytest.mark.browser
 @pytest.mark.slow
 @pytest.mark.alone
-def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
+def test_first_start_from_empty_cache_never_freezes(cold_server, new_page, request):
     url, log_path, t0 = cold_server
     base = url.rsplit("/", 1)[0]
     t_listen = time.monotonic() - t0
@@ -139,6 +140,7 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
         time.sleep(0.5)
     still_compiling = banner.first.is_visible() and page.evaluate(_ROWS_JS) in (-1, 0)
     assert still_compiling, "the compile ended before the latencies were measured (no test)"
+    request.node.share_the_machine()  # the rest need not run alone (tests/conftest.py)
     percents = [int(m.group(1)) for t in progress for m in [re.search(r"(\d+) %", t)] if m]
     assert percents and percents[-1] >= percents[0]  # the progress moves (or holds), never back
 
@@ -161,7 +163,7 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page):
         print(f"{kind}: during the compile {[round(x, 2) for x in during[kind]]} s, after {[round(x, 2) for x in after[kind]]} s")
         # a static file: the 1 s of the issue (a few ms when the loop is free); a whole new
         # session's page: its build's own cost grows with the machine's load (see above)
-        bound = LATENCY_S if kind == "static" else max(LATENCY_S, 3.0 * ref + 1.0)
+        bound = LATENCY_S if kind == "static" else max(LATENCY_S, 2.0 * ref + 0.4)
         assert max(during[kind]) <= bound, f"{kind} took {max(during[kind]):.2f} s during the compile (bound {bound:.2f} s)"
     assert "Traceback" not in log_path.read_text()
     assert not [e for e in errors if "pageerror" in e], errors

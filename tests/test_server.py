@@ -2,25 +2,22 @@
 
 from __future__ import annotations
 
+import sys
 import threading
 import urllib.request
+from pathlib import Path
 
 import pytest
 
 pytestmark = pytest.mark.server
+ROOT = Path(__file__).resolve().parents[1]
 
-NAMED = [
-    "torque",
-    "torque_pinned",
-    "torque_trace",
-    "torque_table3",
-    "components",
-    "speed",
-    "pressure",
-    "pv",
-    "section_chambers",
-    "torque_figure",
-]
+#: In the document a new session is first sent: the output torque with its overlays.
+NAMED = ["torque", "torque_pinned", "torque_trace", "torque_table3", "torque_figure"]
+#: Sent once the browser has shown that (app.dashboard: Dashboard._fill_deferred); a client
+#: that never shows the page, as this one, does not get them (tests/test_browser.py checks
+#: that a browser does).
+DEFERRED = ["components", "speed", "pressure", "pv", "section_chambers"]
 
 
 def _in_thread(fn):
@@ -61,14 +58,29 @@ def test_serves_the_document_with_named_plots(app_server):
         with pull_session(url=app_server.url) as session:
             doc = session.document
             found = {name: doc.get_model_by_name(name) for name in NAMED}
-            return {
+            out = {
                 "missing": [n for n, m in found.items() if m is None],
+                "deferred_sent": [n for n in DEFERRED if doc.get_model_by_name(n) is not None],
                 "torque_rows": len(found["torque"].data["output_torque_Nm"]),
                 "title": found["torque_figure"].title.text,
             }
+        # a client that says it has shown the page, as a browser does, gets the rest
+        if str(ROOT / "scripts") not in sys.path:
+            sys.path.insert(0, str(ROOT / "scripts"))
+        from load_bench import Client
+
+        client = Client(app_server.url)
+        try:
+            client.run_until(lambda: all(client.doc.get_model_by_name(n) for n in DEFERRED), 60)
+            out["deferred_missing"] = [n for n in DEFERRED if client.doc.get_model_by_name(n) is None]
+        finally:
+            client.close()
+        return out
 
     out = _in_thread(pull)
     assert out["missing"] == []
+    assert out["deferred_sent"] == []  # the first answer is the smaller page
+    assert out["deferred_missing"] == []
     assert out["torque_rows"] == 361
     assert "Type-I, 240 rpm, 3 bar(g)" in out["title"]
     log = app_server.log
