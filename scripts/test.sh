@@ -12,10 +12,15 @@ cd "$(dirname "$0")/.."
 . scripts/venv.sh
 python -m pip install -q -e ".[test]" -c constraints.txt  # the tested versions are the pinned ones (Dockerfile)
 # compile the model once into numba's disk cache (a no-op when it is there), so that the
-# workers load it instead of each compiling the same code at once: the default point (its BDF
-# loop compiles in a second process meanwhile) and, beside it on the other core, the Rosenbrock
-# loop (method rodas4), which the cold-start and rtol tests need
-python -c "import rvmodel; rvmodel.simulate(rvmodel.Parameters())" & bdf=$!
-python -c "import rvmodel; rvmodel.simulate(rvmodel.Parameters(), method='rodas4')" & rosenbrock=$!
-wait $bdf && wait $rosenbrock || echo "the model did not run; the tests will say why" >&2
+# workers load it instead of each compiling the same code at once: the two processes of a cold
+# start (rvmodel._aside: the right-hand side, then the BDF loop) and, beside them in this one,
+# the Rosenbrock loop (method rodas4, which the cold-start and rtol tests need) once the
+# right-hand side is in the cache; then the default point, which loads the BDF loop. Each
+# piece compiles once.
+python -c "
+import rvmodel
+from rvmodel import _aside
+_aside.start()
+rvmodel.simulate(rvmodel.Parameters(), method='rodas4')
+rvmodel.simulate(rvmodel.Parameters())" || echo "the model did not run; the tests will say why" >&2
 python -m pytest -n "${RVMODEL_TEST_WORKERS:-3}" --dist worksteal --durations=25 "$@"
