@@ -589,7 +589,7 @@ class Dashboard(pn.viewable.Viewer):
     # The views after the output-torque plot. Bokeh answers a new visitor's first request
     # only once it has built a model for everything in the page, and the server answers no
     # one else meanwhile; a served page therefore gets these views when the browser has shown
-    # the rest (_fill_deferred): its first answer builds 219 models instead of 494. Each view
+    # the rest (_fill_deferred): its first answer builds 151 models instead of 494. Each view
     # starts from the state's current result.
     @cached_property
     def section(self) -> SectionView:

@@ -18,11 +18,12 @@ def on_server_loaded(server_context):
     from .compute import warm_up
     from .warmup import start
 
-    start(then=warm_up)
     # Building a page creates enough objects to set off Python's full garbage collections,
     # each of which walks every object the process holds: with the imported modules' 200 000
     # objects that was 0.2-0.5 s in one page in ten. Those objects live as long as the
-    # process, so they are moved out of the collector's walk (a page's own cycles are still
-    # collected). Measured in one process, 25 page builds: gen-2 collection time 1.22 -> 0.40 s.
+    # process, so they are moved out of the collector's walk before anything else is made (a
+    # page's own cycles are still collected). Measured in one process, 25 page builds: gen-2
+    # collection time 1.22 -> 0.40 s.
     gc.collect()
     gc.freeze()
+    start(then=warm_up)

@@ -21,6 +21,9 @@ python -c "
 import rvmodel
 from rvmodel import _aside
 _aside.start()
-rvmodel.simulate(rvmodel.Parameters(), method='rodas4')
+try:
+    rvmodel.simulate(rvmodel.Parameters(), method='rodas4')
+finally:
+    _aside.wait()  # (the children end before this process does, whatever happened)
 rvmodel.simulate(rvmodel.Parameters())" || echo "the model did not run; the tests will say why" >&2
 python -m pytest -n "${RVMODEL_TEST_WORKERS:-3}" --dist worksteal --durations=25 "$@"

@@ -28,7 +28,7 @@ STEPS = 7  # slider steps timed (the median is the figure quoted)
 
 JS_DATA = "name => { const m = Bokeh.documents[0].get_model_by_name(name); return m ? m.data : null }"
 #: JS: whether the page shows a run: the output torque drawn and the plots below it arrived
-#: (the dashboard sends those once the browser has shown the rest: app.dashboard._LowerPlot).
+#: (the dashboard sends those once the browser has shown the rest: app.dashboard, Dashboard._fill_deferred).
 JS_HAS_PLOT = """() => {
   const d = window.Bokeh && Bokeh.documents && Bokeh.documents[0];
   if (!d) return false;

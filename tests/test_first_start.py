@@ -130,6 +130,9 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page, reque
     assert "first start" in banner.first.inner_text()
     assert page.locator(".noUi-handle").count() >= 4  # the controls are there and usable
     assert page.evaluate(_ROWS_JS) in (-1, 0)  # no plot yet: the model is not ready
+    # this page's own rest (app.dashboard: Dashboard._fill_deferred) is built before the
+    # second sessions are timed, which would otherwise wait behind it
+    page.wait_for_function("() => !!Bokeh.documents[0].get_model_by_name('pv')", timeout=60_000)
 
     during = {"page": [], "static": []}
     progress = []
