@@ -139,6 +139,13 @@ class Slider(pn.widgets.FloatSlider):
         super()._process_events(events)
 
 
+def _served_doc():
+    """The current document if it is a served session's (``panel serve``), else None (tests,
+    a document of one's own)."""
+    doc = pn.state.curdoc
+    return doc if doc is not None and doc.session_context is not None else None
+
+
 def fill_when_first_shown(holder, make_objects, watched, name: str, shown) -> None:
     """Put ``make_objects()`` into the empty layout ``holder`` the first time ``watched.<name>``
     takes a value for which ``shown(value)`` is true (a card opened, a tab chosen).
@@ -461,8 +468,8 @@ class Controls(pn.viewable.Viewer):
         A quick run (most are) then changes nothing in the page but the plots: showing and
         hiding the spinner for it would re-lay out the sidebar twice per slider step.
         """
-        doc = pn.state.curdoc
-        if self.state.computing and doc is not None and doc.session_context is not None:
+        doc = _served_doc()
+        if self.state.computing and doc is not None:
             doc.add_timeout_callback(partial(self._show_if_busy, doc), int(BUSY_DELAY_S * 1000))
             return
         self._set_busy(self.state.computing)
@@ -572,8 +579,7 @@ class Dashboard(pn.viewable.Viewer):
         fill_when_first_shown(studies_tab, lambda: [self.studies.panel()], self.tabs, "active", lambda a: a == 1)
         # the views after the output-torque plot: in a served page once the browser has shown
         # the rest (see above _fill_deferred); elsewhere at once
-        doc = pn.state.curdoc
-        if doc is not None and doc.session_context is not None:
+        if _served_doc() is not None:
             pn.state.onload(self._fill_deferred)
         else:
             self._fill_deferred()
@@ -765,8 +771,8 @@ class Dashboard(pn.viewable.Viewer):
 
     def serve(self) -> Dashboard:
         """Set up for a served session: run the model off the event loop from now on."""
-        doc = pn.state.curdoc
-        if doc is not None and doc.session_context is not None:
+        doc = _served_doc()
+        if doc is not None:
             doc.js_on_event("document_ready", CustomJS(code=SKIP_UNCHANGED_STYLESHEET_JS))
             doc.js_on_event("document_ready", CustomJS(code=COLLAPSE_WHEN_NARROW_JS))
             self.controls.upload_guard.install(doc)
