@@ -198,13 +198,16 @@ class Warmup:
         killer.start()
         atexit.register(_kill, proc)  # the server stops: so does its compile
         other = collections.deque(maxlen=30)  # the child's last other lines (an error's traceback)
+        compiled = []  # what the child compiled itself (not what it loaded from the cache)
         try:
             for line in proc.stdout:
                 kind, _, name = line.strip().partition(" ")
-                if kind == "end" and name in MILESTONES:
-                    self.milestone = max(self.milestone, MILESTONES[name])
-                    self._mark(f"compiled {name}")
-                elif kind != "end":
+                if kind == "end":
+                    compiled.append(name)
+                    if name in MILESTONES:
+                        self.milestone = max(self.milestone, MILESTONES[name])
+                        self._mark(f"compiled {name}")
+                else:
                     other.append(line.rstrip())
             code = proc.wait()
         finally:
@@ -214,7 +217,7 @@ class Warmup:
             log.warning("compiling process exited with %s: %s", code, "\n".join(other))
             return False
         self._mark("cache filled")
-        _record_seconds(Path(cache_base), time.monotonic() - t0)
+        _record_seconds(Path(cache_base), time.monotonic() - t0, compiled)
         return True
 
     def _load(self) -> None:
@@ -256,12 +259,14 @@ def _recorded_seconds(base: Path) -> float | None:
     return value if 1.0 <= value <= 3600.0 else None
 
 
-def _record_seconds(base: Path, seconds: float) -> None:
+def _record_seconds(base: Path, seconds: float, compiled: list[str]) -> None:
     """How long filling the cache took: in the cache folder (this build is warm now) and in
-    its parent (the next first start, after an update, expects about as long)."""
+    its parent (the next first start, after an update, expects about as long). Beside it, the
+    functions the compiling process compiled itself, in order (the rest it loaded from what
+    its two helper processes, rvmodel._aside, put in the cache)."""
     from rvmodel import _jit
 
-    text = json.dumps({"seconds": round(seconds, 1)})
+    text = json.dumps({"seconds": round(seconds, 1), "compiled_by_the_child": compiled})
     for folder in (Path(_jit.CACHE_DIR), base):
         try:
             (folder / MARKER).write_text(text)

@@ -10,7 +10,15 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 . scripts/venv.sh
-python -m pip install -q -e ".[test]" -c constraints.txt  # the tested versions are the pinned ones (Dockerfile)
+# the tested versions are the pinned ones (Dockerfile); installed again only when the project's
+# declaration or the pins changed since the last install into this environment (5 s saved a run)
+stamp=.venv/.rvmodel-test-install
+want="$(cat pyproject.toml constraints.txt | sha256sum | cut -d' ' -f1)"
+if [ "$(cat "$stamp" 2>/dev/null)" != "$want" ]; then
+    rm -f "$stamp"
+    python -m pip install -q -e ".[test]" -c constraints.txt
+    echo "$want" > "$stamp"
+fi
 # compile the model once into numba's disk cache (a no-op when it is there), so that the
 # workers load it instead of each compiling the same code at once: the two processes of a cold
 # start (rvmodel._aside: the right-hand side, then the BDF loop) and, beside them in this one,

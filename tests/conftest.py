@@ -55,6 +55,14 @@ LOCAL_PREFIXES = ("http://127.0.0.1", "http://localhost", "ws://127.0.0.1", "ws:
 
 
 # --- tests that compare latencies run with the other worker paused -----------------------------
+def pytest_collection_modifyitems(items):
+    """The ``alone`` tests first (the order of the rest kept): the other workers then wait
+    for one short unit test to end before such a test starts, not for a browser test of
+    15-40 s, and the ``alone`` test (with its minute of compiling) does not end the run last.
+    Every worker collects the same order, as pytest-xdist requires."""
+    items.sort(key=lambda item: item.get_closest_marker("alone") is None)
+
+
 @pytest.fixture(autouse=True)
 def _machine_share(request, tmp_path_factory):
     """Under pytest-xdist, a test marked ``alone`` runs while no other worker runs a test.

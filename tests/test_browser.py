@@ -17,6 +17,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import SCREENSHOTS_ENV
 
 pytestmark = pytest.mark.browser
 
@@ -146,14 +147,15 @@ def timings(screenshot_dir):
 def test_page_loads_without_errors_and_screenshot(app_server, new_page, timings, screenshot_dir):
     page, errors = new_page(viewport={"width": 1600, "height": 1400})
     open_dashboard(page, app_server.url)  # the first visit of a fresh server compiles the model
-    loads = []
-    for _ in range(3):
-        page2, errors2 = new_page()
-        loads.append(open_dashboard(page2, app_server.url))
-        assert errors2 == []
-        page2.close()
-    timings["page_load_to_first_plot_ms"] = [round(t) for t in loads]
-    print(f"page load to first plot: {loads} ms")
+    if os.environ.get(SCREENSHOTS_ENV):  # the docs' page-load figure (scripts/screenshots.py): three
+        loads = []  # more visits, timed; every other browser test opens a page of its own too
+        for _ in range(3):
+            page2, errors2 = new_page()
+            loads.append(open_dashboard(page2, app_server.url))
+            assert errors2 == []
+            page2.close()
+        timings["page_load_to_first_plot_ms"] = [round(t) for t in loads]
+        print(f"page load to first plot: {loads} ms")
     for name in ["torque", "torque_table3", "components", "speed", "pressure", "pv", "section_chambers"]:
         assert data(page, name) is not None, name
     assert len(data(page, "section_chambers")["xs"]) == 2

@@ -166,51 +166,61 @@ def test_no_measured_line_where_nothing_was_measured(app_server, new_page):
 
 
 # --- 4. lessons ---------------------------------------------------------------------------
-@pytest.mark.parametrize("lesson", LESSONS, ids=[lesson.title.split(".")[0] for lesson in LESSONS])
-def test_lesson_sets_controls_and_shows_text(app_server, new_page, shots, lesson):
+JS_PINNED_ROWS = "() => Bokeh.documents[0].get_model_by_name('torque_pinned').data.output_torque_Nm.length"
+
+
+def test_the_lessons_one_after_another_set_controls_and_show_text(app_server, new_page, shots):
+    """A class goes through the lessons in order in one page: each lesson's text, its controls,
+    its pinned comparison (cleared when the next lesson opens), the turning cross-section of the
+    first and the knocks of the clearance lesson."""
     page, errors = new_page(viewport={"width": 1366, "height": 900})
     open_dashboard(page, app_server.url)
-    choose(page, "Lessons (guided)", lesson.title)
-    first_words = " ".join(lesson.text.split()[:6])
-    page.get_by_text(first_words).first.wait_for(timeout=60_000)
-    s = lesson.settings
-    wait_title(page, f"{s['speed_rpm']:g} rpm, {s['inlet_pressure_bar_g']:g} bar(g)")
-    for name in SLIDERS:
-        want = s.get(name, getattr(DEFAULTS, name))
-        assert page.evaluate(JS_SLIDER, label(name)) == pytest.approx(want), name
-    assert page.evaluate(JS_VARIANT) == (1 if s.get("variant") == "II" else 0)
-    sentences = [x for x in re.split(r"(?<=[.!?])\s+", lesson.text) if x]
-    assert 3 <= len(sentences) <= 8, sentences
-    if lesson.pin is not None:
+    for lesson in LESSONS:
+        choose(page, "Lessons (guided)", lesson.title)
+        first_words = " ".join(lesson.text.split()[:6])
+        page.get_by_text(first_words).first.wait_for(timeout=60_000)
+        s = lesson.settings
+        want = {label(n): s.get(n, getattr(DEFAULTS, n)) for n in SLIDERS}
+        # the controls follow the lesson (the title can be the previous lesson's when both
+        # show the same speed and pressure, so the sliders are waited for, then checked)
         page.wait_for_function(
-            "() => Bokeh.documents[0].get_model_by_name('torque_pinned').data.output_torque_Nm.length === 361",
+            f"w => Object.entries(w).every(([t, v]) => Math.abs(({JS_SLIDER})(t) - v) < 1e-9)", arg=want,
             timeout=60_000,
         )
-    if lesson.play:  # the cross-section turns: the crank-angle player plays, the drawing follows
-        first = page.evaluate(JS_PLAYER)
-        page.wait_for_function(f"() => ({JS_PLAYER})() !== {first}", timeout=10_000)
-        xs = "() => JSON.stringify(Bokeh.documents[0].get_model_by_name('section_chambers').data.xs[0])"
-        before = page.evaluate(xs)
-        page.wait_for_function(f"() => ({xs})() !== {before!r}", timeout=10_000)
-    if lesson.title.startswith("6."):
-        # the contact-force plot with a marker at each knock (0.05 mm clearance)
-        page.wait_for_function(
-            "() => Bokeh.documents[0].get_model_by_name('contact_knocks').data.crank_angle_deg.length > 0",
-            timeout=60_000,
-        )
-        knocks = data(page, "contact_knocks")
-        assert all(0 <= a <= 360 for a in knocks["crank_angle_deg"])
-        assert "knock" in page.evaluate(JS_LEGEND, "contact_figure")
-        assert max(abs(f) for f in data(page, "contact")["contact_force_N"]) > 0
-    page.wait_for_timeout(500)
-    page.screenshot(path=str(shots / f"lesson_{lesson.title.split('.')[0]}.png"))
+        wait_title(page, f"{s['speed_rpm']:g} rpm, {s['inlet_pressure_bar_g']:g} bar(g)")
+        for title, value in want.items():
+            assert page.evaluate(JS_SLIDER, title) == pytest.approx(value), title
+        assert page.evaluate(JS_VARIANT) == (1 if s.get("variant") == "II" else 0)
+        sentences = [x for x in re.split(r"(?<=[.!?])\s+", lesson.text) if x]
+        assert 3 <= len(sentences) <= 8, sentences
+        if lesson.pin is not None:  # opening the lesson cleared the last one's pin (same patch as its text)
+            page.wait_for_function(f"() => ({JS_PINNED_ROWS})() === 361", timeout=60_000)
+        else:
+            assert page.evaluate(JS_PINNED_ROWS) == 0, lesson.title
+        if lesson.play:  # the cross-section turns: the crank-angle player plays, the drawing follows
+            first = page.evaluate(JS_PLAYER)
+            page.wait_for_function(f"() => ({JS_PLAYER})() !== {first}", timeout=10_000)
+            xs = "() => JSON.stringify(Bokeh.documents[0].get_model_by_name('section_chambers').data.xs[0])"
+            before = page.evaluate(xs)
+            page.wait_for_function(f"() => ({xs})() !== {before!r}", timeout=10_000)
+        if lesson.title.startswith("6."):
+            # the contact-force plot with a marker at each knock (0.05 mm clearance)
+            page.wait_for_function(
+                "() => Bokeh.documents[0].get_model_by_name('contact_knocks').data.crank_angle_deg.length > 0",
+                timeout=60_000,
+            )
+            knocks = data(page, "contact_knocks")
+            assert all(0 <= a <= 360 for a in knocks["crank_angle_deg"])
+            assert "knock" in page.evaluate(JS_LEGEND, "contact_figure")
+            assert max(abs(f) for f in data(page, "contact")["contact_force_N"]) > 0
+        page.screenshot(path=str(shots / f"lesson_{lesson.title.split('.')[0]}.png"))
     assert errors == [], errors
 
 
 # --- 5. readable state --------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def slow_server(tmp_path_factory):
-    """The dashboard with every model run slowed by 5 s (a test app around app.dashboard)."""
+    """The dashboard with every model run but the defaults' slowed by 5 s (a test app around app.dashboard)."""
     folder = tmp_path_factory.mktemp("slowapp") / "slowapp"
     folder.mkdir()
     (folder / "main.py").write_text(
@@ -219,10 +229,12 @@ def slow_server(tmp_path_factory):
         sys.path.insert(0, {str(ROOT)!r})
         import panel as pn
         from app.compute import cached_simulate
+        from rvmodel import Parameters
         from app.dashboard import Dashboard
 
         def slow(p, **kwargs):
-            time.sleep(5.0)
+            if p != Parameters():  # the page's first run (the defaults) is not slowed
+                time.sleep(5.0)
             return cached_simulate(p, **kwargs)
 
         pn.extension(notifications=True, sizing_mode="stretch_width")

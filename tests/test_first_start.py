@@ -17,6 +17,10 @@ within 1 s (the event loop is free: 0.01-0.1 s measured). The figures are printe
 server (the old behaviour: the first answer after the whole compile, 60-200 s) fails either
 way.
 
+The same test checks what a cold default run compiles in its own process: the server's
+compiling child loads the two integrators and the right-hand side from the cache that its two
+helper processes fill (rvmodel._aside), and the page shows the same peak as a run here.
+
 Also here: unit tests of the pieces that keep the page from compiling in the server
 (rvmodel._jit.plain and its users).
 """
@@ -104,14 +108,19 @@ _ROWS_JS = """() => {
 }"""
 
 
-def _shown_run_time_s(page) -> float:
-    """The summary table's "Model run time" of this run: the row so labelled, its first value
-    (one row per quantity; CSS locators pierce the shadow DOM)."""
+def _shown(page, label: str) -> float:
+    """The summary table's value of this run in the row whose label starts with ``label``
+    (one row per quantity, its first value; CSS locators pierce the shadow DOM)."""
     for row in page.locator("table.rv-sum tr").all():
         cells = row.locator("td").all_inner_texts()
-        if cells and cells[0].startswith("Model run time"):
+        if cells and cells[0].startswith(label):
             return float(cells[1])
-    raise AssertionError("the summary table has no 'Model run time' row")
+    raise AssertionError(f"the summary table has no {label!r} row")
+
+
+def _compiled_by_the_child(cache: Path) -> list[str]:
+    """The functions the server's compiling child compiled itself (app.warmup records them)."""
+    return json.loads((cache / "first-start.json").read_text())["compiled_by_the_child"]
 
 
 @pytest.mark.server
@@ -155,8 +164,20 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page, reque
     t_plot = time.monotonic() - t0
     page.wait_for_timeout(2500)  # the banner's callback runs once a second
     assert not banner.first.is_visible()
-    runtime = _shown_run_time_s(page)
+    runtime = _shown(page, "Model run time")
     assert runtime < 0.5 * (t_plot - t_page), "the run time shown includes the compile"
+    # a default run starts from the table of periodic states (docs/numerics.md NR-14), without
+    # the warm-up: the compiling child compiled neither the warm-up's Rosenbrock integrator nor
+    # the BDF one nor the right-hand side; its two helper processes put them in the cache
+    # (rvmodel._aside), and it loaded them from there
+    compiled = _compiled_by_the_child(log_path.parent / "cache")  # (the cold_server fixture's)
+    for name in ("rvmodel.numerics.rosenbrock.integrate", "rvmodel.numerics.bdf.integrate_bdf",
+                 "rvmodel.numerics.kernel.rhs"):  # fmt: skip
+        assert name not in compiled, compiled
+    assert len(compiled) <= 25, compiled  # 52 when one process compiled all
+    import rvmodel  # this process: the model from the suite's own cache
+
+    assert _shown(page, "Peak output torque") == round(rvmodel.simulate().summary["peak_output_torque_Nm"], 3)
 
     after = {"page": [_latency(url) for _ in range(3)], "static": [_latency(base + STATIC) for _ in range(3)]}
     print(f"\nfirst start: listening {t_listen:.1f} s, page with banner {t_page:.1f} s, first plot {t_plot:.1f} s "
@@ -268,47 +289,7 @@ def test_an_empty_results_cache_is_still_the_session_simulate():
     assert DashboardState(simulate=cache)._simulate is cache
 
 
-# --- a cold simulate compiles the BDF integrator in two more processes (rvmodel._aside) -----
-_COLD_SIMULATE = """
-import json
-from numba.core import event
-seen = []
-class L(event.Listener):
-    def on_start(self, ev):
-        f = ev.data["dispatcher"].py_func
-        seen.append(f.__module__ + "." + f.__qualname__)
-    def on_end(self, ev): pass
-event.register("numba:compile", L())
-import rvmodel
-from rvmodel.numerics import bdf, kernel
-r = rvmodel.simulate()
-print(json.dumps({"compiled": seen, "peak": r.summary["peak_output_torque_Nm"], "rhs": r.summary["rhs_evaluations"],
-                  "bdf_hits": sum(bdf.integrate_bdf.stats.cache_hits.values()),
-                  "rhs_hits": sum(kernel.rhs.stats.cache_hits.values())}))
-"""
-
-
-@pytest.mark.slow
-def test_a_cold_simulate_loads_the_bdf_integrator_and_rhs_compiled_beside_it(tmp_path):
-    env = dict(os.environ, RVMODEL_CACHE=str(tmp_path))
-    proc = subprocess.run([sys.executable, "-c", _COLD_SIMULATE], env=env, capture_output=True, text=True,
-                          timeout=900)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    # a default run starts from the table of periodic states (docs/numerics.md NR-14), without
-    # the warm-up: this process compiled neither the warm-up's Rosenbrock integrator nor the BDF
-    # one nor the right-hand side: the two child processes put them in the cache (rvmodel._aside)
-    assert "rvmodel.numerics.rosenbrock.integrate" not in out["compiled"]
-    assert "rvmodel.numerics.bdf.integrate_bdf" not in out["compiled"]
-    assert "rvmodel.numerics.kernel.rhs" not in out["compiled"]
-    assert out["bdf_hits"] == 1  # (the right-hand side on its own is not loaded: only the warm-up calls it)
-    assert len(out["compiled"]) <= 25  # 52 when one process compiled all
-    import rvmodel
-
-    warm = rvmodel.simulate().summary  # this process: the whole model compiled (or loaded) here
-    assert out["peak"] == warm["peak_output_torque_Nm"] and out["rhs"] == warm["rhs_evaluations"]
-
-
+# --- the second compile (rvmodel._aside) ---------------------------------------------------
 def test_waiting_for_the_second_compile_honours_stop(monkeypatch):
     from rvmodel import _aside
 
