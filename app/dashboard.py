@@ -9,6 +9,7 @@ notifications. Nothing here is created at import time: every session gets its ow
 from __future__ import annotations
 
 import io
+import logging
 from functools import cached_property, partial
 
 import panel as pn
@@ -48,6 +49,8 @@ from .views import (
     file_tag,
     plain_csv,
 )
+
+log = logging.getLogger(__name__)
 
 LESSON_PROMPT = "Choose a lesson…"
 #: Width of the cross-section and summary column, px (fits a 390 px phone with the page's margins).
@@ -627,9 +630,25 @@ class Dashboard(pn.viewable.Viewer):
 
     def _fill_deferred(self) -> None:
         """Put the views after the output-torque plot into the page (once): the cross-section
-        with its player and the summary beside it, the other plots below."""
+        with its player and the summary beside it, the other plots below. If building them
+        fails, the page says so where they would be (the controls and the output torque stay)
+        and the server's log has the traceback."""
         if self.side.objects:
             return
+        try:
+            self._fill_deferred_views()
+        except Exception as exc:
+            log.exception("the dashboard's lower views could not be built")
+            self.side.objects = [
+                pn.pane.Alert(
+                    "The cross-section, the summary and the plots below could not be built "
+                    f"({plain(type(exc).__name__)}: {plain(str(exc)[:300])}). Reloading the page tries "
+                    "again; the server's log has the details.",
+                    alert_type="danger", name="deferred_failed",
+                )
+            ]  # fmt: skip
+
+    def _fill_deferred_views(self) -> None:
         section = pn.Column(
             pn.pane.Bokeh(self.section.figure),
             self.player,

@@ -188,6 +188,25 @@ def test_model_error_keeps_last_plots():
     assert dash.state.result.params.inlet_pressure_bar_g == 3.0
 
 
+def test_a_lower_view_that_fails_to_build_is_named_and_the_rest_works(monkeypatch, caplog):
+    # before: the exception left the page without its lower half and said nothing in it
+    def broken(self, state):
+        raise RuntimeError("no <b>glyph</b> today")
+
+    from app.views import PVPlot
+
+    monkeypatch.setattr(PVPlot, "__init__", broken)
+    dash = Dashboard()
+    alert = [o for o in dash.side.objects if getattr(o, "name", "") == "deferred_failed"]
+    assert len(alert) == 1 and alert[0].alert_type == "danger"
+    assert "RuntimeError" in alert[0].object and "<b>" not in alert[0].object  # shown as text
+    assert dash.lower_row.objects == [] and "could not be built" in caplog.text
+    # the controls and the output torque still work
+    peak = max(dash.torque.source.data["output_torque_Nm"])
+    dash.controls.widgets["inlet_pressure_bar_g"].value = 4.0
+    assert max(dash.torque.source.data["output_torque_Nm"]) > peak
+
+
 def test_presets_set_controls_in_one_run():
     calls = []
     dash = Dashboard(simulate=lambda p: calls.append(p) or cached_simulate(p))
