@@ -31,7 +31,11 @@ Prints
   warm, in fresh processes one after the other, with the number of model runs it made;
 - with ``--nojit``: one revolution of the same operating point with ``NUMBA_DISABLE_JIT=1``
   (the same code as plain Python) against the compiled one — the reason numba is a
-  dependency.
+  dependency;
+- first and last, the machine's speed (:func:`speed_probe_s`): a quiet machine is not always a
+  fast one (one 2-core machine here took 0.35 s in some hours and 1.07 s in others for the
+  same probe, with no steal time counted), so two runs' times compare only where their
+  probes agree.
 """
 
 from __future__ import annotations
@@ -204,6 +208,18 @@ def validate_time(repeats: int = 3, rigid_only: bool = False, workers: int = 1) 
     return times
 
 
+def speed_probe_s(n: int = 10_000_000, tries: int = 3) -> float:
+    """The machine's speed now: the least CPU time (s) of ``tries`` runs of a fixed piece of
+    plain Python (the sum of n squares); larger is slower. CPU time, so other processes on
+    the machine do not lengthen it; a host that gives this machine less speed does."""
+    best = float("inf")
+    for _ in range(tries):
+        t = time.process_time()
+        sum(i * i for i in range(n))
+        best = min(best, time.process_time() - t)
+    return best
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m rvmodel.bench", description="rvmodel benchmark")
     ap.add_argument("--repeats", type=int, default=20, help="warm repeats (at least 10; default 20)")
@@ -215,7 +231,8 @@ def main(argv=None) -> int:
     args.processes = max(1, args.processes)
 
     load = ", load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg()) if hasattr(os, "getloadavg") else ""
-    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure)")
+    print(f"python {sys.version.split()[0]}, {os.cpu_count()} CPUs{load} (other processes slow every figure); "
+          f"speed probe {speed_probe_s():.3f} s (larger: a slower machine now)")  # fmt: skip
     _print_cold(args.no_empty_cache)
     _print_warm(repeats, args.processes)
     _print_started_and_lsoda(repeats)
@@ -223,6 +240,7 @@ def main(argv=None) -> int:
     _print_calibrate()
     if args.nojit:
         _print_nojit()
+    print(f"speed probe at the end {speed_probe_s():.3f} s")
     return 0
 
 
