@@ -199,10 +199,13 @@ class Warmup:
         atexit.register(_kill, proc)  # the server stops: so does its compile
         other = collections.deque(maxlen=30)  # the child's last other lines (an error's traceback)
         compiled = []  # what the child compiled itself (not what it loaded from the cache)
+        run = {}  # and what its run gave (the child's last line)
         try:
             for line in proc.stdout:
                 kind, _, name = line.strip().partition(" ")
-                if kind == "end":
+                if kind == "run":
+                    run = json.loads(name)
+                elif kind == "end":
                     compiled.append(name)
                     if name in MILESTONES:
                         self.milestone = max(self.milestone, MILESTONES[name])
@@ -217,7 +220,7 @@ class Warmup:
             log.warning("compiling process exited with %s: %s", code, "\n".join(other))
             return False
         self._mark("cache filled")
-        _record_seconds(Path(cache_base), time.monotonic() - t0, compiled)
+        _record_seconds(Path(cache_base), time.monotonic() - t0, compiled, run)
         return True
 
     def _load(self) -> None:
@@ -259,14 +262,14 @@ def _recorded_seconds(base: Path) -> float | None:
     return value if 1.0 <= value <= 3600.0 else None
 
 
-def _record_seconds(base: Path, seconds: float, compiled: list[str]) -> None:
+def _record_seconds(base: Path, seconds: float, compiled: list[str], run: dict) -> None:
     """How long filling the cache took: in the cache folder (this build is warm now) and in
     its parent (the next first start, after an update, expects about as long). Beside it, the
     functions the compiling process compiled itself, in order (the rest it loaded from what
-    its two helper processes, rvmodel._aside, put in the cache)."""
+    its two helper processes, rvmodel._aside, put in the cache), and what its run gave."""
     from rvmodel import _jit
 
-    text = json.dumps({"seconds": round(seconds, 1), "compiled_by_the_child": compiled})
+    text = json.dumps({"seconds": round(seconds, 1), "compiled_by_the_child": compiled, "child_run": run})
     for folder in (Path(_jit.CACHE_DIR), base):
         try:
             (folder / MARKER).write_text(text)
@@ -353,8 +356,13 @@ def _child() -> int:
 
     event.register("numba:compile", Listener())
     import rvmodel
+    from rvmodel.numerics import bdf
 
-    rvmodel.simulate(rvmodel.Parameters())
+    r = rvmodel.simulate(rvmodel.Parameters())
+    # what the run gave, and whether it loaded the BDF loop from the cache (it did not compile it)
+    print("run " + json.dumps({"peak_output_torque_Nm": r.summary["peak_output_torque_Nm"],
+                               "rhs_evaluations": r.summary["rhs_evaluations"],
+                               "bdf_cache_hits": sum(bdf.integrate_bdf.stats.cache_hits.values())}), flush=True)  # fmt: skip
     return 0
 
 

@@ -118,9 +118,10 @@ def _shown(page, label: str) -> float:
     raise AssertionError(f"the summary table has no {label!r} row")
 
 
-def _compiled_by_the_child(cache: Path) -> list[str]:
-    """The functions the server's compiling child compiled itself (app.warmup records them)."""
-    return json.loads((cache / "first-start.json").read_text())["compiled_by_the_child"]
+def _first_start_record(cache: Path) -> dict:
+    """What app.warmup records of the server's compiling child: the functions it compiled itself
+    (``compiled_by_the_child``) and what its run gave (``child_run``)."""
+    return json.loads((cache / "first-start.json").read_text())
 
 
 @pytest.mark.server
@@ -170,14 +171,19 @@ def test_first_start_from_empty_cache_never_freezes(cold_server, new_page, reque
     # the warm-up: the compiling child compiled neither the warm-up's Rosenbrock integrator nor
     # the BDF one nor the right-hand side; its two helper processes put them in the cache
     # (rvmodel._aside), and it loaded them from there
-    compiled = _compiled_by_the_child(log_path.parent / "cache")  # (the cold_server fixture's)
+    record = _first_start_record(log_path.parent / "cache")  # (the cold_server fixture's)
+    compiled, child = record["compiled_by_the_child"], record["child_run"]
     for name in ("rvmodel.numerics.rosenbrock.integrate", "rvmodel.numerics.bdf.integrate_bdf",
                  "rvmodel.numerics.kernel.rhs"):  # fmt: skip
         assert name not in compiled, compiled
+    assert child["bdf_cache_hits"] == 1  # (the right-hand side on its own is not loaded: only the warm-up calls it)
     assert len(compiled) <= 25, compiled  # 52 when one process compiled all
     import rvmodel  # this process: the model from the suite's own cache
 
-    assert _shown(page, "Peak output torque") == round(rvmodel.simulate().summary["peak_output_torque_Nm"], 3)
+    warm = rvmodel.simulate().summary
+    assert child["peak_output_torque_Nm"] == warm["peak_output_torque_Nm"]
+    assert child["rhs_evaluations"] == warm["rhs_evaluations"]
+    assert _shown(page, "Peak output torque") == round(warm["peak_output_torque_Nm"], 3)
 
     after = {"page": [_latency(url) for _ in range(3)], "static": [_latency(base + STATIC) for _ in range(3)]}
     print(f"\nfirst start: listening {t_listen:.1f} s, page with banner {t_page:.1f} s, first plot {t_plot:.1f} s "
