@@ -82,7 +82,8 @@ def _subprocess(code: str, env_extra: dict | None = None) -> tuple[object, float
     return json.loads(out.stdout.strip().splitlines()[-1]), wall
 
 
-def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None, table: bool = True):
+def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | None = None, table: bool = True,
+                 one_revolution: bool = True):  # fmt: skip
     """The steady-state policy of a benchmark line (rvmodel.solver.SteadyPolicy).
 
     ``warmup=False``: without the solver's cheap warm-up revolutions (the earlier solver:
@@ -92,13 +93,14 @@ def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | No
     solver's, one warm-up revolution, with a clearance on the clearance model (1e-3: the
     solver before the loose warm-up); ``table=False``: without the start from the shipped
     table of periodic states (the cold start and warm-up of before; the earlier solvers'
-    lines are all without it).
+    lines are all without it); ``one_revolution=False``: a start from the table judged by two
+    revolutions at least (the solver before the one-revolution check, docs/numerics.md NR-15).
     """
     from dataclasses import replace
 
     from rvmodel.solver import DEFAULT_POLICY
 
-    changes: dict = dict(hold_flows=hold, table_start=table)
+    changes: dict = dict(hold_flows=hold, table_start=table, one_revolution=one_revolution)
     if not warmup:
         changes.update(warmup_max=0, warmup_max_clearance=0)
     elif not hold:
@@ -111,16 +113,18 @@ def bench_policy(warmup: bool = True, hold: bool = True, warmup_rtol: float | No
 
 
 def warm_time(repeats: int = 20, method: str | None = None, warmup: bool = True, start=None, hold=True,
-              warmup_rtol: float | None = None, table: bool = True, **changes):  # fmt: skip
+              warmup_rtol: float | None = None, table: bool = True, one_revolution: bool = True,
+              **changes):  # fmt: skip
     """Wall times (s) of ``repeats`` warm calls of ``simulate(Parameters(**changes), method=method, start=start)``.
 
-    ``warmup``, ``hold``, ``warmup_rtol``, ``table``: the solver's policy (:func:`bench_policy`).
+    ``warmup``, ``hold``, ``warmup_rtol``, ``table``, ``one_revolution``: the solver's policy
+    (:func:`bench_policy`).
     Returns (times, summary of the last call).
     """
     import rvmodel
 
     p = rvmodel.Parameters(**changes)
-    policy = bench_policy(warmup, hold, warmup_rtol, table)
+    policy = bench_policy(warmup, hold, warmup_rtol, table, one_revolution)
     rvmodel.simulate(p, method=method, start=start, policy=policy)
     times = []
     for _ in range(repeats):
@@ -273,20 +277,24 @@ def _print_warm(repeats: int, processes: int):
              ("20 µm slot clearance (120 rpm, 2 bar g)", dict(slot_clearance_mm=0.02, speed_rpm=120.0,
                                                             inlet_pressure_bar_g=2.0), "12")]  # fmt: skip
     for label, changes, target in cases:
-        # (method, warm-up, held flows, warm-up rtol, table start): the default (from the table
-        # of periodic states), then without the table (the cold start and warm-up of before),
-        # without either, the earlier solver (Rodas4 after a warm-up at rtol 1e-3) and before
-        # the held flows, then each other method with the cold start and today's warm-up
-        runs = [(DEFAULT_METHOD, True, True, None, True), (DEFAULT_METHOD, True, True, None, False),
-                (DEFAULT_METHOD, False, True, None, False), ("rodas4", True, True, 1e-3, False),
-                ("rodas4", True, False, 1e-3, False)]  # fmt: skip
-        for m, warmup, hold, w_rtol, table in runs + [(x, True, True, None, False) for x in methods[1:]]:
-            if changes and m == "rodas5p":
+        # (method, warm-up, held flows, warm-up rtol, table start, one-revolution check): the
+        # default (from the table of periodic states), the table judged by two revolutions at
+        # least (before the one-revolution check), then without the table (the cold start and
+        # warm-up of before), without either, the earlier solver (Rodas4 after a warm-up at rtol
+        # 1e-3) and before the held flows, then each other method with the cold start and
+        # today's warm-up
+        runs = [(DEFAULT_METHOD, True, True, None, True, True), (DEFAULT_METHOD, True, True, None, True, False),
+                (DEFAULT_METHOD, True, True, None, False, True), (DEFAULT_METHOD, False, True, None, False, True),
+                ("rodas4", True, True, 1e-3, False, True), ("rodas4", True, False, 1e-3, False, True)]  # fmt: skip
+        for m, warmup, hold, w_rtol, table, one in runs + [(x, True, True, None, False, True) for x in methods[1:]]:
+            if changes and (m == "rodas5p" or not one):  # (no one-revolution check with a clearance)
                 continue
             times, medians, summary = warm_time_fresh(repeats, processes, method=m, warmup=warmup, hold=hold,
-                                                      warmup_rtol=w_rtol, table=table, **changes)  # fmt: skip
-            tag = (f"{m}{'' if table else ', cold start'}{'' if warmup else ', no warm-up'}"
-                   f"{'' if hold else ', free flows'}{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
+                                                      warmup_rtol=w_rtol, table=table, one_revolution=one,
+                                                      **changes)  # fmt: skip
+            tag = (f"{m}{'' if table else ', cold start'}{'' if one else ', two revolutions at least'}"
+                   f"{'' if warmup else ', no warm-up'}{'' if hold else ', free flows'}"
+                   f"{f', warm-up {w_rtol:g}' if w_rtol else ''}")  # fmt: skip
             print(
                 f"warm, {label}, {tag:45s}: median {statistics.median(times) * 1e3:.1f} ms over "
                 f"{len(medians)} x {repeats} (per process {min(medians) * 1e3:.1f}-{max(medians) * 1e3:.1f}; "

@@ -8,7 +8,10 @@ periodic state, in dimensionless form (:data:`COLUMNS`), on a grid over the para
 move them most: inlet pressure, set speed and flywheel inertia, per variant; the other
 parameters at the values it was made with (``scripts/periodic_table.py`` makes it by running
 the model). :func:`table_start` interpolates it (cubic in each axis): the start depends only
-on the parameters, never on what ran before.
+on the parameters, never on what ran before. The table also holds, per node, how strongly a
+revolution's marks follow each carried-over quantity (:func:`start_sensitivity`): with it the
+solver can judge a first revolution from the table by how far it moves that state
+(solver.SteadyPolicy.one_revolution).
 """
 
 from __future__ import annotations
@@ -85,13 +88,16 @@ def _keyed(cls) -> tuple:
 def load(path: str = str(TABLE_PATH)):
     """The table: dict of ``nodes`` (one coordinate array per axis), ``values`` per variant
     ("I", "II": array (n_p, n_speed, n_flywheel, len(COLUMNS)), NaN where the model did not
-    settle) and ``key`` (:func:`key` of the parameters it was made with). None if absent."""
+    settle), ``sensitivity`` per variant (same shape: each column's bound made by
+    ``scripts/periodic_table.py``, see :func:`start_sensitivity`; None in a table made before it) and ``key`` (:func:`key` of the parameters it was
+    made with). None if absent."""
     if not Path(path).exists():
         return None
     with np.load(path, allow_pickle=False) as f:
         nodes = [f[f"nodes_{i}"] for i in range(len(AXES))]
         values = {v: f[f"values_{v}"] for v in ("I", "II")}
-        return dict(nodes=nodes, node_lists=[n.tolist() for n in nodes], values=values,
+        sens = {v: f[f"sensitivity_{v}"] for v in ("I", "II")} if "sensitivity_I" in f.files else None
+        return dict(nodes=nodes, node_lists=[n.tolist() for n in nodes], values=values, sensitivity=sens,
                     key=json.loads(str(f["key"])), columns=tuple(f["columns"]))  # fmt: skip
 
 
@@ -129,6 +135,19 @@ def interpolate(table, variant: str, x) -> np.ndarray | None:
     return None if not np.all(np.isfinite(out)) else out
 
 
+def _applies(table, p) -> bool:
+    return table is not None and p.load == "motor" and key(p) == {**table["key"], "variant": p.variant}
+
+
+def state_from_row(s, r) -> tuple[np.ndarray, float]:
+    """The start (y0 at θ = 0, omega_zero in rad/s) of a table row ``r`` (:data:`COLUMNS`,
+    dimensionless) for Setup ``s``: the inverse of :func:`row`, with the newborn pocket left at zero."""
+    values = np.asarray(r) * scales(s)
+    y0 = np.zeros(STATE.N)
+    y0[_STATE_INDEX] = values[:-1]
+    return y0, float(values[-1])
+
+
 def table_start(s, table=None):
     """Start state at θ = 0 and motor setting (y0, omega_zero in rad/s) for the solver's Setup ``s``.
 
@@ -139,12 +158,27 @@ def table_start(s, table=None):
     """
     table = load() if table is None else table
     p = s.params
-    if table is None or p.load != "motor" or key(p) != {**table["key"], "variant": p.variant}:
+    if not _applies(table, p):
         return None
     r = interpolate(table, p.variant, coordinates(p))
-    if r is None:
+    return None if r is None else state_from_row(s, r)
+
+
+def start_sensitivity(s, table=None) -> np.ndarray | None:
+    """How strongly a revolution's marks follow each column of its start, for Setup ``s``: the
+    largest of the table's :data:`COLUMNS`-wise bounds over the nodes of the interpolation
+    stencil (a bound, not an interpolation: it can change fast where the indicated work is
+    near zero). The marks' change per unit change of a column (dimensionless, both on the
+    scales of solver.marks and :func:`scales`). None where :func:`table_start` gives no start
+    or the table holds no sensitivities."""
+    table = load() if table is None else table
+    p = s.params
+    if not _applies(table, p) or table.get("sensitivity") is None:
         return None
-    values = r * scales(s)
-    y0 = np.zeros(STATE.N)
-    y0[_STATE_INDEX] = values[:-1]
-    return y0, float(values[-1])
+    stencil = [_weights(nodes, xi) for nodes, xi in zip(table["node_lists"], coordinates(p), strict=True)]
+    if any(w is None for w in stencil):
+        return None
+    (i, wi), (j, wj), (k, wk) = stencil
+    block = table["sensitivity"][p.variant][i : i + len(wi), j : j + len(wj), k : k + len(wk)]
+    bound = block.reshape(-1, len(COLUMNS)).max(axis=0)
+    return bound if np.all(np.isfinite(bound)) else None

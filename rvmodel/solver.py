@@ -152,9 +152,20 @@ class SteadyPolicy:
     warmup_on_rigid_vane: bool = True
     #: start a run under the motor load from the shipped table of periodic states where it
     #: applies (rvmodel.periodic_start; docs/numerics.md NR-14: at the defaults 0 + 2
-    #: revolutions, 9 196 right-hand sides, against 1 + 3 and 15 057 from the cold start);
+    #: revolutions, 9 196 right-hand sides, against 1 + 3 and 15 057 from the cold start; with
+    #: ``one_revolution`` 0 + 1, 4 622);
     #: False: the cold start and warm-up (the table's own runs, tests and the benchmark)
     table_start: bool = True
+    #: judge the first revolution from the table by the state it hands on (rigid vane): its
+    #: periodic-state residual is how far the revolution moves the carried-over state
+    #: (periodic_start.COLUMNS), each column weighted by the table's bound of how strongly
+    #: the marks follow it (periodic_start.start_sensitivity), times ``one_revolution_safety``.
+    #: Below steady_tol the run stops after that one revolution, else it goes on as without
+    #: (docs/numerics.md NR-15). False: at least two accurate revolutions, as before
+    one_revolution: bool = True
+    #: the factor on that linear estimate (unit 1): the bound is the largest over the
+    #: interpolation stencil's nodes, and this covers what the first-order estimate leaves out
+    one_revolution_safety: float = 2.0
     #: smallest contraction ratio trusted by :func:`_distance_to_periodic`. Measured against
     #: runs at rtol 1e-8 and steady_tol 1e-6 (defaults, Type-II, flywheel 0.01 kg·m², 120 rpm
     #: 2 bar(g), 360 rpm, 20 µm clearance, constant speed): 0.2 needs 4/5/6/4/4/5/2 revolutions,
@@ -553,6 +564,9 @@ class _Start:
     warm_started: bool = False
     table_started: bool = False
     tally: _Tally = field(default_factory=_Tally)
+    #: for a table start that may be judged after one revolution: the marks' sensitivity to
+    #: each carried-over column (periodic_start.start_sensitivity), else None
+    sensitivity: np.ndarray | None = None
 
 
 def _warms_up(p: Parameters, policy: SteadyPolicy) -> bool:
@@ -808,7 +822,7 @@ def simulate_at_rtol(params: Parameters | None = None, *, method: str | None = N
     t0 = time.perf_counter()
     p, policy = _checked(params, start, policy)
     s, begin = _begin(p, method, stop, start, policy)
-    judge = _Periodicity(s, policy)
+    judge = _Periodicity(s, policy, begin.sensitivity)
     y0, omega_zero, h, tally = begin.y0, begin.omega_zero, policy.first_step_rad, begin.tally
     for rev in range(1, p.max_revolutions + 1):  # noqa: B007 (rev is reported after the loop)
         run = _accurate_revolution(s, y0, omega_zero, h, rev, method, stop, policy, judge)
@@ -841,7 +855,9 @@ def _begin(p: Parameters, method, stop, start, policy: SteadyPolicy) -> tuple[Se
         if s.clearance:
             y0 = clearance_start(s, y0, None)  # the rigid vane's state, handed over as after a warm-up
         _newborn_pocket(s, y0)
-        return s, _Start(y0, omega_zero, table_started=True)
+        one = policy.one_revolution and not s.clearance
+        return s, _Start(y0, omega_zero, table_started=True,
+                         sensitivity=periodic_start.start_sensitivity(s) if one else None)  # fmt: skip
     warm = warm_start(start, p) if start is not None else None
     if warm is None:
         # omega_zero: the frequency controller's setting, the motor's zero-torque speed
@@ -867,8 +883,9 @@ class _Periodicity:
     mean speed's error under the motor load) and of the knock pattern; ``residual`` the larger.
     """
 
-    def __init__(self, s: Setup, policy: SteadyPolicy):
+    def __init__(self, s: Setup, policy: SteadyPolicy, sensitivity: np.ndarray | None = None):
         self.s, self.p, self.policy = s, s.params, policy
+        self.sensitivity = sensitivity  # the first revolution's one-revolution check (_Start.sensitivity)
         self.res_books = self.res_knocks = np.inf
         self.last_change = None
         self.before: Marks | None = None
@@ -899,6 +916,9 @@ class _Periodicity:
             self.res_books = _distance_to_periodic(change, self.last_change, self.policy.q_floor)
             self.last_change = change
             self.res_knocks = m.change_of_knocks(self.before)
+        elif self.sensitivity is not None:
+            self.res_books = max(self._moved_state(run), speed_error)
+            self.res_knocks = 0.0  # the rigid vane: no knock pattern
         if self.periodic:
             return True
         self.in_noise = self.in_noise + 1 if self.res_knocks < self.p.steady_tol and self._at_noise() else 0
@@ -910,6 +930,19 @@ class _Periodicity:
             )  # fmt: skip
         self.before = m
         return False
+
+    def _moved_state(self, run: Run) -> float:
+        """The one-revolution estimate of the change still to come in the marks: how far ``run``
+        moved the carried-over state (the start it hands on against its own, on the table's
+        scales), weighted by the marks' sensitivity to each column, times the safety factor.
+
+        To first order the next revolution's marks would differ from this one's by the
+        sensitivity times that move, the quantity the two-revolution comparison measures.
+        """
+        omega_zero = float(run.P[PARAM.W0])
+        y_next, omega_next, _ = _advance(self.s, run, omega_zero)
+        moved = np.abs(periodic_start.row(self.s, y_next, omega_next) - periodic_start.row(self.s, run.y0, omega_zero))
+        return self.policy.one_revolution_safety * float(self.sensitivity @ moved)
 
     def refuse_unsettled(self, tally: _Tally):
         """After the last revolution: raise unless periodic (or, with a clearance, the books settled)."""

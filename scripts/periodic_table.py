@@ -7,7 +7,9 @@ flywheel inertia; Type-I and Type-II, motor load, every other parameter at its d
 stores the carried-over state of the revolution that would come next in the dimensionless
 form of rvmodel.periodic_start (docs/numerics.md NR-14). Each point runs at ``RTOL`` to
 ``STEADY_TOL``, from a cold start (so that no point depends on another or on the
-shipped table). A point the model
+shipped table). Beside each row it stores how strongly one revolution's marks
+(solver.marks) follow each column of its start (:func:`sensitivity_row`), which the solver's
+one-revolution check weighs the state's change with. A point the model
 cannot settle (the expander stalls) is stored as NaN: the solver does not start from a
 stencil that holds one. ``--check`` compares a new table with the shipped one instead of
 writing it (exit status 1 beyond CHECK_TOL).
@@ -18,8 +20,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import multiprocessing
 import sys
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -43,6 +47,9 @@ STEADY_TOL = 1e-5
 MAX_REVOLUTIONS = 200
 #: --check: largest difference (dimensionless) between a new table and the shipped one.
 CHECK_TOL = 5e-5
+#: Change of a column (dimensionless) in the finite differences of :func:`sensitivity_row`:
+#: a hundred times the rows' own accuracy, small enough for the marks to follow linearly.
+SENS_STEP = 1e-3
 #: The solver's policy without the table: the table's rows come from cold starts.
 COLD = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)
 
@@ -59,21 +66,62 @@ def periodic_row(p: Parameters) -> np.ndarray:
     return ps.row(s, y0, omega_zero)
 
 
+def sensitivity_row(p: Parameters, r: np.ndarray, step: float = SENS_STEP) -> np.ndarray:
+    """For each column of the table row ``r`` (a periodic start of ``p``): the largest change
+    of a revolution's marks (solver.marks: books and, for the rigid vane, the output-torque
+    extremes, each on its scale) per unit change of that column, by forward differences of
+    ``step`` from one revolution started at ``r``, at ``RTOL``. NaN for a NaN row."""
+    if not np.all(np.isfinite(r)):
+        return np.full(len(ps.COLUMNS), np.nan)
+    s = solver.Setup(p.replace(rtol=RTOL))
+
+    def marks_from(row):
+        y0, omega_zero = ps.state_from_row(s, row)
+        solver._newborn_pocket(s, y0)
+        return solver.marks(solver.run_revolution(s, y0, omega_zero, solver.DEFAULT_POLICY.first_step_rad, 1))
+
+    out = []
+    try:
+        base = marks_from(r)
+        for i in range(len(r)):
+            moved = r.copy()
+            moved[i] += step
+            m = marks_from(moved)
+            out.append(float(np.max(np.abs(m.books - base.books) / base.books_scale)) / step)
+    except solver.ConvergenceError:  # a start the model cannot run from: no bound, no one-revolution check
+        return np.full(len(r), np.nan)
+    return np.array(out)
+
+
+def _variant_table(variant: str, grid) -> tuple[np.ndarray, np.ndarray, float]:
+    """Rows and sensitivities of one variant on ``grid``, and the seconds it took."""
+    base = Parameters()
+    values = np.full((*map(len, grid), len(ps.COLUMNS)), np.nan)
+    sens = np.full_like(values, np.nan)
+    t0 = time.perf_counter()
+    for idx in np.ndindex(*map(len, grid)):
+        change = {a: grid[i][j] for i, (a, j) in enumerate(zip(ps.AXES, idx, strict=True))}
+        p = base.replace(variant=variant, **change)
+        values[idx] = periodic_row(p)
+        sens[idx] = sensitivity_row(p, values[idx])
+    return values, sens, time.perf_counter() - t0
+
+
 def make(grid=GRID, log=print) -> dict:
     """The table (arrays for np.savez) on ``grid``."""
     base = Parameters()
     nodes = [np.array([ps.coordinates(base.replace(**{a: v}))[i] for v in axis]) for i, (a, axis) in
              enumerate(zip(ps.AXES, grid, strict=True))]  # fmt: skip
     out = {f"nodes_{i}": n for i, n in enumerate(nodes)}
-    for variant in ("I", "II"):
-        values = np.full((*map(len, grid), len(ps.COLUMNS)), np.nan)
-        t0 = time.perf_counter()
-        for idx in np.ndindex(*map(len, grid)):
-            change = {a: grid[i][j] for i, (a, j) in enumerate(zip(ps.AXES, idx, strict=True))}
-            values[idx] = periodic_row(base.replace(variant=variant, **change))
-        log(f"Type-{variant}: {values[..., 0].size} points, {int(np.isnan(values[..., 0]).sum())} unsettled, "
-            f"{time.perf_counter() - t0:.0f} s")  # fmt: skip
-        out[f"values_{variant}"] = values
+    # the two variants in two processes (each point runs from a cold start: nothing is shared)
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        jobs = {v: pool.submit(_variant_table, v, grid) for v in ("I", "II")}
+        for variant, job in jobs.items():
+            values, sens, seconds = job.result()
+            log(f"Type-{variant}: {values[..., 0].size} points, {int(np.isnan(values[..., 0]).sum())} unsettled, "
+                f"{seconds:.0f} s")  # fmt: skip
+            out[f"values_{variant}"] = values
+            out[f"sensitivity_{variant}"] = sens
     out["key"] = np.array(json.dumps(ps.key(base)))
     out["columns"] = np.array(ps.COLUMNS)
     out["grid"] = np.array(json.dumps(grid))

@@ -63,10 +63,91 @@ def test_the_table_start_costs_fewer_right_hand_sides(pairs, name):
 
 
 def test_the_default_point_needs_fewer_accurate_revolutions(pairs):
-    """At the defaults the start is near enough for the stopping rule's least: two revolutions."""
+    """At the defaults the start is near enough for the one-revolution check: one revolution
+    (two without it, the stopping rule's least then)."""
     table, cold = pairs["rigid"]
     assert cold.summary["warmup_revolutions"] == 1 and table.summary["warmup_revolutions"] == 0
-    assert table.summary["revolutions"] == 2 < cold.summary["revolutions"]
+    assert table.summary["revolutions"] == 1 < cold.summary["revolutions"]
+    two = rvmodel.simulate(Parameters(), policy=TWO)
+    assert two.summary["revolutions"] == 2
+
+
+# --- the one-revolution check (solver.SteadyPolicy.one_revolution, docs/numerics.md NR-15) ---------
+
+#: The table start judged by two revolutions at least (the solver before the one-revolution check).
+TWO = dataclasses.replace(solver.DEFAULT_POLICY, one_revolution=False)
+#: Rigid-vane points on and off the nodes, both variants, flywheels; each with whether the
+#: one-revolution check is expected to stop it after one revolution (measured: a large
+#: flywheel makes the output-torque extremes follow the speed level strongly, and the check
+#: then hands over to the second revolution).
+ONE_REVOLUTION_CASES = {
+    "defaults": (dict(), True),
+    "type-II": (dict(variant="II"), True),
+    "120 rpm 2 bar(g)": (dict(speed_rpm=120.0, inlet_pressure_bar_g=2.0), True),
+    "off-grid 2.3 bar(g) 170 rpm": (dict(inlet_pressure_bar_g=2.3, speed_rpm=170.0), True),
+    "0.5 bar(g) 60 rpm": (dict(inlet_pressure_bar_g=0.5, speed_rpm=60.0), True),
+    "flywheel 0.05": (dict(flywheel_inertia_kgm2=0.05), False),
+}
+
+
+def _tight(p: Parameters):
+    """Revolutions to repetition from the cold start at tight tolerances: the periodic state."""
+    return rvmodel.simulate(p.replace(rtol=1e-7, steady_tol=1e-6, max_revolutions=200), policy=COLD)
+
+
+@pytest.mark.parametrize("name", list(ONE_REVOLUTION_CASES))
+def test_one_revolution_lands_on_the_periodic_state_of_revolutions_to_repetition(name):
+    """Where the check stops after one revolution, that revolution is the periodic state to
+    within steady_tol: against the table start judged by two revolutions and against tight
+    revolutions to repetition from the cold start (peak torque on the swing, indicated work,
+    mass per revolution, mean speed). Where it does not stop, the run is the two-revolution
+    run, bit for bit."""
+    changes, stops = ONE_REVOLUTION_CASES[name]
+    p = Parameters(**changes)
+    one, two = rvmodel.simulate(p), rvmodel.simulate(p, policy=TWO)
+    assert (one.summary["revolutions"] == 1) is stops
+    assert one.summary["residual"] < p.steady_tol
+    if stops:
+        assert one.summary["rhs_evaluations"] < 0.6 * two.summary["rhs_evaluations"]
+        assert _gap(one, two) < p.steady_tol
+        assert _gap(one, _tight(p)) < p.steady_tol
+    else:
+        np.testing.assert_array_equal(one.run.y, two.run.y)
+
+
+def test_the_one_revolution_estimate_bounds_what_a_second_revolution_shows():
+    """From starts moved off the periodic state in the speed level (the sensitive columns):
+    the one-revolution estimate is at least the change of the marks that a second revolution
+    shows, and it grows with the move; a move of 1e-4 is not passed off as periodic."""
+    p = Parameters()
+    s = solver.Setup(p)
+    sens = ps.start_sensitivity(s)
+    judge = solver._Periodicity(s, solver.DEFAULT_POLICY, sens)
+    y0, omega_zero = ps.table_start(s)
+    estimates = []
+    for move in (3e-5, 1e-4, 3e-4):
+        y = y0.copy()
+        y[[solver.STATE.W, solver.STATE.WC, solver.STATE.WM]] *= 1.0 + move
+        solver._newborn_pocket(s, y)
+        first = solver.run_revolution(s, y, omega_zero * (1.0 + move), 1e-3, 1)
+        estimate = judge._moved_state(first)
+        y_next, omega_next, _ = solver._advance(s, first, omega_zero * (1.0 + move))
+        second = solver.run_revolution(s, y_next, omega_next, first.h_last, 2)
+        shown = solver.marks(second).change_of_books(solver.marks(first))
+        assert estimate >= shown
+        estimates.append(estimate)
+    assert estimates[0] < estimates[1] < estimates[2] and estimates[1] > p.steady_tol
+
+
+def test_without_sensitivities_in_the_table_two_revolutions_judge_as_before():
+    """A table without the sensitivities (one made before them) gives no one-revolution check."""
+    table = ps.load()
+    s = solver.Setup(Parameters())
+    assert ps.start_sensitivity(s, {**table, "sensitivity": None}) is None
+    assert ps.start_sensitivity(s, table) is not None
+    assert ps.start_sensitivity(solver.Setup(Parameters(slot_clearance_mm=0.02)), table) is not None
+    r = rvmodel.simulate(Parameters(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0))
+    assert r.summary["revolutions"] >= 2  # a clearance is always judged by its knock pattern's repetition
 
 
 def test_the_start_is_deterministic():
@@ -143,8 +224,13 @@ def test_the_shipped_table_holds_periodic_states_of_the_current_model(variant, n
     script = _script()
     table = ps.load()
     change = {a: script.GRID[i][j] for i, (a, j) in enumerate(zip(ps.AXES, node, strict=True))}
-    fresh = script.periodic_row(Parameters(variant=variant, **change))
+    p = Parameters(variant=variant, **change)
+    fresh = script.periodic_row(p)
     np.testing.assert_allclose(table["values"][variant][node], fresh, rtol=0, atol=script.CHECK_TOL)
+    # the marks' sensitivities, made as the script makes them (from the shipped row)
+    sens = script.sensitivity_row(p, table["values"][variant][node])
+    np.testing.assert_allclose(table["sensitivity"][variant][node], sens, rtol=0.05, atol=1e-3)
+    assert sens.max() > 0.1  # the speed level moves the marks: a bound of zero would be a broken table
     assert table["columns"] == ps.COLUMNS
     assert table["key"] == ps.key(Parameters())
 

@@ -381,7 +381,7 @@ def test_flywheel_reduces_speed_fluctuation(runs):
 
 def test_periodic_state_reported(base):
     s, f, p = base.summary, base.frame, base.params
-    assert isinstance(s["revolutions"], int) and 2 <= s["revolutions"] <= p.max_revolutions
+    assert isinstance(s["revolutions"], int) and 1 <= s["revolutions"] <= p.max_revolutions
     assert 0.0 <= s["residual"] < p.steady_tol
     # independently: the last revolution repeats (speed at 0° and 360°)
     assert f.rotor_speed_rpm.iloc[-1] == pytest.approx(f.rotor_speed_rpm.iloc[0], rel=1e-3)
@@ -527,17 +527,23 @@ def test_docs_summary_table_is_the_declaration():
 
 #: Right-hand sides, steps and revolutions of two points (BDF; bench cases of
 #: docs/benchmark.md): from the cold start and warm-up (main at 3ad008d, before the
-#: architecture round: its refactoring left them exactly as they were) and from the shipped
-#: table of periodic states (the default policy since; docs/numerics.md NR-14). A change to
-#: the integrators or the controller that moves them must say so: re-measure and re-pin, with
-#: the reason, in the same commit.
+#: architecture round: its refactoring left them exactly as they were), from the shipped
+#: table of periodic states judged by two revolutions at least (docs/numerics.md NR-14) and
+#: with the one-revolution check (the default policy since; NR-15: the first revolution is
+#: the two-revolution run's first, bit for bit, so its counts are that run's first
+#: revolution's). A change to the integrators or the controller that moves them must say so:
+#: re-measure and re-pin, with the reason, in the same commit.
 CLEARANCE_20UM = dict(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0)
+COLD_START = dict(table_start=False)
+TWO_REVOLUTIONS = dict(one_revolution=False)
 PINNED = {
-    "default-cold": (dict(), False, dict(warmup_revolutions=1, revolutions=3, rhs_evaluations=15057, steps=2125)),
-    "clearance-20um-cold": (CLEARANCE_20UM, False,
+    "default-cold": (dict(), COLD_START, dict(warmup_revolutions=1, revolutions=3, rhs_evaluations=15057, steps=2125)),
+    "clearance-20um-cold": (CLEARANCE_20UM, COLD_START,
                             dict(warmup_revolutions=2, revolutions=3, rhs_evaluations=42811, steps=6935)),
-    "default-table": (dict(), True, dict(warmup_revolutions=0, revolutions=2, rhs_evaluations=9196, steps=1309)),
-    "clearance-20um-table": (CLEARANCE_20UM, True,
+    "default-table-two-revolutions": (dict(), TWO_REVOLUTIONS,
+                                      dict(warmup_revolutions=0, revolutions=2, rhs_evaluations=9196, steps=1309)),
+    "default-table": (dict(), None, dict(warmup_revolutions=0, revolutions=1, rhs_evaluations=4622, steps=639)),
+    "clearance-20um-table": (CLEARANCE_20UM, None,
                              dict(warmup_revolutions=0, revolutions=3, rhs_evaluations=39691, steps=6531)),
 }  # fmt: skip
 
@@ -546,13 +552,12 @@ PINNED = {
 def test_pinned_revolutions_and_rhs_counts(runs, case):
     from rvmodel import solver
 
-    changes, table, pinned = PINNED[case]
-    if table:
+    changes, policy, pinned = PINNED[case]
+    if policy is None:  # the default policy
         s = runs(**changes).summary
     else:
-        cold = dataclasses.replace(solver.DEFAULT_POLICY, table_start=False)
-        s = rvmodel.simulate(Parameters(**changes), policy=cold).summary
-    assert s["table_started"] is table
+        s = rvmodel.simulate(Parameters(**changes), policy=dataclasses.replace(solver.DEFAULT_POLICY, **policy)).summary
+    assert s["table_started"] is (policy is not COLD_START)
     assert {k: s[k] for k in pinned} == pinned
 
 
