@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import io
 import math
 import os
@@ -225,7 +226,8 @@ class Result:
     # ------------------------------------------------------------------------------
     def check(self):
         """Raise PhysicsError if any output is NaN (BooksNotClosed if the books do not close)."""
-        num = self.frame.select_dtypes("number")
+        floats = all(dt.kind == "f" for dt in self.frame.dtypes)  # as _frame builds it: skip pandas' selection
+        num = self.frame if floats else self.frame.select_dtypes("number")
         if not np.isfinite(num.to_numpy()).all():
             bad = [c for c in num if not np.isfinite(num[c]).all()]
             raise PhysicsError(f"non-finite values in {bad}")
@@ -289,6 +291,7 @@ def _frame(run):
     # the brake motor's rotor: the shaft's speed, or its own behind the coupling
     w_motor = out_y[:, STATE.WM] if run.coupled else (w_cyl if p.variant == "II" else w)
     r_r, r_c = run.P[PARAM.RR], run.P[PARAM.RC]
+    flows = np.gradient(out_y[:, [STATE.M_IN, STATE.M_OUT, STATE.M_LEAK]], out_y[:, STATE.T], axis=0)  # kg/s
     columns = {
         "crank_angle_deg": np.degrees(theta),
         "time_s": out_y[:, STATE.T],
@@ -314,15 +317,22 @@ def _frame(run):
         # flows as the rate of the integrated mass between output angles: the
         # instantaneous port flow of a chamber held at a few Pa from a reservoir carries
         # the step noise of that stiff balance, its integral does not
-        "inlet_mass_flow_g_s": np.gradient(out_y[:, STATE.M_IN], out_y[:, STATE.T]) * 1e3,
-        "discharge_mass_flow_g_s": np.gradient(out_y[:, STATE.M_OUT], out_y[:, STATE.T]) * 1e3,
-        "leakage_mass_flow_g_s": np.gradient(out_y[:, STATE.M_LEAK], out_y[:, STATE.T]) * 1e3,
+        "inlet_mass_flow_g_s": flows[:, 0] * 1e3,
+        "discharge_mass_flow_g_s": flows[:, 1] * 1e3,
+        "leakage_mass_flow_g_s": flows[:, 2] * 1e3,
         "suction_heat_W": out_aux[:, AUX.QS],
         "discharge_heat_W": out_aux[:, AUX.QD],
     }
-    # one float block: built (and checked) in a tenth of the time of 25 separate columns
-    frame = pd.DataFrame(np.column_stack(list(columns.values())), columns=list(columns))
+    # one float block: built (and checked) in a tenth of the time of 25 separate columns,
+    # under one column index made once (an index of strings takes pandas 0.1 ms to build)
+    frame = pd.DataFrame(np.column_stack(list(columns.values())), columns=_frame_index(tuple(columns)))
     return frame, out
+
+
+@functools.lru_cache(maxsize=4)
+def _frame_index(names: tuple) -> pd.Index:
+    """The frame's column index for ``names`` (immutable, so shared by every frame)."""
+    return pd.Index(names)
 
 
 def _first_law_error(rev) -> float:
