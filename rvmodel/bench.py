@@ -212,16 +212,25 @@ def validate_time(repeats: int = 3, rigid_only: bool = False, workers: int = 1) 
     return times
 
 
+def least_cpu_seconds(fn, tries: int = 3) -> float:
+    """The least CPU time (s) of this process over ``tries`` calls of ``fn()``.
+
+    ``time.process_time`` counts only this process's CPU, so other processes on the same
+    cores change it little, unlike a wall clock (the tests' cost-scaling checks use it too).
+    """
+    best = float("inf")
+    for _ in range(tries):
+        t = time.process_time()
+        fn()
+        best = min(best, time.process_time() - t)
+    return best
+
+
 def speed_probe_s(n: int = 10_000_000, tries: int = 3) -> float:
     """The machine's speed now: the least CPU time (s) of ``tries`` runs of a fixed piece of
     plain Python (the sum of n squares); larger is slower. CPU time, so other processes on
     the machine do not lengthen it; a host that gives this machine less speed does."""
-    best = float("inf")
-    for _ in range(tries):
-        t = time.process_time()
-        sum(i * i for i in range(n))
-        best = min(best, time.process_time() - t)
-    return best
+    return least_cpu_seconds(lambda: sum(i * i for i in range(n)), tries)
 
 
 def main(argv=None) -> int:

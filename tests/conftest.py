@@ -128,17 +128,11 @@ def prototype(simulated):
 
 # --- cost without a clock -------------------------------------------------------------------------
 def cpu_seconds(fn, repeat: int = 3) -> float:
-    """Least CPU time (s) of this process over ``repeat`` calls of ``fn()``.
+    """Least CPU time (s) of this process over ``repeat`` calls of ``fn()`` (the benchmark's
+    speed probe measures the same way: rvmodel.bench.least_cpu_seconds)."""
+    from rvmodel.bench import least_cpu_seconds
 
-    ``time.process_time`` counts only this process's CPU, so a busy machine (other processes
-    on the same cores) changes it little, unlike a wall clock.
-    """
-    best = float("inf")
-    for _ in range(repeat):
-        t0 = time.process_time()
-        fn()
-        best = min(best, time.process_time() - t0)
-    return best
+    return least_cpu_seconds(fn, repeat)
 
 
 def assert_linear(run, make, n: int, repeat: int = 3) -> float:
