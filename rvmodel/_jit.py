@@ -305,3 +305,42 @@ def plain(fn):
         if isinstance(value, numba.core.dispatcher.Dispatcher):
             namespace[name] = plain(value)
     return f
+
+
+def _borrowed_intrinsic():
+    from numba.core import cgutils
+    from numba.core import types as nbtypes
+    from numba.core.imputils import impl_ret_borrowed
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def borrowed(typingctx, arr):
+        """``arr`` as a view without its memory-info pointer (see :data:`borrowed`); any other
+        value (a problem's argument slot need not be an array) as it is."""
+        if not isinstance(arr, nbtypes.Array):
+            def same(context, builder, signature, args):
+                return impl_ret_borrowed(context, builder, signature.return_type, args[0])
+
+            return arr(arr), same
+
+        def codegen(context, builder, signature, args):
+            src = context.make_array(arr)(context, builder, value=args[0])
+            view = context.make_array(arr)(context, builder)
+            for name in ("nitems", "itemsize", "data", "shape", "strides", "parent"):
+                setattr(view, name, getattr(src, name))
+            view.meminfo = cgutils.get_null_value(view.meminfo.type)
+            return view._getvalue()
+
+        return arr(arr), codegen
+
+    return borrowed
+
+
+#: ``borrowed(a)`` inside jitted code: the same array (data, shape, strides) without its
+#: memory-info pointer, so that numba's reference counting of it does nothing (NRT_incref and
+#: NRT_decref return at once on a null pointer: no atomic operation). For a step loop's work
+#: arrays, handed to its inlined pieces many times a step, each hand-over otherwise an atomic
+#: increment and decrement. Only for a view that does not outlive the array it borrows from
+#: (here: the loop's local names while its records hold the arrays). Plain Python (with
+#: NUMBA_DISABLE_JIT=1): the array itself.
+borrowed = (lambda a: a) if numba.config.DISABLE_JIT else _borrowed_intrinsic()

@@ -38,10 +38,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_jit, jit
+from .._jit import borrowed, inline_jit, jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS, slots
-from .problem import build, make_workspace, named_outputs, named_settings, record
+from .problem import (
+    borrowed_outputs,
+    borrowed_settings,
+    borrowed_workspace,
+    build,
+    make_workspace,
+    named_outputs,
+    named_settings,
+    record,
+)
 from .rosenbrock import (
     H_MIN,
     N_INSIDE,
@@ -433,9 +442,14 @@ def _accept_step(pb, z, e, y, f0, ynew, fnew, aux, lock, free, contact, a1, a2, 
 
 
 @inline_jit
-def _order_and_step(z, e, e_prev, y, floor, nd, max_order, extremes, ic, fc, rtol):
+def _order_and_step(z, e, bw, y, floor, nd, max_order, extremes, ic, fc, rtol):
     """After q + 1 steps at one (h, q): the order among q − 1, q, q + 1 (at most ``max_order``)
-    that allows the longest step, and that step (unless the gain is below MIN_CHANGE)."""
+    that allows the longest step, and that step (unless the gain is below MIN_CHANGE).
+
+    ``bw`` (the BdfWork record, for its e_prev) and not a borrowed view: its use here, in
+    every step, keeps the record and so the arrays the driver's views borrow alive over the
+    whole loop (numba frees a variable after its last use)."""
+    e_prev = bw.e_prev
     q, n = ic[IC.Q], y.shape[0]
     if ic[IC.STEPS_AT] > q:  # time to consider a new step and order
         ratio, q_new = _order_change(q, fc[FC.DSM], e, e_prev, z, y, rtol, floor, nd, True, max_order)
@@ -467,16 +481,22 @@ def _bdf_loop(y0, settings, problem_args, outputs):
     """
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     rtol, nd, max_order = st.rtol * RTOL_FACTOR, st.nd, min(st.max_order, MAX_ORDER)
-    ws, bw, ic, fc = _start(PB, y0, st, args, out)
+    owner, bw, ic, fc = _start(PB, y0, st, args, out)
+    ws, st, out = borrowed_workspace(owner), borrowed_settings(st), borrowed_outputs(out)
     # the records' arrays taken out once a call and handed to the pieces as plain arrays: a
-    # record's array field read in the loop is an NRT incref and decref at every step
-    z, z_saved, e, e_prev, fit = bw.z, bw.z_saved, bw.e, bw.e_prev, bw.fit
-    y, f0, ynew, fnew, aux, lock, free, contact = ws.y, ws.f0, ws.ynew, ws.fnew, ws.aux, ws.lock, ws.free, ws.contact
-    ytmp, f1, aux_tmp, jac, lu, piv = ws.ytmp, ws.f1, ws.aux_tmp, ws.jac, ws.lu, ws.piv
-    a1, a2, a3, a4 = ws.rhs_args
-    w1, w2 = ws.scratch
-    floor, breaks, stop, counts, trace, extremes, events = st.floor, st.breaks, st.stop, out.counts, out.trace, \
-        out.extremes, out.events
+    # record's array field read in the loop is an NRT incref and decref at every step; and
+    # borrowed (_jit.borrowed: no reference counting of the views). What holds the arrays
+    # meanwhile: the caller (settings, outputs, the problem's arguments), the workspace's owner
+    # (used after the loop, so alive through it) and bw (handed to _order_and_step every step)
+    b = borrowed
+    z, z_saved, e, fit = b(bw.z), b(bw.z_saved), b(bw.e), b(bw.fit)
+    y, f0, ynew, fnew = b(ws.y), b(ws.f0), b(ws.ynew), b(ws.fnew)
+    aux, lock, free, contact = b(ws.aux), b(ws.lock), b(ws.free), b(ws.contact)
+    ytmp, f1, aux_tmp, jac, lu, piv = b(ws.ytmp), b(ws.f1), b(ws.aux_tmp), b(ws.jac), b(ws.lu), b(ws.piv)
+    a1, a2, a3, a4 = b(ws.rhs_args[0]), b(ws.rhs_args[1]), b(ws.rhs_args[2]), b(ws.rhs_args[3])
+    w1, w2 = b(ws.scratch[0]), b(ws.scratch[1])
+    floor, breaks, stop = b(st.floor), b(st.breaks), b(st.stop)
+    counts, trace, extremes, events = b(out.counts), b(out.trace), b(out.extremes), b(out.events)
     while fc[FC.THETA] < st.theta_end:
         if stop[0] != 0:
             return STATUS.STOPPED
@@ -492,8 +512,8 @@ def _bdf_loop(y0, settings, problem_args, outputs):
             continue
         _accept_step(PB, z, e, y, f0, ynew, fnew, aux, lock, free, contact, a1, a2, a3, a4, w1, w2, breaks, counts,
                      extremes, events, args, ws, st, out, ic, fc)  # fmt: skip
-        _order_and_step(z, e, e_prev, y, floor, nd, max_order, extremes, ic, fc, rtol)
-    _end_rows(ws, st, out, ic[IC.J_OUT])
+        _order_and_step(z, e, bw, y, floor, nd, max_order, extremes, ic, fc, rtol)
+    _end_rows(owner, st, out, ic[IC.J_OUT])
     return STATUS.OK
 
 

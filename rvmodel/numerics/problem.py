@@ -53,7 +53,7 @@ from numba.core import types as nbtypes
 from numba.experimental import structref
 from numba.extending import overload
 
-from .._jit import inline_jit, jit
+from .._jit import borrowed, inline_jit, jit
 
 #: The hooks of a problem (all jitted; see the module docstring for ``rhs``):
 #: ``pack_args(args)`` the form of the problem's arguments that the loop hands to every hook
@@ -207,6 +207,33 @@ def make_workspace(pb, y0, nd, args):
                      pb.free_lock(), pb.free_lock(), np.empty(n), np.empty(n), pb.new_aux(), pb.scratch(),
                      pb.rhs_args(args), np.empty((n, nd + 1)), np.empty((nd, nd)), np.empty(nd, dtype=np.int64),
                      np.zeros(2))  # fmt: skip
+
+
+@inline_jit
+def borrowed_workspace(ws):
+    """A :class:`Workspace` of borrowed views of ``ws``'s arrays (``_jit.borrowed``: handing
+    it on and reading its fields counts no references to them). ``ws`` must stay alive while
+    it is used: a loop uses ``ws`` itself after its last step."""
+    b = borrowed
+    return Workspace(b(ws.y), b(ws.ynew), b(ws.f0), b(ws.fnew), b(ws.ydense), b(ws.dy), b(ws.aux), b(ws.lock),
+                     b(ws.free), b(ws.ytmp), b(ws.f1), b(ws.aux_tmp), (b(ws.scratch[0]), b(ws.scratch[1])),
+                     (b(ws.rhs_args[0]), b(ws.rhs_args[1]), b(ws.rhs_args[2]), b(ws.rhs_args[3])), b(ws.jac),
+                     b(ws.lu), b(ws.piv), b(ws.contact))  # fmt: skip
+
+
+@inline_jit
+def borrowed_settings(st):
+    """The settings record with its arrays borrowed (the caller's arrays: alive over the loop call)."""
+    b = borrowed
+    return SettingsRecord(st.theta_end, st.n_out, st.d_out, st.rtol, b(st.floor), st.nd, st.h_init, b(st.breaks),
+                          st.hold, b(st.stop), st.max_order)  # fmt: skip
+
+
+@inline_jit
+def borrowed_outputs(out):
+    """The outputs record with its arrays borrowed (the caller's arrays: alive over the loop call)."""
+    b = borrowed
+    return OutputsRecord(b(out.y), b(out.aux), b(out.events), b(out.counts), b(out.extremes), b(out.trace))
 
 
 def build(template, problem, qualname: str, **constants):

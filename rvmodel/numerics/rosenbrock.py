@@ -56,10 +56,18 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._jit import inline_jit, jit
+from .._jit import borrowed, inline_jit, jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS
-from .problem import build, make_workspace, named_outputs, named_settings
+from .problem import (
+    borrowed_outputs,
+    borrowed_settings,
+    borrowed_workspace,
+    build,
+    make_workspace,
+    named_outputs,
+    named_settings,
+)
 
 # --- step-size control (Hairer & Wanner II, §IV.8) ----------------------------------------
 #: Safety factor on the optimal step from the error estimate.
@@ -531,9 +539,15 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     rows: the template of :func:`make_integrate` (its arguments and status there)."""
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
-    coeffs = (a, cm, c, d, b, e, gamma)
+    # the tableau's arrays (the caller's) borrowed: the tuple is copied into each step
+    coeffs = (borrowed(a), borrowed(cm), borrowed(c), borrowed(d), borrowed(b), borrowed(e), gamma)
+    dense = borrowed(dense)
     s = c.shape[0]
-    ws = make_workspace(PB, y0, st.nd, args)
+    owner = make_workspace(PB, y0, st.nd, args)
+    # the records with borrowed views of their arrays (no reference counting of them at each
+    # field read and hand-over; problem.borrowed_workspace): the settings' and outputs' arrays
+    # are the caller's, the workspace's are owner's, which _end_rows uses after the loop
+    ws, st, out = borrowed_workspace(owner), borrowed_settings(st), borrowed_outputs(out)
     a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py), once a call
     w1, w2 = ws.scratch
     U = np.empty((s, y0.shape[0]))
@@ -580,7 +594,7 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
         h = h * _step_factor(err, err_order, rejected)
         rejected = False
         out.extremes[EXTREME.H_LAST] = h
-    _end_rows(ws, st, out, j_out)
+    _end_rows(owner, st, out, j_out)
     return STATUS.OK
 
 
