@@ -539,15 +539,11 @@ def _rosenbrock_loop(y0, settings, problem_args, method, outputs):
     rows: the template of :func:`make_integrate` (its arguments and status there)."""
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     a, cm, c, d, b, e, gamma, dense, err_order, jac_reuse = method
-    # the tableau's arrays (the caller's) borrowed: the tuple is copied into each step
-    coeffs = (borrowed(a), borrowed(cm), borrowed(c), borrowed(d), borrowed(b), borrowed(e), gamma)
+    coeffs = (borrowed(a), borrowed(cm), borrowed(c), borrowed(d), borrowed(b), borrowed(e), gamma)  # copied a step
     dense = borrowed(dense)
     s = c.shape[0]
-    owner = make_workspace(PB, y0, st.nd, args)
-    # the records with borrowed views of their arrays (no reference counting of them at each
-    # field read and hand-over; problem.borrowed_workspace): the settings' and outputs' arrays
-    # are the caller's, the workspace's are owner's, which _end_rows uses after the loop
-    ws, st, out = borrowed_workspace(owner), borrowed_settings(st), borrowed_outputs(out)
+    owner = make_workspace(PB, y0, st.nd, args)  # alive over the loop: _end_rows uses it after
+    ws, st, out = borrowed_workspace(owner), borrowed_settings(st), borrowed_outputs(out)  # (bdf._bdf_loop)
     a1, a2, a3, a4 = ws.rhs_args  # the right-hand side's slots (problem.py), once a call
     w1, w2 = ws.scratch
     U = np.empty((s, y0.shape[0]))
