@@ -41,16 +41,7 @@ import numpy as np
 from .._jit import borrowed, inline_jit, jit
 from .expander import EXPANDER
 from .layout import COUNT, EXTREME, STATUS, slots
-from .problem import (
-    borrowed_outputs,
-    borrowed_settings,
-    borrowed_workspace,
-    build,
-    make_workspace,
-    named_outputs,
-    named_settings,
-    record,
-)
+from .problem import build, make_workspace, named_outputs, named_settings, record
 from .rosenbrock import (
     H_MIN,
     N_INSIDE,
@@ -481,13 +472,15 @@ def _bdf_loop(y0, settings, problem_args, outputs):
     """
     st, out, args = named_settings(settings), named_outputs(outputs), PB.pack_args(problem_args)
     rtol, nd, max_order = st.rtol * RTOL_FACTOR, st.nd, min(st.max_order, MAX_ORDER)
-    owner, bw, ic, fc = _start(PB, y0, st, args, out)
-    ws, st, out = borrowed_workspace(owner), borrowed_settings(st), borrowed_outputs(out)
+    ws, bw, ic, fc = _start(PB, y0, st, args, out)
     # the records' arrays taken out once a call and handed to the pieces as plain arrays: a
     # record's array field read in the loop is an NRT incref and decref at every step; and
     # borrowed (_jit.borrowed: no reference counting of the views). What holds the arrays
-    # meanwhile: the caller (settings, outputs, the problem's arguments), the workspace's owner
-    # (used after the loop, so alive through it) and bw (handed to _order_and_step every step)
+    # meanwhile: the caller (settings, outputs, the problem's arguments), ws (used after the
+    # loop, so alive through it) and bw (handed to _order_and_step every step). The records
+    # themselves stay as they are: borrowed copies of them (problem.borrowed_workspace, as the
+    # Rosenbrock loop has) made a cold compile about 2 s longer for no measurable gain here
+    # (docs/numerics.md)
     b = borrowed
     z, z_saved, e, fit = b(bw.z), b(bw.z_saved), b(bw.e), b(bw.fit)
     y, f0, ynew, fnew = b(ws.y), b(ws.f0), b(ws.ynew), b(ws.fnew)
@@ -513,7 +506,7 @@ def _bdf_loop(y0, settings, problem_args, outputs):
         _accept_step(PB, z, e, y, f0, ynew, fnew, aux, lock, free, contact, a1, a2, a3, a4, w1, w2, breaks, counts,
                      extremes, events, args, ws, st, out, ic, fc)  # fmt: skip
         _order_and_step(z, e, bw, y, floor, nd, max_order, extremes, ic, fc, rtol)
-    _end_rows(owner, st, out, ic[IC.J_OUT])
+    _end_rows(ws, st, out, ic[IC.J_OUT])
     return STATUS.OK
 
 
