@@ -341,6 +341,8 @@ def _borrowed_intrinsic():
 #: NRT_decref return at once on a null pointer: no atomic operation). For a step loop's work
 #: arrays, handed to its inlined pieces many times a step, each hand-over otherwise an atomic
 #: increment and decrement. Only for a view that does not outlive the array it borrows from
-#: (here: the loop's local names while its records hold the arrays). Plain Python (with
+#: (here: the loop's local names while its records hold the arrays): never return one, nor
+#: store it where it could outlive its owner (returned to Python, a view of an array made in
+#: jitted code would have nothing keeping its memory). Plain Python (with
 #: NUMBA_DISABLE_JIT=1): the array itself.
 borrowed = (lambda a: a) if numba.config.DISABLE_JIT else _borrowed_intrinsic()

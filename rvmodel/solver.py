@@ -161,7 +161,9 @@ class SteadyPolicy:
     #: (periodic_start.COLUMNS), each column weighted by the table's bound of how strongly
     #: the marks follow it (periodic_start.start_sensitivity), times ``one_revolution_safety``.
     #: Below steady_tol the run stops after that one revolution, else it goes on as without
-    #: (docs/numerics.md NR-15). False: at least two accurate revolutions, as before
+    #: (docs/numerics.md NR-15). Not with a slot clearance, nor at an rtol coarse for
+    #: steady_tol (above ``noise_factor`` × steady_tol). False: at least two accurate
+    #: revolutions, as before
     one_revolution: bool = True
     #: the factor on that linear estimate (unit 1): the bound is the largest over the
     #: interpolation stencil's nodes, and this covers what the first-order estimate leaves out
@@ -855,7 +857,10 @@ def _begin(p: Parameters, method, stop, start, policy: SteadyPolicy) -> tuple[Se
         if s.clearance:
             y0 = clearance_start(s, y0, None)  # the rigid vane's state, handed over as after a warm-up
         _newborn_pocket(s, y0)
-        one = policy.one_revolution and not s.clearance
+        # not with a clearance (its knock pattern is judged by repetition) nor at an rtol coarse
+        # for steady_tol: the estimate holds no integration noise, and there the revolutions
+        # may repeat only to that noise (the accuracy retry, SteadyPolicy)
+        one = policy.one_revolution and not s.clearance and not p.rtol > policy.noise_factor * p.steady_tol
         return s, _Start(y0, omega_zero, table_started=True,
                          sensitivity=periodic_start.start_sensitivity(s) if one else None)  # fmt: skip
     warm = warm_start(start, p) if start is not None else None
@@ -917,8 +922,11 @@ class _Periodicity:
             self.last_change = change
             self.res_knocks = m.change_of_knocks(self.before)
         elif self.sensitivity is not None:
-            self.res_books = max(self._moved_state(run), speed_error)
-            self.res_knocks = 0.0  # the rigid vane: no knock pattern
+            estimate = max(self._moved_state(run), speed_error)
+            if estimate < self.p.steady_tol:  # (False for NaN)
+                self.res_books, self.res_knocks = estimate, 0.0  # the rigid vane: no knock pattern
+                return True
+            # not settled: judged from the next revolution on exactly as without the check
         if self.periodic:
             return True
         self.in_noise = self.in_noise + 1 if self.res_knocks < self.p.steady_tol and self._at_noise() else 0

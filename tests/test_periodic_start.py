@@ -112,7 +112,37 @@ def test_one_revolution_lands_on_the_periodic_state_of_revolutions_to_repetition
         assert _gap(one, two) < p.steady_tol
         assert _gap(one, _tight(p)) < p.steady_tol
     else:
-        np.testing.assert_array_equal(one.run.y, two.run.y)
+        _assert_same_run(one, two)
+
+
+def _assert_same_run(a, b):
+    """The same run: every row and every summary figure but the wall time."""
+    np.testing.assert_array_equal(a.run.y, b.run.y)
+    assert {k: v for k, v in a.summary.items() if k != "runtime_s"} == {
+        k: v for k, v in b.summary.items() if k != "runtime_s"}  # fmt: skip
+
+
+@pytest.mark.parametrize("steady_tol", [3e-6, 1e-6])
+def test_no_one_revolution_check_at_an_rtol_coarse_for_steady_tol(steady_tol):
+    """At rtol 1e-5 a steady_tol below 1e-6 / noise_factor is coarse: the revolutions may repeat
+    only to the integration noise, which the one-revolution estimate does not hold, so the run
+    is the one without the check (and its accuracy retry), summary and rows alike."""
+    p = Parameters(steady_tol=steady_tol)
+    one, two = rvmodel.simulate(p), rvmodel.simulate(p, policy=TWO)
+    assert one.summary["revolutions"] > 1
+    _assert_same_run(one, two)
+
+
+def test_the_check_is_offered_only_to_the_rigid_vane_from_the_table():
+    """The one-revolution check's sensitivities reach the controller for a table start of the
+    rigid vane only: not with a slot clearance, nor from the cold start."""
+    def offered(p, policy=solver.DEFAULT_POLICY):
+        return solver._begin(p, None, None, None, policy)[1].sensitivity is not None
+
+    assert offered(Parameters())
+    assert not offered(Parameters(slot_clearance_mm=0.02))
+    assert not offered(Parameters(), COLD)
+    assert not offered(Parameters(), TWO)
 
 
 def test_the_one_revolution_estimate_bounds_what_a_second_revolution_shows():
@@ -140,11 +170,16 @@ def test_the_one_revolution_estimate_bounds_what_a_second_revolution_shows():
 
 
 def test_without_sensitivities_in_the_table_two_revolutions_judge_as_before():
-    """A table without the sensitivities (one made before them) gives no one-revolution check."""
+    """A table without the sensitivities (one made before them), or with a node of the stencil
+    missing (NaN), gives no one-revolution check."""
     table = ps.load()
     s = solver.Setup(Parameters())
     assert ps.start_sensitivity(s, {**table, "sensitivity": None}) is None
     assert ps.start_sensitivity(s, table) is not None
+    holed = {v: a.copy() for v, a in table["sensitivity"].items()}
+    i, j, k = (ps._weights(nodes, x)[0] for nodes, x in zip(table["node_lists"], ps.coordinates(s.params), strict=True))
+    holed["I"][i + 1, j + 1, k, 2] = np.nan
+    assert ps.start_sensitivity(s, {**table, "sensitivity": holed}) is None
     assert ps.start_sensitivity(solver.Setup(Parameters(slot_clearance_mm=0.02)), table) is not None
     r = rvmodel.simulate(Parameters(slot_clearance_mm=0.02, speed_rpm=120.0, inlet_pressure_bar_g=2.0))
     assert r.summary["revolutions"] >= 2  # a clearance is always judged by its knock pattern's repetition
