@@ -89,8 +89,8 @@ def load(path: str = str(TABLE_PATH)):
     """The table: dict of ``nodes`` (one coordinate array per axis), ``values`` per variant
     ("I", "II": array (n_p, n_speed, n_flywheel, len(COLUMNS)), NaN where the model did not
     settle), ``sensitivity`` per variant (same shape: each column's bound made by
-    ``scripts/periodic_table.py``, see :func:`start_sensitivity`; None in a table made before it) and ``key`` (:func:`key` of the parameters it was
-    made with). None if absent."""
+    ``scripts/periodic_table.py``, see :func:`start_sensitivity`; None in a table made before
+    it) and ``key`` (:func:`key` of the parameters it was made with). None if absent."""
     if not Path(path).exists():
         return None
     with np.load(path, allow_pickle=False) as f:
