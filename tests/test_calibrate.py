@@ -236,3 +236,16 @@ def test_near_singular_jacobian_uses_a_profile(tmp_path, monkeypatch):
     c_lo, c_hi, _ = Parameters.plausible_range("inlet_cutoff_deg")
     assert rep.sigma["inlet_cutoff_deg"] < 0.1 * (c_hi - c_lo)  # well determined
     assert rep.values["inlet_cutoff_deg"] == pytest.approx(p.inlet_cutoff_deg, abs=2.0)
+
+
+def test_the_table3_fit_moves_off_its_start_where_the_table_of_periodic_states_applies():
+    """The Table-3 fit starts at the fitted parameters' defaults, the one point near the optimum
+    where the shipped table of periodic states applies. The fit's runs are all judged the same
+    way (calibrate.CALIBRATION_POLICY): with the one-revolution check there the objective
+    jumped at its start by about 3e-5 of the torque, and the fit came back on its start to the
+    last digit. It must move (the optimum lies 0.15° and 0.0014 N·m·s/rad away)."""
+    start = Parameters()
+    rep = calibrate.calibrate(start, ("inlet_cutoff_deg", "motor_a1"), loo=False)
+    assert rep.values["inlet_cutoff_deg"] != start.inlet_cutoff_deg
+    assert rep.values["motor_a1"] != start.motor_a1
+    assert calibrate.CALIBRATION_POLICY.one_revolution is False

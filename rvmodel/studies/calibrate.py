@@ -45,6 +45,7 @@ I_c from a mass estimate).
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import itertools
 import math
 import re
@@ -59,7 +60,7 @@ from scipy.optimize import least_squares
 
 from ..io.measured import load_table3, load_trace
 from ..parameters import Parameters
-from ..solver import ConvergenceError, simulate
+from ..solver import DEFAULT_POLICY, ConvergenceError, simulate
 
 __all__ = ["DEFAULT_FIT", "Data", "Prior", "CalibrationReport", "table3_data", "trace_data", "calibrate",
            "parse_prior"]  # fmt: skip
@@ -168,12 +169,20 @@ def trace_data(path, inlet_bar_g: float, speed_rpm: float) -> Data:
 #: Time limit of one model run of a calibration (s): a run stuck for longer counts as one that
 #: did not converge, and the fit goes on.
 RUN_TIMEOUT_S = 600.0
+#: The steady-state policy of a calibration's runs: the solver's, but every run judged by two
+#: revolutions at least (no one-revolution check, docs/numerics.md NR-15). The check applies
+#: only where the shipped table does, i.e. at the fitted parameters' default values and
+#: nowhere near them; its result there differs from the neighbours' by up to about 3e-5 of the
+#: torque, more than the fit's finite-difference steps resolve near the optimum, and the fit
+#: stopped on its start (measured: inlet_cutoff_deg and motor_a1 returned at their defaults,
+#: 182.59 and -0.1532, against 182.44 and -0.15464 without the check).
+CALIBRATION_POLICY = dataclasses.replace(DEFAULT_POLICY, one_revolution=False)
 
 
 def _evaluate(p: Parameters, data: Data, i: int, start):
     """One model run for case i: ((values, mean output torque) or (None, None), the Result or None)."""
     try:
-        res = simulate(p, start=start, timeout_s=RUN_TIMEOUT_S)  # RunTimeout is a RuntimeError
+        res = simulate(p, start=start, timeout_s=RUN_TIMEOUT_S, policy=CALIBRATION_POLICY)  # RunTimeout: RuntimeError
     except (ConvergenceError, RuntimeError, ValueError):
         return (None, None), None
     mean = res.summary["mean_output_torque_Nm"]
