@@ -121,14 +121,24 @@ def _weights(nodes, x: float):
     return i, w
 
 
-def interpolate(table, variant: str, x) -> np.ndarray | None:
-    """The table's row at coordinates ``x`` (:func:`coordinates`), or None outside its range or
-    where a node of the stencil is missing (NaN)."""
+def _stencil(table, values: np.ndarray, x):
+    """The nodes of ``values`` (an array on the table's grid) around coordinates ``x`` that the
+    interpolation uses, and the weights of each axis: (block, (wi, wj, wk)); None outside the
+    table's range."""
     stencil = [_weights(nodes, xi) for nodes, xi in zip(table["node_lists"], x, strict=True)]
     if any(w is None for w in stencil):
         return None
     (i, wi), (j, wj), (k, wk) = stencil
-    block = table["values"][variant][i : i + len(wi), j : j + len(wj), k : k + len(wk)]
+    return values[i : i + len(wi), j : j + len(wj), k : k + len(wk)], (wi, wj, wk)
+
+
+def interpolate(table, variant: str, x) -> np.ndarray | None:
+    """The table's row at coordinates ``x`` (:func:`coordinates`), or None outside its range or
+    where a node of the stencil is missing (NaN)."""
+    found = _stencil(table, table["values"][variant], x)
+    if found is None:
+        return None
+    block, (wi, wj, wk) = found
     out = np.asarray(wi) @ block.reshape(len(wi), -1)  # one axis after the other
     out = np.asarray(wj) @ out.reshape(len(wj), -1)
     out = np.asarray(wk) @ out.reshape(len(wk), -1)
@@ -175,10 +185,8 @@ def start_sensitivity(s, table=None) -> np.ndarray | None:
     p = s.params
     if not _applies(table, p) or table.get("sensitivity") is None:
         return None
-    stencil = [_weights(nodes, xi) for nodes, xi in zip(table["node_lists"], coordinates(p), strict=True)]
-    if any(w is None for w in stencil):
+    found = _stencil(table, table["sensitivity"][p.variant], coordinates(p))
+    if found is None:
         return None
-    (i, wi), (j, wj), (k, wk) = stencil
-    block = table["sensitivity"][p.variant][i : i + len(wi), j : j + len(wj), k : k + len(wk)]
-    bound = block.reshape(-1, len(COLUMNS)).max(axis=0)
+    bound = found[0].reshape(-1, len(COLUMNS)).max(axis=0)
     return bound if np.all(np.isfinite(bound)) else None
